@@ -1,0 +1,65 @@
+//! Throughput benchmarks (reported by `aerocharge bench`, never asserted).
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use aerocharge_core::rng;
+use aerocharge_core::{Env, Scenario, ScenarioError, OBS_MAX};
+
+/// The result of [`env_steps`].
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct EnvBench {
+    /// Steps timed.
+    pub steps: u64,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// Steps per second.
+    pub steps_per_s: f64,
+    /// Nanoseconds per step.
+    pub ns_per_step: f64,
+}
+
+/// Times `steps` environment steps (step + observation, the work a training
+/// loop asks of the environment) on one thread, with uniform random actions
+/// drawn beforehand and a reset at the end of each episode.
+pub fn env_steps(scenario: &Scenario, steps: u64) -> Result<EnvBench, ScenarioError> {
+    let mut env = Env::new(scenario.clone())?;
+    let mut r = rng::seeded(42);
+    let actions: Vec<[f32; 3]> = (0..4096)
+        .map(|_| std::array::from_fn(|_| 2.0 * rng::uniform(&mut r) - 1.0))
+        .collect();
+    let mut obs = [0.0f32; OBS_MAX];
+    let mut episode = 0u64;
+    let start = Instant::now();
+    for i in 0..steps {
+        let out = env
+            .step(actions[(i as usize) & 4095])
+            .expect("finite actions within the episode");
+        env.observe(&mut obs).expect("OBS_MAX fits every layout");
+        black_box(&obs);
+        black_box(out.reward);
+        if out.done {
+            episode += 1;
+            env.reset(episode);
+        }
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    Ok(EnvBench {
+        steps,
+        seconds,
+        steps_per_s: steps as f64 / seconds,
+        ns_per_step: seconds * 1e9 / steps as f64,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_steps() {
+        let b = env_steps(&Scenario::default(), 1000).unwrap();
+        assert_eq!(b.steps, 1000);
+        assert!(b.seconds > 0.0 && b.steps_per_s > 0.0);
+    }
+}

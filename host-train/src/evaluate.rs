@@ -1,0 +1,255 @@
+//! Evaluation: run a policy for K episodes and summarise the per-episode
+//! metrics `MODEL.md` asks for (mean and 95 % confidence interval).
+//!
+//! Episode `k` uses seed `seed + k`, so two evaluations with the same seed
+//! see the same arrivals and fades, and policies can be compared pairwise.
+
+use aerocharge_core::{Env, EnvError, EpisodeMetrics, Scenario, ScenarioError};
+use serde::Serialize;
+
+use crate::policy::Policy;
+use crate::stats::{summarize, Summary};
+
+/// Why an evaluation stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The scenario is invalid.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The policy produced an action the environment refused.
+    #[error("episode {episode}, slot {slot}: {source}")]
+    Step {
+        /// Episode index.
+        episode: usize,
+        /// Slot about to run (1-based).
+        slot: u32,
+        /// The environment's refusal.
+        source: EnvError,
+    },
+}
+
+/// One episode's metrics with its seed.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct EpisodeRecord {
+    /// Episode seed.
+    pub seed: u64,
+    /// Fair data `f1`, bit.
+    pub f1: f64,
+    /// Energy `f2`, J.
+    pub f2: f64,
+    /// `f1 / f2`, bit/J.
+    pub f1_over_f2: f64,
+    /// Total data collected, bit.
+    pub total_data_bits: f64,
+    /// Cumulative Jain's index at the end.
+    pub final_jain: f64,
+    /// Data lost to overflow, bit.
+    pub lost_bits: f64,
+    /// Backlog left at the end, bit.
+    pub backlog_left_bits: f64,
+    /// Undiscounted return.
+    pub episode_return: f64,
+    /// Slots that paid the border penalty.
+    pub border_slots: f64,
+}
+
+impl EpisodeRecord {
+    /// Metric names, in table order.
+    pub const METRICS: [&'static str; 9] = [
+        "f1",
+        "f2",
+        "f1_over_f2",
+        "total_data_bits",
+        "final_jain",
+        "lost_bits",
+        "backlog_left_bits",
+        "episode_return",
+        "border_slots",
+    ];
+
+    fn new(seed: u64, m: &EpisodeMetrics) -> Self {
+        EpisodeRecord {
+            seed,
+            f1: m.f1 as f64,
+            f2: m.f2 as f64,
+            f1_over_f2: m.f1_over_f2 as f64,
+            total_data_bits: m.total_data_bits as f64,
+            final_jain: m.final_jain as f64,
+            lost_bits: m.lost_bits as f64,
+            backlog_left_bits: m.backlog_left_bits as f64,
+            episode_return: m.episode_return as f64,
+            border_slots: m.border_slots as f64,
+        }
+    }
+
+    /// The values in [`EpisodeRecord::METRICS`] order.
+    pub fn values(&self) -> [f64; 9] {
+        [
+            self.f1,
+            self.f2,
+            self.f1_over_f2,
+            self.total_data_bits,
+            self.final_jain,
+            self.lost_bits,
+            self.backlog_left_bits,
+            self.episode_return,
+            self.border_slots,
+        ]
+    }
+}
+
+/// A metric's summary over the episodes.
+#[derive(Clone, Debug, Serialize)]
+pub struct MetricSummary {
+    /// Metric name.
+    pub metric: &'static str,
+    /// Its statistics.
+    #[serde(flatten)]
+    pub summary: Summary,
+}
+
+/// An evaluation's result: every episode and the summaries.
+#[derive(Clone, Debug, Serialize)]
+pub struct Evaluation {
+    /// Policy name.
+    pub policy: String,
+    /// First episode seed.
+    pub seed: u64,
+    /// Summaries in [`EpisodeRecord::METRICS`] order.
+    pub summary: Vec<MetricSummary>,
+    /// Per-episode records.
+    pub episodes: Vec<EpisodeRecord>,
+}
+
+impl Evaluation {
+    /// The summary of `metric`.
+    pub fn get(&self, metric: &str) -> Option<&Summary> {
+        self.summary
+            .iter()
+            .find(|m| m.metric == metric)
+            .map(|m| &m.summary)
+    }
+
+    /// A plain-text table: metric, mean, 95 % CI half-width, std, min, max.
+    pub fn table(&self) -> String {
+        let mut out = format!(
+            "policy {} over {} episodes (seeds {}..{})\n{:<18} {:>14} {:>12} {:>12} {:>14} {:>14}\n",
+            self.policy,
+            self.episodes.len(),
+            self.seed,
+            self.seed + self.episodes.len() as u64,
+            "metric",
+            "mean",
+            "+-95% CI",
+            "std",
+            "min",
+            "max"
+        );
+        for m in &self.summary {
+            let s = &m.summary;
+            out += &format!(
+                "{:<18} {:>14.4} {:>12.4} {:>12.4} {:>14.4} {:>14.4}\n",
+                m.metric, s.mean, s.ci95, s.std, s.min, s.max
+            );
+        }
+        out
+    }
+}
+
+/// Runs one episode of `policy` from `env.reset(seed)` to the end.
+pub fn run_episode(
+    env: &mut Env,
+    policy: &mut dyn Policy,
+    seed: u64,
+) -> Result<EpisodeMetrics, EnvError> {
+    env.reset(seed);
+    policy.reset(env, seed);
+    while !env.is_done() {
+        let u = policy.act(env);
+        env.step(u)?;
+    }
+    Ok(*env.metrics())
+}
+
+/// Evaluates `policy` for `episodes` episodes with seeds `seed..`; `tick` is
+/// called after each episode (a progress bar, say).
+pub fn evaluate(
+    scenario: &Scenario,
+    name: &str,
+    policy: &mut dyn Policy,
+    episodes: usize,
+    seed: u64,
+    mut tick: impl FnMut(),
+) -> Result<Evaluation, EvalError> {
+    let mut env = Env::new(scenario.clone())?;
+    let mut records = Vec::with_capacity(episodes);
+    for k in 0..episodes {
+        let s = seed.wrapping_add(k as u64);
+        let m = run_episode(&mut env, policy, s).map_err(|source| EvalError::Step {
+            episode: k,
+            slot: env.metrics().slots + 1,
+            source,
+        })?;
+        records.push(EpisodeRecord::new(s, &m));
+        tick();
+    }
+    let summary = EpisodeRecord::METRICS
+        .iter()
+        .enumerate()
+        .filter_map(|(i, &metric)| {
+            let xs: Vec<f64> = records.iter().map(|r| r.values()[i]).collect();
+            summarize(&xs).map(|summary| MetricSummary { metric, summary })
+        })
+        .collect();
+    Ok(Evaluation {
+        policy: name.to_owned(),
+        seed,
+        summary,
+        episodes: records,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::baseline;
+
+    fn eval(name: &str, episodes: usize) -> Evaluation {
+        let mut p = baseline(name).unwrap();
+        evaluate(&Scenario::default(), name, p.as_mut(), episodes, 0, || {}).unwrap()
+    }
+
+    #[test]
+    fn deterministic_for_a_seed() {
+        let a = eval("random", 3);
+        let b = eval("random", 3);
+        assert_eq!(a.episodes, b.episodes);
+        assert_eq!(a.episodes.len(), 3);
+        assert_eq!(a.episodes[2].seed, 2);
+    }
+
+    #[test]
+    fn tour_beats_hover_and_random() {
+        let tour = eval("tour", 5);
+        let hover = eval("hover", 5);
+        let random = eval("random", 5);
+        let f1 = |e: &Evaluation| e.get("f1").unwrap().mean;
+        assert!(
+            f1(&tour) > 2.0 * f1(&random),
+            "{} vs {}",
+            f1(&tour),
+            f1(&random)
+        );
+        assert!(f1(&tour) > f1(&hover));
+        // every tour episode visits BLSs: the cumulative Jain's index is well above 1/N
+        assert!(tour.get("final_jain").unwrap().min > 0.3);
+    }
+
+    #[test]
+    fn summary_matches_records() {
+        let e = eval("greedy", 4);
+        let mean_f2 = e.episodes.iter().map(|r| r.f2).sum::<f64>() / 4.0;
+        assert!((e.get("f2").unwrap().mean - mean_f2).abs() < 1e-9);
+        assert!(e.table().lines().count() == 2 + EpisodeRecord::METRICS.len());
+    }
+}

@@ -1,0 +1,22 @@
+//! # aerocharge-train
+//!
+//! The host side of AeroCharge: everything that needs `std` (files, TOML,
+//! CSV, JSON, threads, clocks) around the `no_std` model in
+//! [`aerocharge_core`]. The `aerocharge` binary only parses arguments and
+//! dispatches to these modules.
+//!
+//! - [`scenario_file`]: loading, validating and printing scenarios as TOML.
+//! - [`policy`]: the [`policy::Policy`] interface and the non-learned
+//!   baselines (`tour`, `greedy`, `random`, `hover`).
+//! - [`trace`]: replaying an action CSV into a per-slot CSV.
+//! - [`evaluate`]: episodes, per-episode metrics and their confidence
+//!   intervals.
+//! - [`bench`]: throughput measurements.
+#![forbid(unsafe_code)]
+
+pub mod bench;
+pub mod evaluate;
+pub mod policy;
+pub mod scenario_file;
+pub mod stats;
+pub mod trace;

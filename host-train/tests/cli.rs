@@ -1,0 +1,151 @@
+//! The `aerocharge` binary end to end: good input works, bad input ends with
+//! one line on stderr and a non-zero exit, never a panic.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn aerocharge(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_aerocharge"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn tmp(name: &str, content: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("aerocharge-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, content).unwrap();
+    p
+}
+
+/// Asserts a clean failure whose single stderr line contains `needle`.
+fn fails_with(out: &Output, needle: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "expected failure, got {err}");
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(err.contains(needle), "`{needle}` not in {err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn scenario_prints_every_default() {
+    let out = aerocharge(&["scenario"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    for key in [
+        "n_sensors = 20",
+        "d_max_m = 72.0",
+        "noise_dbm = -110.0",
+        "fairness = \"per-slot\"",
+    ] {
+        assert!(text.contains(key), "{key} missing:\n{text}");
+    }
+    // and a file overrides
+    let f = tmp("s.toml", "n_sensors = 5\nchannel = \"random\"\n");
+    let out = aerocharge(&["scenario", "--scenario", f.to_str().unwrap()]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("n_sensors = 5") && text.contains("channel = \"random\""));
+}
+
+#[test]
+fn bad_scenarios_name_file_line_or_field() {
+    fails_with(
+        &aerocharge(&["scenario", "--scenario", "/no/such/file.toml"]),
+        "/no/such/file.toml",
+    );
+    let f = tmp("bad1.toml", "slots = 10\naltitude_m = = 3\n");
+    fails_with(
+        &aerocharge(&["scenario", "--scenario", f.to_str().unwrap()]),
+        "bad1.toml:2:",
+    );
+    let f = tmp("bad2.toml", "p_u_min_w = 0\n");
+    fails_with(
+        &aerocharge(&["scenario", "--scenario", f.to_str().unwrap()]),
+        "`p_u_min_w` = 0: allowed a finite number > 0",
+    );
+    let f = tmp("bad3.toml", "n_sensors = 65\n");
+    fails_with(
+        &aerocharge(&[
+            "evaluate",
+            "--policy",
+            "tour",
+            "--scenario",
+            f.to_str().unwrap(),
+        ]),
+        "[1, 64]",
+    );
+}
+
+#[test]
+fn trace_round_trip_and_errors() {
+    let actions = tmp("a.csv", "u1,u2,u3\n1,0,1\n0,1,-1\n");
+    let out_csv = actions.with_file_name("trace.csv");
+    let out = aerocharge(&[
+        "trace",
+        "--actions",
+        actions.to_str().unwrap(),
+        "--seed",
+        "3",
+        "--out",
+        out_csv.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&out_csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 3);
+    assert!(lines[0].ends_with(",data_18,data_19"));
+    assert!(lines[1].starts_with("1,120,100,10,"), "{}", lines[1]);
+    assert!(lines[2].starts_with("2,120,120,1,"), "{}", lines[2]);
+
+    let bad = tmp("b.csv", "u1,u2,u3\n0,0,0\n0,0,0,0\n");
+    fails_with(
+        &aerocharge(&["trace", "--actions", bad.to_str().unwrap()]),
+        "b.csv:3: 4 columns",
+    );
+    let bad = tmp("c.csv", "u1,u2,u3\n0,x,0\n");
+    fails_with(
+        &aerocharge(&["trace", "--actions", bad.to_str().unwrap()]),
+        "c.csv:2: column u2: `x`",
+    );
+    fails_with(
+        &aerocharge(&["trace", "--actions", "/no/actions.csv"]),
+        "/no/actions.csv",
+    );
+}
+
+#[test]
+fn evaluate_writes_json_and_rejects_unknown_policy() {
+    let json = tmp("e.json", "");
+    let out = aerocharge(&[
+        "evaluate",
+        "--policy",
+        "greedy",
+        "--episodes",
+        "3",
+        "--out",
+        json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let table = String::from_utf8(out.stdout).unwrap();
+    assert!(table.contains("f1_over_f2") && table.contains("final_jain"));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["episodes"].as_array().unwrap().len(), 3);
+    assert_eq!(v["summary"][0]["metric"], "f1");
+    assert!(v["summary"][0]["ci95"].as_f64().unwrap() >= 0.0);
+    fails_with(
+        &aerocharge(&["evaluate", "--policy", "sac"]),
+        "unknown policy",
+    );
+    fails_with(
+        &aerocharge(&["evaluate", "--policy", "tour", "--episodes", "0"]),
+        "--episodes",
+    );
+}
