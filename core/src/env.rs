@@ -166,6 +166,22 @@ struct Derived {
 }
 
 /// The environment: scenario, state and episode accounting, all fixed-size.
+///
+/// # Examples
+///
+/// ```
+/// use aerocharge_core::{Env, Scenario, OBS_MAX};
+///
+/// let mut env = Env::new(Scenario::default())?;
+/// env.reset(7);
+/// let mut obs = [0.0f32; OBS_MAX];
+/// let n = env.observe(&mut obs).unwrap();
+/// assert_eq!(n, 42); // 2 + 2 N for N = 20
+/// let out = env.step([0.5, -0.5, 1.0]).unwrap(); // 10 m east, 10 m south, 10 W
+/// assert_eq!(env.position(), [110.0, 90.0]);
+/// assert!(out.reward.is_finite() && !out.done);
+/// # Ok::<(), aerocharge_core::ScenarioError>(())
+/// ```
 #[derive(Clone, Debug)]
 pub struct Env {
     sc: Scenario,

@@ -55,6 +55,20 @@ pub fn load(path: Option<&Path>) -> Result<Scenario, ScenarioFileError> {
 ///
 /// When `sensors` is given and `n_sensors` is not, `n_sensors` is taken
 /// from the list, so a file may simply list its BLSs.
+///
+/// # Examples
+///
+/// ```
+/// use std::path::Path;
+/// use aerocharge_train::scenario_file::parse;
+///
+/// let s = parse("sensors = [[10, 20], [300, 40]]\nfairness = \"cumulative\"", Path::new("s.toml"))?;
+/// assert_eq!(s.n_sensors, 2);
+///
+/// let err = parse("slot_s = -1", Path::new("s.toml")).unwrap_err();
+/// assert_eq!(err.to_string(), "s.toml: scenario field `slot_s` = -1: allowed a finite number > 0");
+/// # Ok::<(), aerocharge_train::scenario_file::ScenarioFileError>(())
+/// ```
 pub fn parse(text: &str, path: &Path) -> Result<Scenario, ScenarioFileError> {
     let parse_err = |e: toml::de::Error| {
         let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
