@@ -39,9 +39,11 @@
 #![deny(missing_docs)]
 
 pub mod channel;
+pub mod checksum;
 pub mod energy;
 pub mod env;
 pub mod fairness;
+pub mod policy;
 pub mod rng;
 pub mod scenario;
 pub mod traffic;

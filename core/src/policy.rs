@@ -1,0 +1,688 @@
+//! The policy kernel: a hand-written MLP with PFAM (SimAM) that runs a
+//! trained actor straight from its serialized weights, and the weight format.
+//!
+//! ## Weight format (version 1)
+//!
+//! A `postcard` encoding of [`Blob`]: a [`Header`] (magic `b"ACPW"`, format
+//! version, observation mode and size, layer sizes, output head, PFAM
+//! placement and `lambda`, CRC-32 of the parameters) followed by the
+//! parameters as one length-prefixed byte string of little-endian `f32`s.
+//! For each linear layer `l` with `n_in` inputs and `n_out` outputs:
+//! its weight matrix row by row (`W[o][i]`, one row per output), then its
+//! bias (`n_out` values).
+//!
+//! ## Borrowing, not copying
+//!
+//! [`PolicyNet::from_bytes`] checks the blob once (shape, checksum, every
+//! parameter finite) and keeps a borrow of the parameter bytes: on a
+//! microcontroller the weights stay in flash, and the only RAM the kernel
+//! uses is the caller's [`Scratch`] (two activation vectors of
+//! [`MAX_WIDTH`]). After the check no accessor can fail on the weights: every
+//! later error is about the observation.
+//!
+//! ## The network (`MODEL.md` "Learning defaults")
+//!
+//! `h_1 = ReLU(W_1 x + b_1)`, then SimAM on `h_1` where the header's PFAM
+//! mask says so, ... , `y = W_L h_{L-1} + b_L`. The action is
+//! `tanh(y[0..3])`: for a Gaussian head `y` is `(mean, log_std)` and the
+//! deterministic action is the squashed mean; a deterministic head (TD3)
+//! outputs the pre-squash action directly.
+//!
+//! SimAM (Yang et al. 2021) over a layer's `M` units: `mu` and
+//! `var = sum (x - mu)^2 / (M - 1)`, `e_inv = (x - mu)^2 / (4 (var + lambda)) + 0.5`,
+//! `x <- x sigmoid(e_inv)`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::checksum::crc32;
+use crate::scenario::ObservationMode;
+use crate::ACTION_DIM;
+
+/// The blob's first four bytes.
+pub const MAGIC: [u8; 4] = *b"ACPW";
+/// The format version this kernel reads and writes.
+pub const FORMAT_VERSION: u16 = 1;
+/// Widest layer (inputs included) the kernel accepts; fixes [`Scratch`].
+pub const MAX_WIDTH: usize = 256;
+/// Most linear layers the kernel accepts.
+pub const MAX_LAYERS: usize = 6;
+/// The action a caller should fly when the kernel refuses an observation:
+/// hold position (`u_1 = u_2 = 0`) at the lowest transmit power.
+pub const SAFE_ACTION: [f32; ACTION_DIM] = [0.0, 0.0, -1.0];
+
+/// What the last layer outputs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Head {
+    /// `2 A` values, `(mean, log_std)`; the action is `tanh(mean)`.
+    Gaussian,
+    /// `A` values; the action is `tanh(y)`.
+    Deterministic,
+}
+
+impl Head {
+    /// Outputs of the last layer for an action of `action_dim` values.
+    pub const fn outputs(self, action_dim: usize) -> usize {
+        match self {
+            Head::Gaussian => 2 * action_dim,
+            Head::Deterministic => action_dim,
+        }
+    }
+}
+
+/// The blob's header.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// [`MAGIC`].
+    pub magic: [u8; 4],
+    /// [`FORMAT_VERSION`].
+    pub version: u16,
+    /// The observation layout the policy was trained on.
+    pub observation: ObservationMode,
+    /// Observation length (the first layer's inputs).
+    pub obs_dim: u16,
+    /// Action length (3).
+    pub action_dim: u8,
+    /// Output head.
+    pub head: Head,
+    /// Layer sizes, input first: `[obs_dim, h_1, ..., outputs]`.
+    pub sizes: heapless::Vec<u16, { MAX_LAYERS + 1 }>,
+    /// Bit `h` set: SimAM after hidden layer `h` (0-based).
+    pub pfam_mask: u8,
+    /// SimAM's `lambda`.
+    pub pfam_lambda: f32,
+    /// CRC-32 of the parameter bytes.
+    pub checksum: u32,
+}
+
+/// The whole blob: the header and the borrowed parameter bytes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Blob<'a> {
+    /// The header.
+    pub header: Header,
+    /// Little-endian `f32` parameters, layer by layer (`W` rows, then `b`).
+    #[serde(borrow)]
+    pub params: &'a [u8],
+}
+
+/// Why a weight blob was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WeightError {
+    /// The bytes end before the blob does.
+    #[error("weight blob is truncated")]
+    Truncated,
+    /// The bytes are not a blob (postcard could not decode the header).
+    #[error("weight blob is malformed")]
+    Malformed,
+    /// Bytes follow the blob.
+    #[error("{0} bytes follow the weight blob")]
+    TrailingBytes(usize),
+    /// Not an AeroCharge weight blob.
+    #[error("not an AeroCharge weight blob (bad magic)")]
+    BadMagic,
+    /// A format version this kernel does not read.
+    #[error("weight format version {found}, this kernel reads {FORMAT_VERSION}")]
+    UnsupportedVersion {
+        /// The blob's version.
+        found: u16,
+    },
+    /// The header's shape is inconsistent or beyond the kernel's limits.
+    #[error("weight blob shape: {0}")]
+    Shape(&'static str),
+    /// The parameter bytes do not match the layer sizes.
+    #[error("weight blob holds {found} parameter bytes, its layers need {expected}")]
+    ParamLength {
+        /// Bytes the layer sizes need.
+        expected: usize,
+        /// Bytes present.
+        found: usize,
+    },
+    /// The parameters do not match their checksum.
+    #[error("weight checksum mismatch: header {expected:#010x}, data {found:#010x}")]
+    Checksum {
+        /// The header's CRC.
+        expected: u32,
+        /// The data's CRC.
+        found: u32,
+    },
+    /// A parameter is NaN or infinite.
+    #[error("weight parameter {0} is not finite")]
+    NonFinite(usize),
+    /// The output buffer of [`encode`] is too small.
+    #[error("output buffer too small for the weight blob")]
+    BufferTooSmall,
+}
+
+/// Why the kernel refused to act.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum KernelError {
+    /// The observation has the wrong length.
+    #[error("observation has {got} values, the policy takes {expected}")]
+    ObservationLength {
+        /// The policy's `obs_dim`.
+        expected: usize,
+        /// Values given.
+        got: usize,
+    },
+    /// An observation value is NaN or infinite.
+    #[error("observation value {0} is not finite")]
+    NonFiniteObservation(usize),
+    /// The network produced a non-finite value (extreme inputs).
+    #[error("the network produced a non-finite output")]
+    NonFiniteOutput,
+}
+
+/// Number of `f32` parameters of an MLP with layer sizes `sizes`.
+pub fn param_count(sizes: &[u16]) -> usize {
+    sizes
+        .windows(2)
+        .map(|w| (w[0] as usize + 1) * w[1] as usize)
+        .sum()
+}
+
+/// Checks a header's shape (everything but the parameters themselves).
+fn check_shape(h: &Header) -> Result<(), WeightError> {
+    if h.magic != MAGIC {
+        return Err(WeightError::BadMagic);
+    }
+    if h.version != FORMAT_VERSION {
+        return Err(WeightError::UnsupportedVersion { found: h.version });
+    }
+    let sizes = &h.sizes;
+    if sizes.len() < 2 {
+        return Err(WeightError::Shape("fewer than one layer"));
+    }
+    if sizes.iter().any(|&s| s == 0 || s as usize > MAX_WIDTH) {
+        return Err(WeightError::Shape("a layer width is 0 or above MAX_WIDTH"));
+    }
+    if sizes[0] != h.obs_dim {
+        return Err(WeightError::Shape("first layer width differs from obs_dim"));
+    }
+    if h.action_dim as usize != ACTION_DIM {
+        return Err(WeightError::Shape("action_dim is not 3"));
+    }
+    if sizes[sizes.len() - 1] as usize != h.head.outputs(ACTION_DIM) {
+        return Err(WeightError::Shape(
+            "last layer width does not match the head",
+        ));
+    }
+    let hidden = sizes.len() - 2;
+    if h.pfam_mask >> hidden != 0 {
+        return Err(WeightError::Shape(
+            "PFAM placed after a layer that is not hidden",
+        ));
+    }
+    for l in 0..hidden {
+        if h.pfam_mask & (1 << l) != 0 && sizes[l + 1] < 2 {
+            return Err(WeightError::Shape("PFAM needs at least 2 units"));
+        }
+    }
+    if h.pfam_mask != 0 && !(h.pfam_lambda.is_finite() && h.pfam_lambda > 0.0) {
+        return Err(WeightError::Shape("PFAM lambda must be finite and > 0"));
+    }
+    Ok(())
+}
+
+/// Writes a blob for `header` (its `checksum` is computed here) and
+/// `params_le` (little-endian `f32` bytes) into `out`; returns the length.
+pub fn encode(header: &Header, params_le: &[u8], out: &mut [u8]) -> Result<usize, WeightError> {
+    let mut header = header.clone();
+    header.checksum = crc32(params_le);
+    check_shape(&header)?;
+    let expected = 4 * param_count(&header.sizes);
+    if params_le.len() != expected {
+        return Err(WeightError::ParamLength {
+            expected,
+            found: params_le.len(),
+        });
+    }
+    let blob = Blob {
+        header,
+        params: params_le,
+    };
+    postcard::to_slice(&blob, out)
+        .map(|used| used.len())
+        .map_err(|_| WeightError::BufferTooSmall)
+}
+
+/// Activation storage for [`PolicyNet::act`]: the only RAM the kernel uses.
+#[derive(Clone, Debug)]
+pub struct Scratch {
+    a: [f32; MAX_WIDTH],
+    b: [f32; MAX_WIDTH],
+}
+
+impl Scratch {
+    /// Zeroed scratch, usable in a `static`.
+    pub const fn new() -> Self {
+        Scratch {
+            a: [0.0; MAX_WIDTH],
+            b: [0.0; MAX_WIDTH],
+        }
+    }
+}
+
+impl Default for Scratch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// A decoded, checked policy borrowing its parameters from the blob.
+#[derive(Clone, Debug)]
+pub struct PolicyNet<'a> {
+    header: Header,
+    params: &'a [u8],
+}
+
+#[inline]
+fn le_f32(c: &[u8]) -> f32 {
+    match c {
+        [a, b, c, d] => f32::from_le_bytes([*a, *b, *c, *d]),
+        _ => 0.0,
+    }
+}
+
+impl<'a> PolicyNet<'a> {
+    /// Decodes and checks a blob (shape, length, checksum, finiteness).
+    /// O(parameters); nothing is copied.
+    pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, WeightError> {
+        let (blob, rest): (Blob<'a>, &[u8]) =
+            postcard::take_from_bytes(bytes).map_err(|e| match e {
+                postcard::Error::DeserializeUnexpectedEnd => WeightError::Truncated,
+                _ => WeightError::Malformed,
+            })?;
+        check_shape(&blob.header)?;
+        if !rest.is_empty() {
+            return Err(WeightError::TrailingBytes(rest.len()));
+        }
+        let expected = 4 * param_count(&blob.header.sizes);
+        if blob.params.len() != expected {
+            return Err(WeightError::ParamLength {
+                expected,
+                found: blob.params.len(),
+            });
+        }
+        let found = crc32(blob.params);
+        if found != blob.header.checksum {
+            return Err(WeightError::Checksum {
+                expected: blob.header.checksum,
+                found,
+            });
+        }
+        if let Some(i) = blob
+            .params
+            .chunks_exact(4)
+            .position(|c| !le_f32(c).is_finite())
+        {
+            return Err(WeightError::NonFinite(i));
+        }
+        Ok(PolicyNet {
+            header: blob.header,
+            params: blob.params,
+        })
+    }
+
+    /// The header.
+    pub fn header(&self) -> &Header {
+        &self.header
+    }
+
+    /// Runs the network on `obs` and returns the last layer's outputs (in
+    /// `scratch`): `(mean, log_std)` for a Gaussian head.
+    pub fn forward<'s>(
+        &self,
+        obs: &[f32],
+        scratch: &'s mut Scratch,
+    ) -> Result<&'s [f32], KernelError> {
+        let n_in = self.header.obs_dim as usize;
+        if obs.len() != n_in {
+            return Err(KernelError::ObservationLength {
+                expected: n_in,
+                got: obs.len(),
+            });
+        }
+        if let Some(i) = obs.iter().position(|x| !x.is_finite()) {
+            return Err(KernelError::NonFiniteObservation(i));
+        }
+        let Scratch { a, b } = scratch;
+        let (mut x, mut y) = (a, b);
+        x[..n_in].copy_from_slice(obs);
+        let sizes = &self.header.sizes;
+        let layers = sizes.len() - 1;
+        let mut off = 0usize;
+        for l in 0..layers {
+            let (ni, no) = (sizes[l] as usize, sizes[l + 1] as usize);
+            let w = &self.params[off..off + 4 * ni * no];
+            let bias = &self.params[off + 4 * ni * no..off + 4 * (ni + 1) * no];
+            off += 4 * (ni + 1) * no;
+            linear(&x[..ni], w, bias, &mut y[..no]);
+            if l + 1 < layers {
+                for v in &mut y[..no] {
+                    *v = v.max(0.0);
+                }
+                if self.header.pfam_mask & (1 << l) != 0 {
+                    simam(&mut y[..no], self.header.pfam_lambda);
+                }
+            }
+            core::mem::swap(&mut x, &mut y);
+        }
+        let out = &x[..sizes[layers] as usize];
+        if out.iter().any(|v| !v.is_finite()) {
+            return Err(KernelError::NonFiniteOutput);
+        }
+        Ok(out)
+    }
+
+    /// The deterministic action `tanh(mean)` in `[-1, 1]^3` for `obs`.
+    /// Never NaN: a bad observation is an error (fly [`SAFE_ACTION`]).
+    pub fn act(
+        &self,
+        obs: &[f32],
+        scratch: &mut Scratch,
+    ) -> Result<[f32; ACTION_DIM], KernelError> {
+        let y = self.forward(obs, scratch)?;
+        let mut u = [0.0f32; ACTION_DIM];
+        for (u, &m) in u.iter_mut().zip(y) {
+            *u = libm::tanhf(m);
+        }
+        Ok(u)
+    }
+}
+
+/// `y = W x + b` with `W` row-major little-endian bytes (`y.len()` rows of
+/// `x.len()` values) and `b` little-endian bytes.
+#[inline]
+fn linear(x: &[f32], w: &[u8], b: &[u8], y: &mut [f32]) {
+    let row_bytes = 4 * x.len();
+    for ((yo, row), bo) in y
+        .iter_mut()
+        .zip(w.chunks_exact(row_bytes))
+        .zip(b.chunks_exact(4))
+    {
+        let mut acc = le_f32(bo);
+        for (c, &xi) in row.chunks_exact(4).zip(x) {
+            acc += le_f32(c) * xi;
+        }
+        *yo = acc;
+    }
+}
+
+/// SimAM in place over `x` (`x.len() >= 2`), `MODEL.md`'s formula.
+#[inline]
+pub fn simam(x: &mut [f32], lambda: f32) {
+    let m = x.len() as f32;
+    let mu = x.iter().sum::<f32>() / m;
+    let var = x.iter().map(|v| (v - mu) * (v - mu)).sum::<f32>() / (m - 1.0);
+    let inv = 1.0 / (4.0 * (var + lambda));
+    for v in x.iter_mut() {
+        let d = *v - mu;
+        let e_inv = d * d * inv + 0.5;
+        *v *= 1.0 / (1.0 + libm::expf(-e_inv));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A small net: 4 -> 5 -> 5 -> 6 with PFAM after the first hidden layer,
+    /// parameters `p_k = 0.1 sin(k)`.
+    fn small() -> (Header, std::vec::Vec<u8>) {
+        let mut sizes = heapless::Vec::new();
+        for s in [4u16, 5, 5, 6] {
+            sizes.push(s).unwrap();
+        }
+        let h = Header {
+            magic: MAGIC,
+            version: FORMAT_VERSION,
+            observation: ObservationMode::Paper,
+            obs_dim: 4,
+            action_dim: 3,
+            head: Head::Gaussian,
+            sizes,
+            pfam_mask: 1,
+            pfam_lambda: 1e-4,
+            checksum: 0,
+        };
+        let n = param_count(&h.sizes);
+        let params: std::vec::Vec<u8> = (0..n)
+            .flat_map(|k| (0.1 * (k as f32).sin()).to_le_bytes())
+            .collect();
+        (h, params)
+    }
+
+    fn blob() -> std::vec::Vec<u8> {
+        let (h, p) = small();
+        let mut out = std::vec![0u8; 4096];
+        let n = encode(&h, &p, &mut out).unwrap();
+        out.truncate(n);
+        out
+    }
+
+    /// Reference forward pass in f64 straight from the formulas.
+    fn reference(obs: &[f32]) -> std::vec::Vec<f64> {
+        let (h, p) = small();
+        let params: std::vec::Vec<f64> = p.chunks_exact(4).map(|c| le_f32(c) as f64).collect();
+        let mut x: std::vec::Vec<f64> = obs.iter().map(|&v| v as f64).collect();
+        let mut off = 0;
+        let layers = h.sizes.len() - 1;
+        for l in 0..layers {
+            let (ni, no) = (h.sizes[l] as usize, h.sizes[l + 1] as usize);
+            let mut y = std::vec![0.0; no];
+            for o in 0..no {
+                y[o] = params[off + ni * no + o]
+                    + (0..ni)
+                        .map(|i| params[off + o * ni + i] * x[i])
+                        .sum::<f64>();
+            }
+            off += (ni + 1) * no;
+            if l + 1 < layers {
+                y.iter_mut().for_each(|v| *v = v.max(0.0));
+                if l == 0 {
+                    let m = no as f64;
+                    let mu = y.iter().sum::<f64>() / m;
+                    let var = y.iter().map(|v| (v - mu).powi(2)).sum::<f64>() / (m - 1.0);
+                    for v in y.iter_mut() {
+                        let e_inv = (*v - mu).powi(2) / (4.0 * (var + 1e-4)) + 0.5;
+                        *v /= 1.0 + (-e_inv).exp();
+                    }
+                }
+            }
+            x = y;
+        }
+        x
+    }
+
+    #[test]
+    fn matches_reference() {
+        let b = blob();
+        let net = PolicyNet::from_bytes(&b).unwrap();
+        let mut s = Scratch::new();
+        for k in 0..50 {
+            let obs: [f32; 4] = core::array::from_fn(|i| ((k * 7 + i * 3) as f32).cos() * 3.0);
+            let want = reference(&obs);
+            let got = net.forward(&obs, &mut s).unwrap();
+            for (g, w) in got.iter().zip(&want) {
+                assert!((*g as f64 - w).abs() < 1e-6, "{g} vs {w}");
+            }
+            let u = net.act(&obs, &mut s).unwrap();
+            for j in 0..3 {
+                assert!((u[j] as f64 - want[j].tanh()).abs() < 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn simam_by_hand() {
+        // x = [0, 1, 2, 3]: mu = 1.5, var = 5/3; lambda = 0
+        // e_inv(0) = 2.25 / (20/3) + 0.5 = 0.8375, sigmoid = 0.69792
+        let mut x = [0.0f32, 1.0, 2.0, 3.0];
+        simam(&mut x, 0.0);
+        assert_eq!(x[0], 0.0);
+        // x = 1: e_inv = 0.25 / 6.6667 + 0.5 = 0.5375, sigmoid = 0.63123
+        assert!((x[1] - 0.631_23).abs() < 1e-5, "{}", x[1]);
+        // x = 3: e_inv = 0.8375, 3 * 0.69792 = 2.09376
+        assert!((x[3] - 2.093_76).abs() < 1e-4, "{}", x[3]);
+    }
+
+    #[test]
+    fn round_trip() {
+        let b = blob();
+        let net = PolicyNet::from_bytes(&b).unwrap();
+        let (h, p) = small();
+        assert_eq!(net.header().sizes, h.sizes);
+        assert_eq!(net.header().checksum, crc32(&p));
+        let (decoded, rest): (Blob, &[u8]) = postcard::take_from_bytes(&b).unwrap();
+        assert!(rest.is_empty());
+        assert_eq!(decoded.params, &p[..]);
+    }
+
+    #[test]
+    fn every_malformed_class_is_typed() {
+        let good = blob();
+        // truncated anywhere
+        for cut in [0, 1, 3, 10, good.len() - 1] {
+            let e = PolicyNet::from_bytes(&good[..cut]).unwrap_err();
+            assert!(
+                matches!(e, WeightError::Truncated | WeightError::Malformed),
+                "{cut}: {e:?}"
+            );
+        }
+        assert_eq!(
+            PolicyNet::from_bytes(&good[..good.len() - 1]).unwrap_err(),
+            WeightError::Truncated
+        );
+        // trailing
+        let mut t = good.clone();
+        t.push(0);
+        assert_eq!(
+            PolicyNet::from_bytes(&t).unwrap_err(),
+            WeightError::TrailingBytes(1)
+        );
+        // bad magic
+        let mut m = good.clone();
+        m[0] = b'X';
+        assert_eq!(
+            PolicyNet::from_bytes(&m).unwrap_err(),
+            WeightError::BadMagic
+        );
+        // corrupt parameter byte: checksum
+        let mut c = good.clone();
+        let last = c.len() - 2;
+        c[last] ^= 0x40;
+        assert!(matches!(
+            PolicyNet::from_bytes(&c).unwrap_err(),
+            WeightError::Checksum { .. }
+        ));
+        let (h, p) = small();
+        let mut out = [0u8; 4096];
+        // wrong version
+        let mut hv = h.clone();
+        hv.version = 2;
+        let n = {
+            let blob = Blob {
+                header: Header {
+                    checksum: crc32(&p),
+                    ..hv
+                },
+                params: &p,
+            };
+            postcard::to_slice(&blob, &mut out).unwrap().len()
+        };
+        assert_eq!(
+            PolicyNet::from_bytes(&out[..n]).unwrap_err(),
+            WeightError::UnsupportedVersion { found: 2 }
+        );
+        // wrong shape
+        let mut hs = h.clone();
+        hs.obs_dim = 5;
+        assert_eq!(
+            encode(&hs, &p, &mut out).unwrap_err(),
+            WeightError::Shape("first layer width differs from obs_dim")
+        );
+        let mut hs = h.clone();
+        hs.head = Head::Deterministic;
+        assert!(matches!(
+            encode(&hs, &p, &mut out).unwrap_err(),
+            WeightError::Shape(_)
+        ));
+        let mut hs = h.clone();
+        hs.pfam_mask = 0b100;
+        assert!(matches!(
+            encode(&hs, &p, &mut out).unwrap_err(),
+            WeightError::Shape(_)
+        ));
+        // wrong parameter count
+        assert_eq!(
+            encode(&h, &p[..p.len() - 4], &mut out).unwrap_err(),
+            WeightError::ParamLength {
+                expected: p.len(),
+                found: p.len() - 4
+            }
+        );
+        // non-finite parameter, with a valid checksum
+        let mut pn = p.clone();
+        pn[8..12].copy_from_slice(&f32::NAN.to_le_bytes());
+        let n = encode(&h, &pn, &mut out).unwrap();
+        assert_eq!(
+            PolicyNet::from_bytes(&out[..n]).unwrap_err(),
+            WeightError::NonFinite(2)
+        );
+        // too small an output buffer
+        assert_eq!(
+            encode(&h, &p, &mut out[..20]).unwrap_err(),
+            WeightError::BufferTooSmall
+        );
+    }
+
+    #[test]
+    fn bad_observations_are_errors() {
+        let b = blob();
+        let net = PolicyNet::from_bytes(&b).unwrap();
+        let mut s = Scratch::new();
+        assert_eq!(
+            net.act(&[0.0; 3], &mut s).unwrap_err(),
+            KernelError::ObservationLength {
+                expected: 4,
+                got: 3
+            }
+        );
+        assert_eq!(
+            net.act(&[0.0, f32::NAN, 0.0, 0.0], &mut s).unwrap_err(),
+            KernelError::NonFiniteObservation(1)
+        );
+        // huge but finite inputs overflow to inf inside: an error, not a NaN action
+        let r = net.act(&[f32::MAX; 4], &mut s);
+        assert!(r.is_err() || r.unwrap().iter().all(|u| u.is_finite()));
+    }
+
+    proptest! {
+        #[test]
+        fn never_panics_on_any_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
+            let _ = PolicyNet::from_bytes(&bytes);
+        }
+
+        #[test]
+        fn never_panics_on_mutated_blob(i in 0usize..200, v in any::<u8>()) {
+            let mut b = blob();
+            let i = i % b.len();
+            b[i] = v;
+            if let Ok(net) = PolicyNet::from_bytes(&b) {
+                let mut s = Scratch::new();
+                let r = net.act(&[0.5; 4], &mut s);
+                if let Ok(u) = r { prop_assert!(u.iter().all(|x| x.is_finite() && x.abs() <= 1.0)); }
+            }
+        }
+
+        #[test]
+        fn actions_bounded(obs in proptest::array::uniform4(-1e3f32..1e3)) {
+            let b = blob();
+            let net = PolicyNet::from_bytes(&b).unwrap();
+            let u = net.act(&obs, &mut Scratch::new()).unwrap();
+            prop_assert!(u.iter().all(|x| x.is_finite() && x.abs() <= 1.0));
+        }
+    }
+}
