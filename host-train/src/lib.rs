@@ -12,10 +12,13 @@
 //! - [`evaluate`]: episodes, per-episode metrics and their confidence
 //!   intervals.
 //! - [`bench`]: throughput measurements.
-#![forbid(unsafe_code)]
+// `unsafe` is denied everywhere but `nn::matmul`, the checked boundary around
+// `gemm::gemm` (which takes raw pointers).
+#![deny(unsafe_code)]
 
 pub mod bench;
 pub mod evaluate;
+pub mod nn;
 pub mod policy;
 pub mod scenario_file;
 pub mod stats;
