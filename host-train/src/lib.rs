@@ -16,10 +16,12 @@
 // `gemm::gemm` (which takes raw pointers).
 #![deny(unsafe_code)]
 
+pub mod algo;
 pub mod bench;
 pub mod evaluate;
 pub mod nn;
 pub mod policy;
+pub mod replay;
 pub mod scenario_file;
 pub mod stats;
 pub mod trace;

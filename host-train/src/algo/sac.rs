@@ -1,0 +1,551 @@
+//! SAC with the SAC-PPV switches (PFAM, PER, VRC).
+//!
+//! Networks: an actor `s -> (mean, r)` (tanh-Gaussian head, [`crate::nn::gaussian`])
+//! with SimAM after its first hidden layer when `pfam` is on, and twin
+//! critics `(s, a) -> Q` with Polyak-averaged targets (`tau = 0.005`).
+//!
+//! One update on a minibatch `(s, a, r, s', d)` with IS weights `w` (all 1
+//! without PER), in CleanRL's order:
+//!
+//! 1. Target (paper Eq. 26 with VRC, else the plain SAC target):
+//!    `a' ~ pi(.|s')`,
+//!    `y = (r - r_bar) + gamma (1 - d) (min_k Q'_k(s', a') - alpha log pi(a'|s'))`.
+//! 2. Critics: `J_Q = sum_k (1 / B) sum_i w_i (Q_k(s_i, a_i) - y_i)^2 / 2`.
+//!    The TD error `delta_i = y_i - (Q_1 + Q_2) / 2` (entropy term included)
+//!    gives PER's new priorities `|delta_i| + 1e-6`.
+//! 3. VRC (Naik et al. 2024, `MODEL.md`): `r_bar += eta lr mean_i(delta_i)`,
+//!    no importance ratio.
+//! 4. Actor: `a~ ~ pi(.|s)` by reparameterisation,
+//!    `J_pi = mean_i(alpha log pi(a~|s) - min_k Q_k(s, a~))`.
+//! 5. Temperature: `J(alpha) = mean_i(-alpha (log pi(a~|s) + H_0))` over
+//!    `log alpha`, `H_0 = -|A|`.
+//! 6. Targets: `theta'_k <- tau theta_k + (1 - tau) theta'_k`.
+//!
+//! Everything is generic over [`Real`] so the loss gradients can be checked
+//! in `f64`.
+
+use aerocharge_core::rng::{self, Rng};
+use serde::{Deserialize, Serialize};
+
+use super::concat_rows;
+use crate::nn::adam::Adam;
+use crate::nn::gaussian::{self, HeadCache};
+use crate::nn::mlp::{Mlp, MlpCache};
+use crate::nn::Real;
+use crate::replay::Batch;
+
+/// SAC's hyperparameters (`MODEL.md` "Learning defaults").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SacConfig {
+    /// Hidden layer widths of actor and critics. Default [256, 256].
+    pub hidden: Vec<usize>,
+    /// Adam learning rate of every network and of `log alpha`. Default 3e-4.
+    pub lr: f64,
+    /// Discount `gamma`. Default 0.99.
+    pub gamma: f64,
+    /// Polyak coefficient `tau`. Default 0.005.
+    pub tau: f64,
+    /// PFAM (SimAM) after the actor's first hidden layer. Default true.
+    pub pfam: bool,
+    /// SimAM's `lambda`. Default 1e-4.
+    pub pfam_lambda: f64,
+    /// Value-based reward centering. Default true.
+    pub vrc: bool,
+    /// VRC's step factor `eta`. Default 0.01.
+    pub vrc_eta: f64,
+    /// Initial `log alpha`. Default 0 (alpha = 1).
+    pub init_log_alpha: f64,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        SacConfig {
+            hidden: vec![256, 256],
+            lr: 3e-4,
+            gamma: 0.99,
+            tau: 0.005,
+            pfam: true,
+            pfam_lambda: 1e-4,
+            vrc: true,
+            vrc_eta: 0.01,
+            init_log_alpha: 0.0,
+        }
+    }
+}
+
+/// What one update reports.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UpdateStats {
+    /// `J_Q` summed over both critics.
+    pub critic_loss: f64,
+    /// `J_pi`.
+    pub actor_loss: f64,
+    /// `alpha` after the update.
+    pub alpha: f64,
+    /// Mean `log pi(a~|s)`.
+    pub log_prob: f64,
+    /// `r_bar` after the update.
+    pub r_bar: f64,
+}
+
+/// The learned state: what a checkpoint holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SacState<T> {
+    /// Actor.
+    pub actor: Mlp<T>,
+    /// Critics.
+    pub q: [Mlp<T>; 2],
+    /// Target critics.
+    pub q_target: [Mlp<T>; 2],
+    /// Actor optimiser.
+    pub actor_opt: Adam<T>,
+    /// Critic optimisers.
+    pub q_opt: [Adam<T>; 2],
+    /// `log alpha` (one value) and its optimiser.
+    pub log_alpha: Vec<T>,
+    /// Optimiser of `log alpha`.
+    pub alpha_opt: Adam<T>,
+    /// VRC's average-reward estimate `r_bar`.
+    pub r_bar: f64,
+    /// Updates done.
+    pub updates: u64,
+}
+
+/// Per-update working memory (no allocation once sized).
+#[derive(Clone, Debug, Default)]
+struct Work<T> {
+    obs: Vec<T>,
+    act: Vec<T>,
+    rew: Vec<T>,
+    next_obs: Vec<T>,
+    done: Vec<T>,
+    weight: Vec<T>,
+    eps: Vec<T>,
+    qin: Vec<T>,
+    y: Vec<T>,
+    q: [Vec<T>; 2],
+    dq: Vec<T>,
+    dqin: [Vec<T>; 2],
+    ga: Vec<T>,
+    gl: Vec<T>,
+    dy: Vec<T>,
+    td: Vec<f32>,
+    g_actor: Vec<T>,
+    g_q: [Vec<T>; 2],
+    g_alpha: Vec<T>,
+    actor_cache: MlpCache<T>,
+    q_cache: [MlpCache<T>; 2],
+    head: HeadCache<T>,
+}
+
+/// SAC / SAC-PPV.
+#[derive(Clone, Debug)]
+pub struct Sac<T> {
+    /// Hyperparameters.
+    pub cfg: SacConfig,
+    /// The learned state.
+    pub st: SacState<T>,
+    obs_dim: usize,
+    act_dim: usize,
+    w: Work<T>,
+}
+
+fn to_t<T: Real>(src: &[f32], dst: &mut Vec<T>) {
+    dst.clear();
+    dst.extend(src.iter().map(|&v| T::c(v as f64)));
+}
+
+impl<T: Real> Sac<T> {
+    /// Fresh networks from `rng`.
+    pub fn new(cfg: SacConfig, obs_dim: usize, act_dim: usize, rng: &mut Rng) -> Self {
+        let hidden = cfg.hidden.len();
+        let mut actor_sizes = vec![obs_dim];
+        actor_sizes.extend(&cfg.hidden);
+        actor_sizes.push(2 * act_dim);
+        let mut pfam = vec![false; hidden];
+        if cfg.pfam && hidden > 0 {
+            pfam[0] = true;
+        }
+        let actor = Mlp::new(&actor_sizes, &pfam, cfg.pfam_lambda, rng);
+        let mut q_sizes = vec![obs_dim + act_dim];
+        q_sizes.extend(&cfg.hidden);
+        q_sizes.push(1);
+        let no = vec![false; hidden];
+        let q: [Mlp<T>; 2] = [
+            Mlp::new(&q_sizes, &no, 0.0, rng),
+            Mlp::new(&q_sizes, &no, 0.0, rng),
+        ];
+        let st = SacState {
+            actor_opt: Adam::new(actor.n_params(), cfg.lr),
+            q_opt: [
+                Adam::new(q[0].n_params(), cfg.lr),
+                Adam::new(q[1].n_params(), cfg.lr),
+            ],
+            q_target: q.clone(),
+            q,
+            actor,
+            log_alpha: vec![T::c(cfg.init_log_alpha)],
+            alpha_opt: Adam::new(1, cfg.lr),
+            r_bar: 0.0,
+            updates: 0,
+        };
+        Sac::from_state(cfg, st, obs_dim, act_dim)
+    }
+
+    /// Resumes from a saved state.
+    pub fn from_state(cfg: SacConfig, st: SacState<T>, obs_dim: usize, act_dim: usize) -> Self {
+        Sac {
+            cfg,
+            st,
+            obs_dim,
+            act_dim,
+            w: Work::default(),
+        }
+    }
+
+    /// `alpha = exp(log alpha)`.
+    pub fn alpha(&self) -> T {
+        self.st.log_alpha[0].exp()
+    }
+
+    /// Target entropy `H_0 = -|A|`.
+    pub fn target_entropy(&self) -> f64 {
+        -(self.act_dim as f64)
+    }
+
+    /// The TD errors `delta_i` of the last update (PER's new priorities).
+    pub fn td_errors(&self) -> &[f32] {
+        &self.w.td
+    }
+
+    /// A stochastic action for one observation (exploration).
+    pub fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Vec<f32> {
+        let w = &mut self.w;
+        to_t(obs, &mut w.obs);
+        w.eps.clear();
+        w.eps
+            .extend((0..self.act_dim).map(|_| T::c(rng::standard_normal(rng) as f64)));
+        let y = self.st.actor.forward(&w.obs, 1, &mut w.actor_cache);
+        gaussian::sample(y, &w.eps, 1, self.act_dim, &mut w.head);
+        w.head.action.iter().map(|a| a.f64() as f32).collect()
+    }
+
+    /// Copies the minibatch into the working precision.
+    fn load(&mut self, b: &Batch) {
+        let w = &mut self.w;
+        to_t(&b.obs, &mut w.obs);
+        to_t(&b.act, &mut w.act);
+        to_t(&b.rew, &mut w.rew);
+        to_t(&b.next_obs, &mut w.next_obs);
+        to_t(&b.done, &mut w.done);
+        to_t(&b.weight, &mut w.weight);
+    }
+
+    fn draw_eps(&mut self, n: usize, rng: &mut Rng) {
+        self.w.eps.clear();
+        self.w
+            .eps
+            .extend((0..n).map(|_| T::c(rng::standard_normal(rng) as f64)));
+    }
+
+    /// Steps 1-2: the target and the critic loss; gradients into `g_q`,
+    /// TD errors into `td`. Uses `w.eps` as the target action's noise.
+    /// Returns `(J_Q, mean delta)`.
+    fn critic_loss(&mut self, batch: usize) -> (f64, f64) {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let gamma = T::c(self.cfg.gamma);
+        let alpha = self.alpha();
+        let r_bar = T::c(if self.cfg.vrc { self.st.r_bar } else { 0.0 });
+        let w = &mut self.w;
+        // 1. y = (r - r_bar) + gamma (1 - d) (min Q'(s', a') - alpha log pi(a'|s'))
+        let y_actor = self
+            .st
+            .actor
+            .forward(&w.next_obs, batch, &mut w.actor_cache);
+        gaussian::sample(y_actor, &w.eps, batch, ad, &mut w.head);
+        concat_rows(&w.next_obs, od, &w.head.action, ad, batch, &mut w.qin);
+        w.y.resize(batch, T::zero());
+        for k in 0..2 {
+            let q = self.st.q_target[k].forward(&w.qin, batch, &mut w.q_cache[k]);
+            w.q[k].clear();
+            w.q[k].extend_from_slice(q);
+        }
+        for i in 0..batch {
+            let min_q = w.q[0][i].min(w.q[1][i]);
+            let soft = min_q - alpha * w.head.log_prob[i];
+            w.y[i] = (w.rew[i] - r_bar) + gamma * (T::one() - w.done[i]) * soft;
+        }
+        // 2. J_Q = sum_k mean_i w_i (Q_k - y)^2 / 2
+        concat_rows(&w.obs, od, &w.act, ad, batch, &mut w.qin);
+        let inv_b = T::one() / T::c(batch as f64);
+        let mut loss = 0.0;
+        for k in 0..2 {
+            let q = self.st.q[k].forward(&w.qin, batch, &mut w.q_cache[k]);
+            w.q[k].clear();
+            w.q[k].extend_from_slice(q);
+            w.dq.resize(batch, T::zero());
+            for i in 0..batch {
+                let e = w.q[k][i] - w.y[i];
+                loss += (T::c(0.5) * w.weight[i] * e * e * inv_b).f64();
+                w.dq[i] = w.weight[i] * e * inv_b;
+            }
+            w.g_q[k].resize(self.st.q[k].n_params(), T::zero());
+            self.st.q[k].backward(&mut w.q_cache[k], &w.dq, Some(&mut w.g_q[k]), None);
+        }
+        // delta_i = y_i - (Q_1 + Q_2) / 2
+        w.td.clear();
+        let mut mean = 0.0;
+        for i in 0..batch {
+            let d = w.y[i] - T::c(0.5) * (w.q[0][i] + w.q[1][i]);
+            w.td.push(d.f64() as f32);
+            mean += d.f64();
+        }
+        (loss, mean / batch as f64)
+    }
+
+    /// Step 4: the actor loss; gradient into `g_actor`. Uses `w.eps`.
+    /// Returns `(J_pi, mean log pi)`.
+    fn actor_loss(&mut self, batch: usize) -> (f64, f64) {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let alpha = self.alpha();
+        let w = &mut self.w;
+        let y = self.st.actor.forward(&w.obs, batch, &mut w.actor_cache);
+        gaussian::sample(y, &w.eps, batch, ad, &mut w.head);
+        concat_rows(&w.obs, od, &w.head.action, ad, batch, &mut w.qin);
+        for k in 0..2 {
+            let q = self.st.q[k].forward(&w.qin, batch, &mut w.q_cache[k]);
+            w.q[k].clear();
+            w.q[k].extend_from_slice(q);
+        }
+        let inv_b = T::one() / T::c(batch as f64);
+        let (mut loss, mut mean_lp) = (0.0, 0.0);
+        // dJ/dQ_k = -1/B on the smaller critic only
+        for k in 0..2 {
+            w.dq.resize(batch, T::zero());
+            for i in 0..batch {
+                let min_is_k = if k == 0 {
+                    w.q[0][i] <= w.q[1][i]
+                } else {
+                    w.q[1][i] < w.q[0][i]
+                };
+                w.dq[i] = if min_is_k { -inv_b } else { T::zero() };
+            }
+            w.dqin[k].resize(batch * (od + ad), T::zero());
+            self.st.q[k].backward(&mut w.q_cache[k], &w.dq, None, Some(&mut w.dqin[k]));
+        }
+        w.ga.resize(batch * ad, T::zero());
+        w.gl.resize(batch, T::zero());
+        for i in 0..batch {
+            let lp = w.head.log_prob[i];
+            loss += ((alpha * lp - w.q[0][i].min(w.q[1][i])) * inv_b).f64();
+            mean_lp += lp.f64();
+            for j in 0..ad {
+                w.ga[i * ad + j] =
+                    w.dqin[0][i * (od + ad) + od + j] + w.dqin[1][i * (od + ad) + od + j];
+            }
+            w.gl[i] = alpha * inv_b;
+        }
+        w.dy.resize(batch * 2 * ad, T::zero());
+        gaussian::backward(&w.head, &w.ga, &w.gl, &mut w.dy);
+        w.g_actor.resize(self.st.actor.n_params(), T::zero());
+        self.st
+            .actor
+            .backward(&mut w.actor_cache, &w.dy, Some(&mut w.g_actor), None);
+        (loss, mean_lp / batch as f64)
+    }
+
+    /// Step 5: `J(alpha) = -alpha (mean log pi + H_0)` and its gradient in
+    /// `log alpha`, which equals `J(alpha)` itself.
+    fn alpha_loss(&mut self, mean_log_prob: f64) -> f64 {
+        let alpha = self.alpha().f64();
+        let loss = -alpha * (mean_log_prob + self.target_entropy());
+        self.w.g_alpha.clear();
+        self.w.g_alpha.push(T::c(loss));
+        loss
+    }
+
+    /// One full update (steps 1-6) on `b`.
+    pub fn update(&mut self, b: &Batch, rng: &mut Rng) -> UpdateStats {
+        let n = b.size;
+        self.load(b);
+        self.draw_eps(n * self.act_dim, rng);
+        let (critic_loss, mean_td) = self.critic_loss(n);
+        for k in 0..2 {
+            self.st.q_opt[k].step(&mut self.st.q[k].params, &self.w.g_q[k]);
+        }
+        if self.cfg.vrc {
+            // 3. r_bar += eta lr mean(delta_centered)
+            self.st.r_bar += self.cfg.vrc_eta * self.cfg.lr * mean_td;
+        }
+        self.draw_eps(n * self.act_dim, rng);
+        let (actor_loss, log_prob) = self.actor_loss(n);
+        self.st
+            .actor_opt
+            .step(&mut self.st.actor.params, &self.w.g_actor);
+        self.alpha_loss(log_prob);
+        self.st
+            .alpha_opt
+            .step(&mut self.st.log_alpha, &self.w.g_alpha);
+        let tau = T::c(self.cfg.tau);
+        for k in 0..2 {
+            let (q, qt) = (&self.st.q[k], &mut self.st.q_target[k]);
+            qt.polyak_from(q, tau);
+        }
+        self.st.updates += 1;
+        UpdateStats {
+            critic_loss,
+            actor_loss,
+            alpha: self.alpha().f64(),
+            log_prob,
+            r_bar: self.st.r_bar,
+        }
+    }
+
+    /// Matrix-product FLOPs of one update at batch `b` (2 per multiply-add):
+    /// target actor + twin targets, twin critics forward and backward
+    /// (weights and inputs), actor forward, twin critics forward and
+    /// input-backward, actor backward.
+    pub fn update_flops(&self, b: usize) -> f64 {
+        let a = self.st.actor.macs() as f64;
+        let q = self.st.q[0].macs() as f64;
+        let macs = (a + 2.0 * q) + (2.0 * q * 3.0) + a + 2.0 * q * 2.0 + 2.0 * a;
+        2.0 * macs * b as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::check::rel;
+
+    fn tiny(vrc: bool) -> (Sac<f64>, Batch) {
+        let mut r = rng::seeded(4);
+        let cfg = SacConfig {
+            hidden: vec![6, 5],
+            vrc,
+            ..SacConfig::default()
+        };
+        let mut sac = Sac::<f64>::new(cfg, 3, 2, &mut r);
+        sac.st.r_bar = 0.3;
+        sac.st.log_alpha[0] = -0.7;
+        let n = 4;
+        let f = |k: usize, s: f32| (0..k).map(|i| ((i as f32) * s).sin()).collect::<Vec<f32>>();
+        let b = Batch {
+            size: n,
+            obs: f(n * 3, 0.7),
+            act: f(n * 2, 1.3).iter().map(|v| v * 0.9).collect(),
+            rew: f(n, 2.1),
+            next_obs: f(n * 3, 0.4),
+            done: vec![0.0, 1.0, 0.0, 0.0],
+            idx: (0..n).collect(),
+            weight: vec![1.0, 0.5, 0.8, 0.25],
+        };
+        sac.load(&b);
+        sac.draw_eps(n * 2, &mut r);
+        (sac, b)
+    }
+
+    /// dJ/dtheta by central differences over parameter `i` of network
+    /// `which` (0 actor, 1 and 2 the critics).
+    fn fd(sac: &mut Sac<f64>, which: usize, i: usize, loss: impl Fn(&mut Sac<f64>) -> f64) -> f64 {
+        fn param(s: &mut Sac<f64>, which: usize, i: usize) -> &mut f64 {
+            match which {
+                0 => &mut s.st.actor.params[i],
+                k => &mut s.st.q[k - 1].params[i],
+            }
+        }
+        let h = 1e-6;
+        let x0 = *param(sac, which, i);
+        *param(sac, which, i) = x0 + h;
+        let fp = loss(sac);
+        *param(sac, which, i) = x0 - h;
+        let fm = loss(sac);
+        *param(sac, which, i) = x0;
+        (fp - fm) / (2.0 * h)
+    }
+
+    #[test]
+    fn critic_loss_gradient() {
+        for vrc in [false, true] {
+            let (mut sac, _) = tiny(vrc);
+            sac.critic_loss(4);
+            let g = sac.w.g_q.clone();
+            for k in 0..2 {
+                for i in (0..sac.st.q[k].n_params()).step_by(3) {
+                    let num = fd(&mut sac, 1 + k, i, |s| s.critic_loss(4).0);
+                    assert!(
+                        rel(num, g[k][i], 1e-7) < 1e-5,
+                        "vrc {vrc} q{k} p{i}: {num} vs {}",
+                        g[k][i]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn td_errors_and_weighted_loss() {
+        let (mut sac, _) = tiny(true);
+        let (loss, mean_td) = sac.critic_loss(4);
+        // J_Q = sum_k mean_i w_i (Q_k - y)^2 / 2, recomputed from the stored pieces
+        let w = sac.w.weight.clone();
+        let mut want = 0.0;
+        for k in 0..2 {
+            for i in 0..4 {
+                want += 0.5 * w[i] * (sac.w.q[k][i] - sac.w.y[i]).powi(2) / 4.0;
+            }
+        }
+        assert!((loss - want).abs() < 1e-12);
+        let td: f64 = sac.td_errors().iter().map(|&d| d as f64).sum::<f64>() / 4.0;
+        assert!((td - mean_td).abs() < 1e-6);
+        // the terminal row's target has no bootstrap: y = r - r_bar
+        assert!((sac.w.y[1] - (sac.w.rew[1] - 0.3)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn actor_loss_gradient() {
+        let (mut sac, _) = tiny(false);
+        sac.actor_loss(4);
+        let g = sac.w.g_actor.clone();
+        for i in 0..sac.st.actor.n_params() {
+            let num = fd(&mut sac, 0, i, |s| s.actor_loss(4).0);
+            assert!(rel(num, g[i], 1e-7) < 1e-5, "p{i}: {num} vs {}", g[i]);
+        }
+    }
+
+    #[test]
+    fn temperature_loss_gradient() {
+        let (mut sac, _) = tiny(false);
+        let lp = -1.2;
+        sac.alpha_loss(lp);
+        let g = sac.w.g_alpha[0];
+        let h = 1e-6;
+        let x0 = sac.st.log_alpha[0];
+        let j = |la: f64| -la.exp() * (lp + sac.target_entropy());
+        let num = (j(x0 + h) - j(x0 - h)) / (2.0 * h);
+        assert!(rel(num, g, 1e-9) < 1e-7);
+    }
+
+    #[test]
+    fn vrc_moves_r_bar_by_eta_lr_mean_td() {
+        let (mut sac, b) = tiny(true);
+        let before = sac.st.r_bar;
+        // the update draws the target noise first: replay that draw on a probe
+        let mut probe = sac.clone();
+        probe.draw_eps(8, &mut rng::seeded(99));
+        let (_, mean_td) = probe.critic_loss(4);
+        sac.update(&b, &mut rng::seeded(99));
+        let want = before + 0.01 * 3e-4 * mean_td;
+        assert!(
+            (sac.st.r_bar - want).abs() < 1e-15,
+            "{} vs {want}",
+            sac.st.r_bar
+        );
+        assert!(mean_td.abs() > 1e-3);
+        // and without VRC it stays put
+        let (mut plain, b) = tiny(false);
+        plain.update(&b, &mut rng::seeded(99));
+        assert_eq!(plain.st.r_bar, 0.3);
+    }
+}
