@@ -63,3 +63,57 @@ mod tests {
         assert!(b.seconds > 0.0 && b.steps_per_s > 0.0);
     }
 }
+
+/// The result of [`sac_updates`].
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct UpdateBench {
+    /// Updates timed.
+    pub updates: u64,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// Updates per second.
+    pub updates_per_s: f64,
+    /// Matrix-product GFLOP/s reached.
+    pub gflops: f64,
+}
+
+/// Times `n` SAC updates (batch `batch`, the given hidden widths) on random
+/// transitions, after a few warm-up updates, with PER-style weights.
+pub fn sac_updates(
+    cfg: &crate::algo::sac::SacConfig,
+    obs_dim: usize,
+    batch: usize,
+    n: u64,
+) -> UpdateBench {
+    use crate::algo::sac::Sac;
+    use crate::replay::Batch;
+    let mut r = rng::seeded(7);
+    let mut sac = Sac::<f32>::new(cfg.clone(), obs_dim, 3, &mut r);
+    let mut u = |k: usize| (0..k).map(|_| rng::uniform(&mut r)).collect::<Vec<f32>>();
+    let b = Batch {
+        size: batch,
+        obs: u(batch * obs_dim),
+        act: u(batch * 3),
+        rew: u(batch),
+        next_obs: u(batch * obs_dim),
+        done: vec![0.0; batch],
+        idx: (0..batch).collect(),
+        weight: u(batch),
+    };
+    let mut r = rng::seeded(8);
+    for _ in 0..5 {
+        sac.update(&b, &mut r);
+    }
+    let start = Instant::now();
+    for _ in 0..n {
+        black_box(sac.update(&b, &mut r));
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let updates_per_s = n as f64 / seconds;
+    UpdateBench {
+        updates: n,
+        seconds,
+        updates_per_s,
+        gflops: sac.update_flops(batch) * updates_per_s / 1e9,
+    }
+}

@@ -156,6 +156,32 @@ impl Evaluation {
     }
 }
 
+/// Two evaluations on the same seeds as one table: metric, each mean with
+/// its 95 % CI.
+pub fn side_by_side(a: &Evaluation, b: &Evaluation) -> String {
+    let mut out = format!(
+        "{} episodes, seeds {}..: {} vs {}\n{:<18} {:>24} {:>24}\n",
+        a.episodes.len(),
+        a.seed,
+        a.policy,
+        b.policy,
+        "metric",
+        a.policy,
+        b.policy
+    );
+    for m in &a.summary {
+        let Some(o) = b.get(m.metric) else { continue };
+        let cell = |s: &Summary| format!("{:.4} +- {:.4}", s.mean, s.ci95);
+        out += &format!(
+            "{:<18} {:>24} {:>24}\n",
+            m.metric,
+            cell(&m.summary),
+            cell(o)
+        );
+    }
+    out
+}
+
 /// Runs one episode of `policy` from `env.reset(seed)` to the end.
 pub fn run_episode(
     env: &mut Env,

@@ -19,9 +19,11 @@
 pub mod algo;
 pub mod bench;
 pub mod evaluate;
+pub mod export;
 pub mod nn;
 pub mod policy;
 pub mod replay;
 pub mod scenario_file;
 pub mod stats;
 pub mod trace;
+pub mod train;

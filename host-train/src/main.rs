@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use aerocharge_train::{bench, evaluate, policy, scenario_file, trace};
+use aerocharge_train::{bench, evaluate, policy, scenario_file, trace, train};
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 
@@ -45,7 +45,7 @@ enum Command {
     },
     /// Evaluate a policy over episodes and print mean and 95 % CI of each metric.
     Evaluate {
-        /// Policy: tour, greedy, random or hover.
+        /// Policy: tour, greedy, random, hover, or a weight file (policy.bin) run through the kernel.
         #[arg(long)]
         policy: String,
         /// Number of episodes (seeds seed, seed+1, ...).
@@ -60,6 +60,51 @@ enum Command {
         /// Write the summary and every episode as JSON.
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Train SAC-PPV, SAC or an ablation; writes a run directory (see README).
+    Train {
+        /// sac-ppv (PFAM + PER + VRC) or sac (none); add components with --pfam/--per/--vrc.
+        #[arg(long, default_value = "sac-ppv")]
+        algo: String,
+        /// Add PFAM (SimAM) to the actor.
+        #[arg(long)]
+        pfam: bool,
+        /// Add prioritized replay.
+        #[arg(long)]
+        per: bool,
+        /// Add value-based reward centering.
+        #[arg(long)]
+        vrc: bool,
+        /// Scenario TOML.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Training episodes (default 12000, the paper's).
+        #[arg(long)]
+        episodes: Option<usize>,
+        /// Run seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Hidden widths, e.g. 256,256.
+        #[arg(long, value_delimiter = ',')]
+        hidden: Option<Vec<usize>>,
+        /// Uniform random actions for the first N steps.
+        #[arg(long)]
+        learning_starts: Option<usize>,
+        /// Evaluate (through the kernel) every N episodes.
+        #[arg(long)]
+        eval_every: Option<usize>,
+        /// Checkpoint every N episodes.
+        #[arg(long)]
+        checkpoint_every: Option<usize>,
+        /// Episodes of the final comparison with the tour baseline.
+        #[arg(long, default_value_t = 20)]
+        final_episodes: usize,
+        /// Run directory.
+        #[arg(long, required_unless_present = "resume")]
+        out: Option<PathBuf>,
+        /// Continue the run in DIR from its checkpoint.
+        #[arg(long, conflicts_with = "out")]
+        resume: Option<PathBuf>,
     },
     /// Throughput benchmarks.
     Bench {
@@ -78,6 +123,15 @@ enum BenchCommand {
         /// Steps to time.
         #[arg(long, default_value_t = 5_000_000)]
         steps: u64,
+    },
+    /// SAC-PPV updates per second at 256-256 and 64-64 (batch 256), and GFLOP/s.
+    Train {
+        /// Updates to time per configuration.
+        #[arg(long, default_value_t = 300)]
+        updates: u64,
+        /// Threads for the matrix products.
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
     },
 }
 
@@ -133,15 +187,24 @@ fn run(cli: Cli) -> Result<()> {
             out,
         } => {
             let s = scenario_file::load(scenario.as_deref())?;
-            let Some(mut p) = policy::baseline(&name) else {
-                bail!(
-                    "--policy `{name}`: unknown policy; choose one of {}",
-                    policy::BASELINES.join(", ")
-                );
-            };
             if episodes == 0 {
                 bail!("--episodes must be at least 1");
             }
+            let blob;
+            let mut p: Box<dyn policy::Policy + '_> = match policy::baseline(&name) {
+                Some(p) => p,
+                None if Path::new(&name).is_file() => {
+                    blob = std::fs::read(&name).with_context(|| format!("{name}: cannot read"))?;
+                    Box::new(
+                        aerocharge_train::export::KernelPolicy::new(&blob, &s)
+                            .with_context(|| format!("{name}"))?,
+                    )
+                }
+                None => bail!(
+                    "--policy `{name}`: neither a baseline ({}) nor a weight file",
+                    policy::BASELINES.join(", ")
+                ),
+            };
             let bar = progress(episodes as u64, "episodes");
             let e = evaluate::evaluate(&s, &name, p.as_mut(), episodes, seed, || bar.inc(1))?;
             bar.finish_and_clear();
@@ -151,6 +214,95 @@ fn run(cli: Cli) -> Result<()> {
                 std::fs::write(&path, json)
                     .with_context(|| format!("{}: cannot write", path.display()))?;
             }
+        }
+        Command::Train {
+            algo,
+            pfam,
+            per,
+            vrc,
+            scenario,
+            episodes,
+            seed,
+            hidden,
+            learning_starts,
+            eval_every,
+            checkpoint_every,
+            final_episodes,
+            out,
+            resume,
+        } => {
+            let mut t = match (&resume, &out) {
+                (Some(dir), _) => train::Trainer::resume(dir, episodes)?,
+                (None, Some(dir)) => {
+                    let s = scenario_file::load(scenario.as_deref())?;
+                    let Some(mut cfg) = train::TrainConfig::preset(&algo) else {
+                        bail!("--algo `{algo}`: unknown; choose sac-ppv or sac");
+                    };
+                    cfg.seed = seed;
+                    cfg.per |= per;
+                    cfg.sac.pfam |= pfam;
+                    cfg.sac.vrc |= vrc;
+                    if let Some(n) = episodes {
+                        cfg.episodes = n;
+                    }
+                    if let Some(h) = hidden {
+                        cfg.sac.hidden = h;
+                    }
+                    if let Some(n) = learning_starts {
+                        cfg.learning_starts = n;
+                    }
+                    if let Some(n) = eval_every {
+                        cfg.eval_every = n;
+                    }
+                    if let Some(n) = checkpoint_every {
+                        cfg.checkpoint_every = n;
+                    }
+                    train::Trainer::new(cfg, s, dir)?
+                }
+                (None, None) => bail!("give --out DIR or --resume DIR"),
+            };
+            let dir = resume.or(out).expect("one of them is set");
+            aerocharge_train::nn::matmul::set_threads(t.ck.config.threads);
+            let total = t.ck.config.episodes as u64;
+            let bar = indicatif::ProgressBar::new(total);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {pos}/{len} episodes ({per_sec}, ETA {eta}) {msg}",
+                )
+                .expect("a valid template"),
+            );
+            bar.set_position(t.ck.episodes_done as u64);
+            let mut recent = std::collections::VecDeque::new();
+            while !t.finished() {
+                let log = t.episode()?;
+                recent.push_back(log.episode_return);
+                if recent.len() > 20 {
+                    recent.pop_front();
+                }
+                let mean = recent.iter().sum::<f64>() / recent.len() as f64;
+                bar.set_message(format!("mean return (last 20) {mean:.2}"));
+                bar.inc(1);
+            }
+            bar.finish_and_clear();
+            println!(
+                "{}: {} episodes, {} steps, {:.0} s; run directory {}",
+                t.ck.config.name(),
+                t.ck.episodes_done,
+                t.ck.steps,
+                t.ck.wall_s,
+                dir.display()
+            );
+            let learned = t.evaluate(final_episodes)?;
+            let mut tour = policy::baseline("tour").expect("tour exists");
+            let base = evaluate::evaluate(
+                &t.ck.scenario,
+                "tour",
+                tour.as_mut(),
+                final_episodes,
+                train::EVAL_SEED,
+                || {},
+            )?;
+            print!("{}", evaluate::side_by_side(&learned, &base));
         }
         Command::Bench {
             what: BenchCommand::Env { scenario, steps },
@@ -164,6 +316,22 @@ fn run(cli: Cli) -> Result<()> {
                 "env: {} steps in {:.3} s = {:.0} steps/s ({:.1} ns/step), N = {}, channel {:?}, observation {:?}",
                 b.steps, b.seconds, b.steps_per_s, b.ns_per_step, s.n_sensors, s.channel, s.observation
             );
+        }
+        Command::Bench {
+            what: BenchCommand::Train { updates, threads },
+        } => {
+            aerocharge_train::nn::matmul::set_threads(threads);
+            for hidden in [vec![256, 256], vec![64, 64]] {
+                let cfg = aerocharge_train::algo::sac::SacConfig {
+                    hidden: hidden.clone(),
+                    ..Default::default()
+                };
+                let b = bench::sac_updates(&cfg, 42, 256, updates);
+                println!(
+                    "sac-ppv {:?} batch 256, {} thread(s): {:.1} updates/s, {:.1} GFLOP/s",
+                    hidden, threads, b.updates_per_s, b.gflops
+                );
+            }
         }
     }
     Ok(())

@@ -1,0 +1,582 @@
+//! The training loop shared by the off-policy algorithms, and its run
+//! directory.
+//!
+//! `DIR/` after `aerocharge train ... --out DIR`:
+//!
+//! | file | what |
+//! |---|---|
+//! | `config.toml` | the effective training config and scenario |
+//! | `metrics.csv` | one row per episode (see [`METRICS_HEADER`]) |
+//! | `eval.csv` | deterministic evaluation through the kernel every `eval_every` episodes |
+//! | `checkpoint.bin` | everything needed to continue (networks, optimisers, replay, RNG, CSV rows), written atomically |
+//! | `policy.bin` | the actor in the kernel's weight format |
+//!
+//! Episode `k` of a run with seed `s` resets the environment with seed
+//! `s * 1_000_003 + k`; evaluations use the fixed seeds `EVAL_SEED..`, the
+//! same for every evaluation and every run, so curves compare. The end of an
+//! episode is a time limit, not a terminal state: transitions are stored
+//! with `done = 0` and the critics bootstrap through it.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use aerocharge_core::policy::Head;
+use aerocharge_core::rng::{self, Rng};
+use aerocharge_core::{Env, Scenario, OBS_MAX};
+use serde::{Deserialize, Serialize};
+
+use crate::algo::sac::{Sac, SacConfig, SacState};
+use crate::evaluate::{evaluate, Evaluation};
+use crate::export::{actor_blob, KernelPolicy};
+use crate::replay::{Batch, PrioritizedReplay, ReplayBuffer};
+
+/// First seed of the evaluation episodes.
+pub const EVAL_SEED: u64 = 1_000_000_000;
+
+/// Header of `metrics.csv`. Every column but `wall_s` is identical between
+/// two runs with the same seed on the same machine.
+pub const METRICS_HEADER: &str =
+    "episode,steps,return,f1,f2,f1_over_f2,final_jain,lost_bits,alpha,critic_loss,r_bar,wall_s";
+
+/// Header of `eval.csv`.
+pub const EVAL_HEADER: &str =
+    "episode,steps,return_mean,f1_mean,f1_ci95,f2_mean,f1_over_f2_mean,final_jain_mean";
+
+/// Which algorithm.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algo {
+    /// SAC with the switches in [`TrainConfig`].
+    Sac,
+}
+
+/// Everything a training run is configured by.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Algorithm. Default SAC (with PFAM, PER and VRC on: SAC-PPV).
+    pub algo: Algo,
+    /// Training episodes. Default 12000 (paper).
+    pub episodes: usize,
+    /// Run seed. Default 0.
+    pub seed: u64,
+    /// Prioritized replay. Default true.
+    pub per: bool,
+    /// PER's `alpha`. Default 0.6.
+    pub per_alpha: f64,
+    /// PER's `beta` at the start, annealed linearly to 1. Default 0.4.
+    pub per_beta0: f64,
+    /// PER's priority floor. Default 1e-6.
+    pub per_eps: f64,
+    /// Replay capacity. Default 1e6 (paper).
+    pub buffer: usize,
+    /// Minibatch. Default 256 (paper).
+    pub batch: usize,
+    /// Uniform random actions for the first steps. Default 5000.
+    pub learning_starts: usize,
+    /// Evaluate every this many episodes. Default 50.
+    pub eval_every: usize,
+    /// Episodes per evaluation. Default 10.
+    pub eval_episodes: usize,
+    /// Checkpoint every this many episodes. Default 50.
+    pub checkpoint_every: usize,
+    /// Threads for the matrix products. Default 1 (bit-reproducible).
+    pub threads: usize,
+    /// The SAC networks and losses.
+    pub sac: SacConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            algo: Algo::Sac,
+            episodes: 12_000,
+            seed: 0,
+            per: true,
+            per_alpha: 0.6,
+            per_beta0: 0.4,
+            per_eps: 1e-6,
+            buffer: 1_000_000,
+            batch: 256,
+            learning_starts: 5_000,
+            eval_every: 50,
+            eval_episodes: 10,
+            checkpoint_every: 50,
+            threads: 1,
+            sac: SacConfig::default(),
+        }
+    }
+}
+
+impl TrainConfig {
+    /// The paper's variants: `sac-ppv` (PFAM, PER, VRC) or `sac` (none).
+    pub fn preset(name: &str) -> Option<TrainConfig> {
+        let mut c = TrainConfig::default();
+        match name {
+            "sac-ppv" => {}
+            "sac" => {
+                c.per = false;
+                c.sac.pfam = false;
+                c.sac.vrc = false;
+            }
+            _ => return None,
+        }
+        Some(c)
+    }
+
+    /// The variant's name: `sac-ppv`, `sac`, or `sac+pfam+per` and so on.
+    pub fn name(&self) -> String {
+        let on = [
+            (self.sac.pfam, "pfam"),
+            (self.per, "per"),
+            (self.sac.vrc, "vrc"),
+        ];
+        if on.iter().all(|o| o.0) {
+            return "sac-ppv".into();
+        }
+        let mut s = String::from("sac");
+        for (flag, name) in on {
+            if flag {
+                s += "+";
+                s += name;
+            }
+        }
+        s
+    }
+
+    /// Checks the values; the error names the field and the range.
+    pub fn validate(&self) -> Result<(), TrainError> {
+        let bad =
+            |field: &'static str, allowed: &'static str| Err(TrainError::Config { field, allowed });
+        if self.episodes == 0 {
+            return bad("episodes", ">= 1");
+        }
+        if self.batch == 0 || self.batch > self.buffer {
+            return bad("batch", "1..=buffer");
+        }
+        if !(self.per_alpha >= 0.0 && self.per_alpha <= 1.0) {
+            return bad("per_alpha", "[0, 1]");
+        }
+        if !(self.per_beta0 >= 0.0 && self.per_beta0 <= 1.0) {
+            return bad("per_beta0", "[0, 1]");
+        }
+        if !(self.sac.gamma >= 0.0 && self.sac.gamma < 1.0) {
+            return bad("sac.gamma", "[0, 1)");
+        }
+        if !(self.sac.lr > 0.0 && self.sac.lr.is_finite()) {
+            return bad("sac.lr", "finite and > 0");
+        }
+        if !(self.sac.tau > 0.0 && self.sac.tau <= 1.0) {
+            return bad("sac.tau", "(0, 1]");
+        }
+        if self.sac.hidden.is_empty()
+            || self
+                .sac
+                .hidden
+                .iter()
+                .any(|&h| h < 2 || h > aerocharge_core::policy::MAX_WIDTH)
+        {
+            return bad("sac.hidden", "1..=5 layers of 2..=256 units");
+        }
+        if self.sac.hidden.len() + 1 > aerocharge_core::policy::MAX_LAYERS {
+            return bad("sac.hidden", "1..=5 layers of 2..=256 units");
+        }
+        if self.eval_every == 0 || self.checkpoint_every == 0 || self.eval_episodes == 0 {
+            return bad("eval_every / checkpoint_every / eval_episodes", ">= 1");
+        }
+        if self.threads == 0 {
+            return bad("threads", ">= 1");
+        }
+        Ok(())
+    }
+}
+
+/// Why training stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// A config value out of range.
+    #[error("train config field `{field}`: allowed {allowed}")]
+    Config {
+        /// Field.
+        field: &'static str,
+        /// Allowed values.
+        allowed: &'static str,
+    },
+    /// The scenario is invalid.
+    #[error(transparent)]
+    Scenario(#[from] aerocharge_core::ScenarioError),
+    /// A file could not be read or written.
+    #[error("{path}: {message}")]
+    Io {
+        /// File.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// The checkpoint is unreadable or from another version.
+    #[error("{path}: not a readable checkpoint ({message})")]
+    Checkpoint {
+        /// File.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// Export or evaluation failed.
+    #[error(transparent)]
+    Export(#[from] crate::export::ExportError),
+    /// The environment refused a step.
+    #[error(transparent)]
+    Eval(#[from] crate::evaluate::EvalError),
+}
+
+fn io_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
+    TrainError::Io {
+        path: path.to_owned(),
+        message: e.to_string(),
+    }
+}
+
+/// Replay of either kind.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub enum Replay {
+    /// Uniform.
+    Uniform(ReplayBuffer),
+    /// Prioritized.
+    Prioritized(PrioritizedReplay),
+}
+
+impl Replay {
+    fn len(&self) -> usize {
+        match self {
+            Replay::Uniform(b) => b.len(),
+            Replay::Prioritized(p) => p.buffer.len(),
+        }
+    }
+
+    fn push(&mut self, o: &[f32], a: &[f32], r: f32, o2: &[f32]) {
+        match self {
+            Replay::Uniform(b) => {
+                b.push(o, a, r, o2, false);
+            }
+            Replay::Prioritized(p) => p.push(o, a, r, o2, false),
+        }
+    }
+}
+
+/// Checkpoint format version.
+const CHECKPOINT_VERSION: u32 = 1;
+
+/// Everything needed to continue a run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Checkpoint {
+    version: u32,
+    /// The run's config.
+    pub config: TrainConfig,
+    /// The run's scenario.
+    pub scenario: Scenario,
+    /// Episodes completed.
+    pub episodes_done: usize,
+    /// Environment steps so far.
+    pub steps: u64,
+    /// Wall seconds so far.
+    pub wall_s: f64,
+    /// The learner.
+    pub sac: SacState<f32>,
+    /// The replay buffer.
+    pub replay: Replay,
+    /// The run's RNG (actions, minibatches).
+    pub rng: Rng,
+    metrics_rows: Vec<String>,
+    eval_rows: Vec<String>,
+}
+
+/// The run, as it goes.
+pub struct Trainer {
+    /// The checkpointable state.
+    pub ck: Checkpoint,
+    sac: Sac<f32>,
+    dir: PathBuf,
+    env: Env,
+}
+
+/// One episode's training summary.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EpisodeLog {
+    /// Episode index (0-based).
+    pub episode: usize,
+    /// Undiscounted return.
+    pub episode_return: f64,
+    /// `f1`.
+    pub f1: f64,
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
+    let tmp = path.with_extension("tmp");
+    let mut f = std::fs::File::create(&tmp).map_err(|e| io_err(&tmp, e))?;
+    f.write_all(bytes).map_err(|e| io_err(&tmp, e))?;
+    f.sync_all().map_err(|e| io_err(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
+}
+
+/// Effective config and scenario as one TOML document.
+pub fn config_toml(cfg: &TrainConfig, scenario: &Scenario) -> String {
+    #[derive(Serialize)]
+    struct Both<'a> {
+        train: &'a TrainConfig,
+    }
+    let train = toml::to_string(&Both { train: cfg }).expect("a config always serialises");
+    let sc = crate::scenario_file::to_toml(scenario);
+    let sc_table: String = sc
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    format!("# AeroCharge training run: [train] and [scenario] in force.\n{train}\n[scenario]\n{sc_table}")
+}
+
+impl Trainer {
+    /// A fresh run writing into `dir` (created; existing files are replaced).
+    pub fn new(cfg: TrainConfig, scenario: Scenario, dir: &Path) -> Result<Trainer, TrainError> {
+        cfg.validate()?;
+        let env = Env::new(scenario.clone())?;
+        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+        let od = scenario.observation_len();
+        let mut rng = rng::seeded(cfg.seed ^ 0x5AC0_5AC0);
+        let sac = Sac::<f32>::new(cfg.sac.clone(), od, 3, &mut rng);
+        let replay = if cfg.per {
+            Replay::Prioritized(PrioritizedReplay::new(
+                od,
+                3,
+                cfg.buffer,
+                cfg.per_alpha,
+                cfg.per_eps,
+            ))
+        } else {
+            Replay::Uniform(ReplayBuffer::new(od, 3, cfg.buffer))
+        };
+        std::fs::write(dir.join("config.toml"), config_toml(&cfg, &scenario))
+            .map_err(|e| io_err(&dir.join("config.toml"), e))?;
+        let ck = Checkpoint {
+            version: CHECKPOINT_VERSION,
+            config: cfg,
+            scenario,
+            episodes_done: 0,
+            steps: 0,
+            wall_s: 0.0,
+            sac: sac.st.clone(),
+            replay,
+            rng,
+            metrics_rows: Vec::new(),
+            eval_rows: Vec::new(),
+        };
+        let t = Trainer {
+            sac,
+            ck,
+            dir: dir.to_owned(),
+            env,
+        };
+        t.write_csvs()?;
+        Ok(t)
+    }
+
+    /// Continues the run in `dir` from its checkpoint; `episodes`, if given,
+    /// replaces the planned total.
+    pub fn resume(dir: &Path, episodes: Option<usize>) -> Result<Trainer, TrainError> {
+        let path = dir.join("checkpoint.bin");
+        let bytes = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
+        let mut ck: Checkpoint =
+            postcard::from_bytes(&bytes).map_err(|e| TrainError::Checkpoint {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
+        if ck.version != CHECKPOINT_VERSION {
+            return Err(TrainError::Checkpoint {
+                path,
+                message: format!("version {}, expected {CHECKPOINT_VERSION}", ck.version),
+            });
+        }
+        if let Some(n) = episodes {
+            ck.config.episodes = n;
+        }
+        ck.config.validate()?;
+        let env = Env::new(ck.scenario.clone())?;
+        let od = ck.scenario.observation_len();
+        let sac = Sac::from_state(ck.config.sac.clone(), ck.sac.clone(), od, 3);
+        let t = Trainer {
+            sac,
+            ck,
+            dir: dir.to_owned(),
+            env,
+        };
+        t.write_csvs()?;
+        Ok(t)
+    }
+
+    /// True when every planned episode ran.
+    pub fn finished(&self) -> bool {
+        self.ck.episodes_done >= self.ck.config.episodes
+    }
+
+    fn write_csvs(&self) -> Result<(), TrainError> {
+        for (name, header, rows) in [
+            ("metrics.csv", METRICS_HEADER, &self.ck.metrics_rows),
+            ("eval.csv", EVAL_HEADER, &self.ck.eval_rows),
+        ] {
+            let mut text = format!("{header}\n");
+            for r in rows {
+                text += r;
+                text.push('\n');
+            }
+            let path = self.dir.join(name);
+            std::fs::write(&path, text).map_err(|e| io_err(&path, e))?;
+        }
+        Ok(())
+    }
+
+    fn append(&self, name: &str, row: &str) -> Result<(), TrainError> {
+        let path = self.dir.join(name);
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .map_err(|e| io_err(&path, e))?;
+        writeln!(f, "{row}").map_err(|e| io_err(&path, e))
+    }
+
+    /// The actor as a weight blob.
+    pub fn policy_blob(&self) -> Result<Vec<u8>, TrainError> {
+        Ok(actor_blob(
+            &self.sac.st.actor,
+            self.ck.scenario.observation,
+            Head::Gaussian,
+        )?)
+    }
+
+    /// Evaluates the current actor through the kernel.
+    pub fn evaluate(&self, episodes: usize) -> Result<Evaluation, TrainError> {
+        let blob = self.policy_blob()?;
+        let mut p = KernelPolicy::new(&blob, &self.ck.scenario)?;
+        Ok(evaluate(
+            &self.ck.scenario,
+            &self.ck.config.name(),
+            &mut p,
+            episodes,
+            EVAL_SEED,
+            || {},
+        )?)
+    }
+
+    /// Runs one training episode (and the evaluation and checkpoint due
+    /// after it).
+    pub fn episode(&mut self) -> Result<EpisodeLog, TrainError> {
+        let start = Instant::now();
+        let cfg = self.ck.config.clone();
+        let k = self.ck.episodes_done;
+        let planned = (cfg.episodes as f64 * self.ck.scenario.slots as f64).max(1.0);
+        self.env
+            .reset(cfg.seed.wrapping_mul(1_000_003).wrapping_add(k as u64));
+        let n = self.ck.scenario.observation_len();
+        let mut obs = [0.0f32; OBS_MAX];
+        let mut next = [0.0f32; OBS_MAX];
+        self.env
+            .observe(&mut obs)
+            .expect("OBS_MAX fits every layout");
+        let mut batch = Batch::default();
+        let (mut loss_sum, mut updates) = (0.0, 0u64);
+        while !self.env.is_done() {
+            let a: [f32; 3] = if (self.ck.steps as usize) < cfg.learning_starts {
+                std::array::from_fn(|_| 2.0 * rng::uniform(&mut self.ck.rng) - 1.0)
+            } else {
+                let a = self.sac.act(&obs[..n], &mut self.ck.rng);
+                [a[0], a[1], a[2]]
+            };
+            let out = self
+                .env
+                .step(a)
+                .expect("actions from tanh or uniform are finite");
+            self.env
+                .observe(&mut next)
+                .expect("OBS_MAX fits every layout");
+            self.ck.replay.push(&obs[..n], &a, out.reward, &next[..n]);
+            obs = next;
+            self.ck.steps += 1;
+            if self.ck.steps as usize >= cfg.learning_starts && self.ck.replay.len() >= cfg.batch {
+                let stats = match &mut self.ck.replay {
+                    Replay::Uniform(b) => {
+                        b.sample(&mut self.ck.rng, cfg.batch, &mut batch);
+                        self.sac.update(&batch, &mut self.ck.rng)
+                    }
+                    Replay::Prioritized(p) => {
+                        let progress = (self.ck.steps as f64 / planned).min(1.0);
+                        let beta = cfg.per_beta0 + (1.0 - cfg.per_beta0) * progress;
+                        p.sample(&mut self.ck.rng, cfg.batch, beta, &mut batch);
+                        let s = self.sac.update(&batch, &mut self.ck.rng);
+                        p.update(&batch.idx, self.sac.td_errors());
+                        s
+                    }
+                };
+                loss_sum += stats.critic_loss;
+                updates += 1;
+            }
+        }
+        let m = *self.env.metrics();
+        self.ck.wall_s += start.elapsed().as_secs_f64();
+        self.ck.episodes_done += 1;
+        let critic_loss = if updates > 0 {
+            loss_sum / updates as f64
+        } else {
+            0.0
+        };
+        let row = format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{:.3}",
+            k,
+            self.ck.steps,
+            m.episode_return,
+            m.f1,
+            m.f2,
+            m.f1_over_f2,
+            m.final_jain,
+            m.lost_bits,
+            self.sac.alpha(),
+            critic_loss,
+            self.sac.st.r_bar,
+            self.ck.wall_s
+        );
+        self.append("metrics.csv", &row)?;
+        self.ck.metrics_rows.push(row);
+        let done = self.ck.episodes_done;
+        if done % cfg.eval_every == 0 || done == cfg.episodes {
+            let e = self.evaluate(cfg.eval_episodes)?;
+            let g = |name: &str| e.get(name).map_or(f64::NAN, |s| s.mean);
+            let row = format!(
+                "{},{},{},{},{},{},{},{}",
+                k,
+                self.ck.steps,
+                g("episode_return"),
+                g("f1"),
+                e.get("f1").map_or(f64::NAN, |s| s.ci95),
+                g("f2"),
+                g("f1_over_f2"),
+                g("final_jain")
+            );
+            self.append("eval.csv", &row)?;
+            self.ck.eval_rows.push(row);
+        }
+        if done % cfg.checkpoint_every == 0 || done == cfg.episodes {
+            self.checkpoint()?;
+        }
+        Ok(EpisodeLog {
+            episode: k,
+            episode_return: m.episode_return as f64,
+            f1: m.f1 as f64,
+        })
+    }
+
+    /// Writes `checkpoint.bin` and `policy.bin` atomically.
+    pub fn checkpoint(&mut self) -> Result<(), TrainError> {
+        self.ck.sac = self.sac.st.clone();
+        let bytes = postcard::to_allocvec(&self.ck).map_err(|e| io_err(&self.dir, e))?;
+        write_atomic(&self.dir.join("checkpoint.bin"), &bytes)?;
+        write_atomic(&self.dir.join("policy.bin"), &self.policy_blob()?)
+    }
+}
