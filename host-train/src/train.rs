@@ -175,7 +175,7 @@ impl TrainConfig {
                 .sac
                 .hidden
                 .iter()
-                .any(|&h| h < 2 || h > aerocharge_core::policy::MAX_WIDTH)
+                .any(|h| !(2..=aerocharge_core::policy::MAX_WIDTH).contains(h))
         {
             return bad("sac.hidden", "1..=5 layers of 2..=256 units");
         }
