@@ -197,7 +197,7 @@ fn run(cli: Cli) -> Result<()> {
                     blob = std::fs::read(&name).with_context(|| format!("{name}: cannot read"))?;
                     Box::new(
                         aerocharge_train::export::KernelPolicy::new(&blob, &s)
-                            .with_context(|| format!("{name}"))?,
+                            .with_context(|| name.clone())?,
                     )
                 }
                 None => bail!(
