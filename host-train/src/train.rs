@@ -580,3 +580,142 @@ impl Trainer {
         write_atomic(&self.dir.join("policy.bin"), &self.policy_blob()?)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny() -> (TrainConfig, Scenario) {
+        let mut cfg = TrainConfig::preset("sac-ppv").unwrap();
+        cfg.episodes = 6;
+        cfg.batch = 32;
+        cfg.buffer = 10_000;
+        cfg.learning_starts = 40;
+        cfg.eval_every = 3;
+        cfg.eval_episodes = 2;
+        cfg.checkpoint_every = 3;
+        cfg.sac.hidden = vec![16, 16];
+        cfg.seed = 5;
+        let sc = Scenario {
+            slots: 20,
+            n_sensors: 5,
+            ..Scenario::default()
+        };
+        (cfg, sc)
+    }
+
+    fn tmp(name: &str) -> PathBuf {
+        let d =
+            std::env::temp_dir().join(format!("aerocharge-train-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    /// metrics.csv without its last column (wall seconds).
+    fn metrics(dir: &Path) -> Vec<String> {
+        std::fs::read_to_string(dir.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_owned())
+            .collect()
+    }
+
+    fn run(cfg: &TrainConfig, sc: &Scenario, dir: &Path) {
+        let mut t = Trainer::new(cfg.clone(), sc.clone(), dir).unwrap();
+        while !t.finished() {
+            t.episode().unwrap();
+        }
+    }
+
+    #[test]
+    fn same_seed_same_metrics_and_every_file() {
+        let (cfg, sc) = tiny();
+        let (a, b) = (tmp("a"), tmp("b"));
+        run(&cfg, &sc, &a);
+        run(&cfg, &sc, &b);
+        let ma = metrics(&a);
+        assert_eq!(ma.len(), 7);
+        assert_eq!(ma, metrics(&b));
+        assert_eq!(
+            std::fs::read(a.join("policy.bin")).unwrap(),
+            std::fs::read(b.join("policy.bin")).unwrap()
+        );
+        let eval = std::fs::read_to_string(a.join("eval.csv")).unwrap();
+        assert_eq!(eval.lines().count(), 3, "{eval}");
+        assert!(std::fs::read_to_string(a.join("config.toml"))
+            .unwrap()
+            .contains("[scenario]"));
+        // the exported policy flies through the kernel
+        let blob = std::fs::read(a.join("policy.bin")).unwrap();
+        assert!(KernelPolicy::new(&blob, &sc).is_ok());
+        // an update happened: the critic loss column is non-zero at the end
+        let last: Vec<&str> = ma[6].split(',').collect();
+        assert!(last[9].parse::<f64>().unwrap() > 0.0);
+        // another seed gives another run
+        let c = tmp("c");
+        run(&TrainConfig { seed: 6, ..cfg }, &sc, &c);
+        assert_ne!(ma, metrics(&c));
+    }
+
+    #[test]
+    fn resume_continues_bit_identically() {
+        let (cfg, sc) = tiny();
+        let (full, part) = (tmp("full"), tmp("part"));
+        run(&cfg, &sc, &full);
+        // stop after the checkpoint at episode 3 ("killed" after it: the
+        // rows of episode 4 are written but not checkpointed)
+        let mut t = Trainer::new(cfg.clone(), sc.clone(), &part).unwrap();
+        for _ in 0..4 {
+            t.episode().unwrap();
+        }
+        drop(t);
+        assert_eq!(metrics(&part).len(), 5);
+        let mut t = Trainer::resume(&part, None).unwrap();
+        assert_eq!(t.ck.episodes_done, 3);
+        assert_eq!(
+            metrics(&part).len(),
+            4,
+            "rows after the checkpoint are dropped"
+        );
+        while !t.finished() {
+            t.episode().unwrap();
+        }
+        assert_eq!(metrics(&full), metrics(&part));
+        assert_eq!(
+            std::fs::read(full.join("policy.bin")).unwrap(),
+            std::fs::read(part.join("policy.bin")).unwrap()
+        );
+    }
+
+    #[test]
+    fn bad_config_and_checkpoint_are_errors() {
+        let (mut cfg, sc) = tiny();
+        cfg.sac.gamma = 1.0;
+        let e = Trainer::new(cfg, sc, &tmp("bad")).err().unwrap();
+        assert_eq!(
+            e.to_string(),
+            "train config field `sac.gamma`: allowed [0, 1)"
+        );
+        let d = tmp("corrupt");
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("checkpoint.bin"), b"not a checkpoint").unwrap();
+        assert!(matches!(
+            Trainer::resume(&d, None),
+            Err(TrainError::Checkpoint { .. })
+        ));
+        assert!(matches!(
+            Trainer::resume(&tmp("missing"), None),
+            Err(TrainError::Io { .. })
+        ));
+    }
+
+    #[test]
+    fn presets_and_names() {
+        assert_eq!(TrainConfig::preset("sac-ppv").unwrap().name(), "sac-ppv");
+        let mut c = TrainConfig::preset("sac").unwrap();
+        assert_eq!(c.name(), "sac");
+        c.per = true;
+        assert_eq!(c.name(), "sac+per");
+        assert!(TrainConfig::preset("td3").is_none());
+    }
+}

@@ -142,10 +142,126 @@ fn evaluate_writes_json_and_rejects_unknown_policy() {
     assert!(v["summary"][0]["ci95"].as_f64().unwrap() >= 0.0);
     fails_with(
         &aerocharge(&["evaluate", "--policy", "sac"]),
-        "unknown policy",
+        "neither a baseline",
     );
     fails_with(
         &aerocharge(&["evaluate", "--policy", "tour", "--episodes", "0"]),
         "--episodes",
     );
+}
+
+#[test]
+fn train_then_evaluate_through_the_kernel() {
+    let sc = tmp("small.toml", "slots = 20\nn_sensors = 4\n");
+    let dir = std::env::temp_dir().join(format!("aerocharge-cli-run-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = aerocharge(&[
+        "train",
+        "--algo",
+        "sac",
+        "--per",
+        "--scenario",
+        sc.to_str().unwrap(),
+        "--episodes",
+        "3",
+        "--learning-starts",
+        "20",
+        "--hidden",
+        "8,8",
+        "--eval-every",
+        "1",
+        "--final-episodes",
+        "2",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("sac+per vs tour"), "{stdout}");
+    for f in [
+        "config.toml",
+        "metrics.csv",
+        "eval.csv",
+        "checkpoint.bin",
+        "policy.bin",
+    ] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    let policy = dir.join("policy.bin");
+    let out = aerocharge(&[
+        "evaluate",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--scenario",
+        sc.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // the policy was trained on 4 sensors: the default scenario's 20 do not fit
+    fails_with(
+        &aerocharge(&[
+            "evaluate",
+            "--policy",
+            policy.to_str().unwrap(),
+            "--episodes",
+            "1",
+        ]),
+        "observations of 10 values",
+    );
+    // a corrupt blob is a typed one-line error
+    let mut bytes = std::fs::read(&policy).unwrap();
+    let n = bytes.len();
+    bytes[n - 3] ^= 0xFF;
+    let bad = tmp("bad.bin", "");
+    std::fs::write(&bad, &bytes).unwrap();
+    fails_with(
+        &aerocharge(&[
+            "evaluate",
+            "--policy",
+            bad.to_str().unwrap(),
+            "--scenario",
+            sc.to_str().unwrap(),
+        ]),
+        "checksum mismatch",
+    );
+    std::fs::write(&bad, &bytes[..n / 2]).unwrap();
+    fails_with(
+        &aerocharge(&[
+            "evaluate",
+            "--policy",
+            bad.to_str().unwrap(),
+            "--scenario",
+            sc.to_str().unwrap(),
+        ]),
+        "truncated",
+    );
+    // resume a finished run with more episodes
+    let out = aerocharge(&[
+        "train",
+        "--resume",
+        dir.to_str().unwrap(),
+        "--episodes",
+        "4",
+        "--final-episodes",
+        "1",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows = std::fs::read_to_string(dir.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(rows, 5);
 }

@@ -74,6 +74,12 @@ impl Default for SacConfig {
     }
 }
 
+/// Step 3, value-based reward centering (Naik et al. 2024, `MODEL.md`):
+/// `r_bar <- r_bar + eta lr mean(delta_centered)`.
+pub fn vrc_step(r_bar: f64, eta: f64, lr: f64, mean_delta: f64) -> f64 {
+    r_bar + eta * lr * mean_delta
+}
+
 /// What one update reports.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UpdateStats {
@@ -375,8 +381,7 @@ impl<T: Real> Sac<T> {
             self.st.q_opt[k].step(&mut self.st.q[k].params, &self.w.g_q[k]);
         }
         if self.cfg.vrc {
-            // 3. r_bar += eta lr mean(delta_centered)
-            self.st.r_bar += self.cfg.vrc_eta * self.cfg.lr * mean_td;
+            self.st.r_bar = vrc_step(self.st.r_bar, self.cfg.vrc_eta, self.cfg.lr, mean_td);
         }
         self.draw_eps(n * self.act_dim, rng);
         let (actor_loss, log_prob) = self.actor_loss(n);
@@ -547,5 +552,125 @@ mod tests {
         let (mut plain, b) = tiny(false);
         plain.update(&b, &mut rng::seeded(99));
         assert_eq!(plain.st.r_bar, 0.3);
+    }
+
+    /// A continuing MDP with a known average reward: a ring of 40 states,
+    /// the walk moves one step clockwise with probability 0.7 (else stays),
+    /// reward 1 in state 0 and 0.1 elsewhere. The stationary distribution is
+    /// uniform, so the average reward is `(1 + 39 * 0.1) / 40 = 0.1225`.
+    /// Tabular TD(0) on centered rewards with `vrc_step` (MODEL.md's eta =
+    /// 0.01, gamma = 0.99) drives `r_bar` to it, up to the known offset of
+    /// value-based centering in the discounted tabular case:
+    /// `r_bar* = r(pi) / (1 + (1 - gamma) / (eta S))` (here 1.025).
+    #[test]
+    fn vrc_converges_to_the_average_reward() {
+        let (s_n, gamma, eta, lr) = (40usize, 0.99, 0.01, 0.1);
+        let reward = |s: usize| if s == 0 { 1.0 } else { 0.1 };
+        let avg = (1.0 + 39.0 * 0.1) / 40.0;
+        let mut v = vec![0.0f64; s_n];
+        let mut r_bar = 0.0;
+        let mut r = rng::seeded(17);
+        let mut s = 0usize;
+        let steps = 3_000_000;
+        let mut tail = 0.0;
+        for t in 0..steps {
+            let next = if rng::uniform(&mut r) < 0.7 {
+                (s + 1) % s_n
+            } else {
+                s
+            };
+            let delta = reward(s) - r_bar + gamma * v[next] - v[s];
+            v[s] += lr * delta;
+            r_bar = vrc_step(r_bar, eta, lr, delta);
+            s = next;
+            if t >= steps - 100_000 {
+                tail += r_bar / 100_000.0;
+            }
+        }
+        let want = avg / (1.0 + (1.0 - gamma) / (eta * s_n as f64));
+        assert!(
+            (tail - want).abs() < 0.01 * want,
+            "r_bar {tail} vs {want} (average reward {avg})"
+        );
+        assert!((tail - avg).abs() < 0.05 * avg);
+    }
+
+    /// A point in [-1, 1]^2 steered to the origin: `p' = clip(p + 0.2 a)`,
+    /// `r = -|p'|`, 25 steps from a uniform start. Uniform random actions
+    /// score about -17; flying straight in scores about -2.
+    pub(crate) struct Point {
+        pub p: [f32; 2],
+        pub t: usize,
+    }
+
+    impl Point {
+        pub(crate) fn reset(r: &mut Rng) -> Point {
+            Point {
+                p: [2.0 * rng::uniform(r) - 1.0, 2.0 * rng::uniform(r) - 1.0],
+                t: 0,
+            }
+        }
+        pub(crate) fn step(&mut self, a: &[f32]) -> (f32, bool) {
+            for k in 0..2 {
+                self.p[k] = (self.p[k] + 0.2 * a[k].clamp(-1.0, 1.0)).clamp(-1.0, 1.0);
+            }
+            self.t += 1;
+            (-(self.p[0].hypot(self.p[1])), self.t == 25)
+        }
+    }
+
+    #[test]
+    fn solves_point_to_target() {
+        use crate::replay::ReplayBuffer;
+        let cfg = SacConfig {
+            hidden: vec![64, 64],
+            lr: 1e-3,
+            ..SacConfig::default()
+        };
+        let mut r = rng::seeded(2024);
+        let mut sac = Sac::<f32>::new(cfg, 2, 2, &mut r);
+        let mut buf = ReplayBuffer::new(2, 2, 100_000);
+        let mut batch = Batch::default();
+        let mut env = Point::reset(&mut r);
+        for step in 0..6000 {
+            let o = env.p;
+            let a: Vec<f32> = if step < 500 {
+                vec![
+                    2.0 * rng::uniform(&mut r) - 1.0,
+                    2.0 * rng::uniform(&mut r) - 1.0,
+                ]
+            } else {
+                sac.act(&o, &mut r)
+            };
+            let (rew, end) = env.step(&a);
+            buf.push(&o, &a, rew, &env.p, false);
+            if end {
+                env = Point::reset(&mut r);
+            }
+            if step >= 500 {
+                buf.sample(&mut r, 64, &mut batch);
+                sac.update(&batch, &mut r);
+            }
+        }
+        // deterministic evaluation: tanh(mean)
+        let mut total = 0.0;
+        let mut cache = MlpCache::default();
+        for _ in 0..20 {
+            let mut e = Point::reset(&mut r);
+            loop {
+                let y = sac.st.actor.forward(&e.p, 1, &mut cache);
+                let a = [y[0].tanh(), y[1].tanh()];
+                let (rew, end) = e.step(&a);
+                total += rew;
+                if end {
+                    break;
+                }
+            }
+        }
+        let mean = total / 20.0;
+        assert!(
+            mean > -5.0,
+            "mean deterministic return {mean} (random is about -17)"
+        );
     }
 }
