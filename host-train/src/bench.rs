@@ -84,11 +84,13 @@ pub fn sac_updates(
     obs_dim: usize,
     batch: usize,
     n: u64,
+    parallel_critics: bool,
 ) -> UpdateBench {
     use crate::algo::sac::Sac;
     use crate::replay::Batch;
     let mut r = rng::seeded(7);
     let mut sac = Sac::<f32>::new(cfg.clone(), obs_dim, 3, &mut r);
+    sac.set_parallel(parallel_critics);
     let mut u = |k: usize| (0..k).map(|_| rng::uniform(&mut r)).collect::<Vec<f32>>();
     let b = Batch {
         size: batch,

@@ -129,9 +129,6 @@ enum BenchCommand {
         /// Updates to time per configuration.
         #[arg(long, default_value_t = 300)]
         updates: u64,
-        /// Threads for the matrix products.
-        #[arg(long, default_value_t = 1)]
-        threads: usize,
     },
 }
 
@@ -262,7 +259,6 @@ fn run(cli: Cli) -> Result<()> {
                 (None, None) => bail!("give --out DIR or --resume DIR"),
             };
             let dir = resume.or(out).expect("one of them is set");
-            aerocharge_train::nn::matmul::set_threads(t.ck.config.threads);
             let total = t.ck.config.episodes as u64;
             let bar = indicatif::ProgressBar::new(total);
             bar.set_style(
@@ -318,19 +314,28 @@ fn run(cli: Cli) -> Result<()> {
             );
         }
         Command::Bench {
-            what: BenchCommand::Train { updates, threads },
+            what: BenchCommand::Train { updates },
         } => {
-            aerocharge_train::nn::matmul::set_threads(threads);
-            for hidden in [vec![256, 256], vec![64, 64]] {
-                let cfg = aerocharge_train::algo::sac::SacConfig {
-                    hidden: hidden.clone(),
-                    ..Default::default()
-                };
-                let b = bench::sac_updates(&cfg, 42, 256, updates);
-                println!(
-                    "sac-ppv {:?} batch 256, {} thread(s): {:.1} updates/s, {:.1} GFLOP/s",
-                    hidden, threads, b.updates_per_s, b.gflops
-                );
+            for threads in [1, 2] {
+                for hidden in [vec![256, 256], vec![64, 64]] {
+                    let cfg = aerocharge_train::algo::sac::SacConfig {
+                        hidden: hidden.clone(),
+                        ..Default::default()
+                    };
+                    let b = bench::sac_updates(&cfg, 42, 256, updates, threads == 2);
+                    println!(
+                        "sac-ppv {:?} batch 256, {} thread(s){}: {:.1} updates/s, {:.1} GFLOP/s",
+                        hidden,
+                        threads,
+                        if threads == 2 {
+                            " (critics in parallel)"
+                        } else {
+                            ""
+                        },
+                        b.updates_per_s,
+                        b.gflops
+                    );
+                }
             }
         }
     }

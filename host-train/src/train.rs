@@ -81,7 +81,8 @@ pub struct TrainConfig {
     pub eval_episodes: usize,
     /// Checkpoint every this many episodes. Default 50.
     pub checkpoint_every: usize,
-    /// Threads for the matrix products. Default 1 (bit-reproducible).
+    /// Threads: 2 runs the twin critics side by side (results are
+    /// bit-identical to 1). Default 1.
     pub threads: usize,
     /// The SAC networks and losses.
     pub sac: SacConfig,
@@ -343,7 +344,8 @@ impl Trainer {
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         let od = scenario.observation_len();
         let mut rng = rng::seeded(cfg.seed ^ 0x5AC0_5AC0);
-        let sac = Sac::<f32>::new(cfg.sac.clone(), od, 3, &mut rng);
+        let mut sac = Sac::<f32>::new(cfg.sac.clone(), od, 3, &mut rng);
+        sac.set_parallel(cfg.threads > 1);
         let replay = if cfg.per {
             Replay::Prioritized(PrioritizedReplay::new(
                 od,
@@ -402,7 +404,8 @@ impl Trainer {
         ck.config.validate()?;
         let env = Env::new(ck.scenario.clone())?;
         let od = ck.scenario.observation_len();
-        let sac = Sac::from_state(ck.config.sac.clone(), ck.sac.clone(), od, 3);
+        let mut sac = Sac::from_state(ck.config.sac.clone(), ck.sac.clone(), od, 3);
+        sac.set_parallel(ck.config.threads > 1);
         let t = Trainer {
             sac,
             ck,

@@ -131,7 +131,7 @@ struct Work<T> {
     qin: Vec<T>,
     y: Vec<T>,
     q: [Vec<T>; 2],
-    dq: Vec<T>,
+    dq: [Vec<T>; 2],
     dqin: [Vec<T>; 2],
     ga: Vec<T>,
     gl: Vec<T>,
@@ -154,7 +154,62 @@ pub struct Sac<T> {
     pub st: SacState<T>,
     obs_dim: usize,
     act_dim: usize,
+    parallel: bool,
     w: Work<T>,
+}
+
+/// `(a(), b())`, on two threads when `par`.
+fn both<A: Send, B: Send>(
+    par: bool,
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if par {
+        rayon::join(a, b)
+    } else {
+        (a(), b())
+    }
+}
+
+/// One critic's forward pass on `qin`, the values into `out`.
+fn q_forward<T: Real>(
+    net: &Mlp<T>,
+    qin: &[T],
+    batch: usize,
+    cache: &mut MlpCache<T>,
+    out: &mut Vec<T>,
+) {
+    let q = net.forward(qin, batch, cache);
+    out.clear();
+    out.extend_from_slice(q);
+}
+
+/// One critic's share of `J_Q`: forward, `(1 / B) sum_i w_i (Q - y)^2 / 2`,
+/// and its parameter gradient into `grad`.
+#[allow(clippy::too_many_arguments)]
+fn q_loss_grad<T: Real>(
+    net: &Mlp<T>,
+    qin: &[T],
+    batch: usize,
+    cache: &mut MlpCache<T>,
+    y: &[T],
+    weight: &[T],
+    q: &mut Vec<T>,
+    dq: &mut Vec<T>,
+    grad: &mut Vec<T>,
+) -> f64 {
+    q_forward(net, qin, batch, cache, q);
+    let inv_b = T::one() / T::c(batch as f64);
+    let mut loss = 0.0;
+    dq.clear();
+    for i in 0..batch {
+        let e = q[i] - y[i];
+        loss += (T::c(0.5) * weight[i] * e * e * inv_b).f64();
+        dq.push(weight[i] * e * inv_b);
+    }
+    grad.resize(net.n_params(), T::zero());
+    net.backward(cache, dq, Some(grad), None);
+    loss
 }
 
 fn to_t<T: Real>(src: &[f32], dst: &mut Vec<T>) {
@@ -206,8 +261,16 @@ impl<T: Real> Sac<T> {
             st,
             obs_dim,
             act_dim,
+            parallel: false,
             w: Work::default(),
         }
+    }
+
+    /// Runs the two critics' work on two threads (rayon). The results are
+    /// bit-identical either way: each critic is computed by one thread in
+    /// the same order.
+    pub fn set_parallel(&mut self, on: bool) {
+        self.parallel = on;
     }
 
     /// `alpha = exp(log alpha)`.
@@ -263,6 +326,7 @@ impl<T: Real> Sac<T> {
         let gamma = T::c(self.cfg.gamma);
         let alpha = self.alpha();
         let r_bar = T::c(if self.cfg.vrc { self.st.r_bar } else { 0.0 });
+        let par = self.parallel;
         let w = &mut self.w;
         // 1. y = (r - r_bar) + gamma (1 - d) (min Q'(s', a') - alpha log pi(a'|s'))
         let y_actor = self
@@ -271,12 +335,18 @@ impl<T: Real> Sac<T> {
             .forward(&w.next_obs, batch, &mut w.actor_cache);
         gaussian::sample(y_actor, &w.eps, batch, ad, &mut w.head);
         concat_rows(&w.next_obs, od, &w.head.action, ad, batch, &mut w.qin);
-        w.y.resize(batch, T::zero());
-        for k in 0..2 {
-            let q = self.st.q_target[k].forward(&w.qin, batch, &mut w.q_cache[k]);
-            w.q[k].clear();
-            w.q[k].extend_from_slice(q);
+        {
+            let [t0, t1] = &self.st.q_target;
+            let [c0, c1] = &mut w.q_cache;
+            let [v0, v1] = &mut w.q;
+            let qin = &w.qin;
+            both(
+                par,
+                || q_forward(t0, qin, batch, c0, v0),
+                || q_forward(t1, qin, batch, c1, v1),
+            );
         }
+        w.y.resize(batch, T::zero());
         for i in 0..batch {
             let min_q = w.q[0][i].min(w.q[1][i]);
             let soft = min_q - alpha * w.head.log_prob[i];
@@ -284,21 +354,19 @@ impl<T: Real> Sac<T> {
         }
         // 2. J_Q = sum_k mean_i w_i (Q_k - y)^2 / 2
         concat_rows(&w.obs, od, &w.act, ad, batch, &mut w.qin);
-        let inv_b = T::one() / T::c(batch as f64);
-        let mut loss = 0.0;
-        for k in 0..2 {
-            let q = self.st.q[k].forward(&w.qin, batch, &mut w.q_cache[k]);
-            w.q[k].clear();
-            w.q[k].extend_from_slice(q);
-            w.dq.resize(batch, T::zero());
-            for i in 0..batch {
-                let e = w.q[k][i] - w.y[i];
-                loss += (T::c(0.5) * w.weight[i] * e * e * inv_b).f64();
-                w.dq[i] = w.weight[i] * e * inv_b;
-            }
-            w.g_q[k].resize(self.st.q[k].n_params(), T::zero());
-            self.st.q[k].backward(&mut w.q_cache[k], &w.dq, Some(&mut w.g_q[k]), None);
-        }
+        let (l0, l1) = {
+            let [n0, n1] = &self.st.q;
+            let [c0, c1] = &mut w.q_cache;
+            let [v0, v1] = &mut w.q;
+            let [d0, d1] = &mut w.dq;
+            let [g0, g1] = &mut w.g_q;
+            let (qin, y, wt) = (&w.qin, &w.y, &w.weight);
+            both(
+                par,
+                || q_loss_grad(n0, qin, batch, c0, y, wt, v0, d0, g0),
+                || q_loss_grad(n1, qin, batch, c1, y, wt, v1, d1, g1),
+            )
+        };
         // delta_i = y_i - (Q_1 + Q_2) / 2
         w.td.clear();
         let mut mean = 0.0;
@@ -307,7 +375,7 @@ impl<T: Real> Sac<T> {
             w.td.push(d.f64() as f32);
             mean += d.f64();
         }
-        (loss, mean / batch as f64)
+        (l0 + l1, mean / batch as f64)
     }
 
     /// Step 4: the actor loss; gradient into `g_actor`. Uses `w.eps`.
@@ -315,31 +383,42 @@ impl<T: Real> Sac<T> {
     fn actor_loss(&mut self, batch: usize) -> (f64, f64) {
         let (od, ad) = (self.obs_dim, self.act_dim);
         let alpha = self.alpha();
+        let par = self.parallel;
         let w = &mut self.w;
         let y = self.st.actor.forward(&w.obs, batch, &mut w.actor_cache);
         gaussian::sample(y, &w.eps, batch, ad, &mut w.head);
         concat_rows(&w.obs, od, &w.head.action, ad, batch, &mut w.qin);
-        for k in 0..2 {
-            let q = self.st.q[k].forward(&w.qin, batch, &mut w.q_cache[k]);
-            w.q[k].clear();
-            w.q[k].extend_from_slice(q);
-        }
         let inv_b = T::one() / T::c(batch as f64);
-        let (mut loss, mut mean_lp) = (0.0, 0.0);
-        // dJ/dQ_k = -1/B on the smaller critic only
-        for k in 0..2 {
-            w.dq.resize(batch, T::zero());
+        {
+            let [n0, n1] = &self.st.q;
+            let [c0, c1] = &mut w.q_cache;
+            let [v0, v1] = &mut w.q;
+            let qin = &w.qin;
+            both(
+                par,
+                || q_forward(n0, qin, batch, c0, v0),
+                || q_forward(n1, qin, batch, c1, v1),
+            );
+            // dJ/dQ_k = -1/B on the smaller critic only
+            let [d0, d1] = &mut w.dq;
+            d0.clear();
+            d1.clear();
             for i in 0..batch {
-                let min_is_k = if k == 0 {
-                    w.q[0][i] <= w.q[1][i]
-                } else {
-                    w.q[1][i] < w.q[0][i]
-                };
-                w.dq[i] = if min_is_k { -inv_b } else { T::zero() };
+                let first = v0[i] <= v1[i];
+                d0.push(if first { -inv_b } else { T::zero() });
+                d1.push(if first { T::zero() } else { -inv_b });
             }
-            w.dqin[k].resize(batch * (od + ad), T::zero());
-            self.st.q[k].backward(&mut w.q_cache[k], &w.dq, None, Some(&mut w.dqin[k]));
+            // only the action columns of dJ/d(s, a) are needed
+            let [x0, x1] = &mut w.dqin;
+            x0.resize(batch * ad, T::zero());
+            x1.resize(batch * ad, T::zero());
+            both(
+                par,
+                || n0.backward(c0, d0, None, Some((x0, od))),
+                || n1.backward(c1, d1, None, Some((x1, od))),
+            );
         }
+        let (mut loss, mut mean_lp) = (0.0, 0.0);
         w.ga.resize(batch * ad, T::zero());
         w.gl.resize(batch, T::zero());
         for i in 0..batch {
@@ -347,8 +426,7 @@ impl<T: Real> Sac<T> {
             loss += ((alpha * lp - w.q[0][i].min(w.q[1][i])) * inv_b).f64();
             mean_lp += lp.f64();
             for j in 0..ad {
-                w.ga[i * ad + j] =
-                    w.dqin[0][i * (od + ad) + od + j] + w.dqin[1][i * (od + ad) + od + j];
+                w.ga[i * ad + j] = w.dqin[0][i * ad + j] + w.dqin[1][i * ad + j];
             }
             w.gl[i] = alpha * inv_b;
         }
@@ -377,8 +455,15 @@ impl<T: Real> Sac<T> {
         self.load(b);
         self.draw_eps(n * self.act_dim, rng);
         let (critic_loss, mean_td) = self.critic_loss(n);
-        for k in 0..2 {
-            self.st.q_opt[k].step(&mut self.st.q[k].params, &self.w.g_q[k]);
+        {
+            let [q0, q1] = &mut self.st.q;
+            let [o0, o1] = &mut self.st.q_opt;
+            let [g0, g1] = &self.w.g_q;
+            both(
+                self.parallel,
+                || o0.step(&mut q0.params, g0),
+                || o1.step(&mut q1.params, g1),
+            );
         }
         if self.cfg.vrc {
             self.st.r_bar = vrc_step(self.st.r_bar, self.cfg.vrc_eta, self.cfg.lr, mean_td);
@@ -393,9 +478,14 @@ impl<T: Real> Sac<T> {
             .alpha_opt
             .step(&mut self.st.log_alpha, &self.w.g_alpha);
         let tau = T::c(self.cfg.tau);
-        for k in 0..2 {
-            let (q, qt) = (&self.st.q[k], &mut self.st.q_target[k]);
-            qt.polyak_from(q, tau);
+        {
+            let [q0, q1] = &self.st.q;
+            let [t0, t1] = &mut self.st.q_target;
+            both(
+                self.parallel,
+                || t0.polyak_from(q0, tau),
+                || t1.polyak_from(q1, tau),
+            );
         }
         self.st.updates += 1;
         UpdateStats {
@@ -407,15 +497,21 @@ impl<T: Real> Sac<T> {
         }
     }
 
-    /// Matrix-product FLOPs of one update at batch `b` (2 per multiply-add):
-    /// target actor + twin targets, twin critics forward and backward
-    /// (weights and inputs), actor forward, twin critics forward and
-    /// input-backward, actor backward.
+    /// Matrix-product FLOPs of one update at batch `b` (2 per multiply-add),
+    /// counting what [`Sac::update`] computes: the target (actor forward on
+    /// `s'`, twin target critics forward), the critics (forward, weight
+    /// gradients, input gradients past the first layer), and the actor step
+    /// (actor forward, twin critics forward and input gradients past the
+    /// first layer plus the first layer's action columns, actor backward).
     pub fn update_flops(&self, b: usize) -> f64 {
-        let a = self.st.actor.macs() as f64;
-        let q = self.st.q[0].macs() as f64;
-        let macs = (a + 2.0 * q) + (2.0 * q * 3.0) + a + 2.0 * q * 2.0 + 2.0 * a;
-        2.0 * macs * b as f64
+        let (a, q) = (&self.st.actor, &self.st.q[0]);
+        let (af, ax) = (a.macs() as f64, a.macs_after_first() as f64);
+        let (qf, qx) = (q.macs() as f64, q.macs_after_first() as f64);
+        let q_first_action = (self.act_dim * q.sizes[1]) as f64;
+        let target = af + 2.0 * qf;
+        let critics = 2.0 * (qf + qf + qx);
+        let actor = af + 2.0 * (qf + qx + q_first_action) + af + ax;
+        2.0 * (target + critics + actor) * b as f64
     }
 }
 
@@ -672,5 +768,35 @@ mod tests {
             mean > -5.0,
             "mean deterministic return {mean} (random is about -17)"
         );
+    }
+
+    #[test]
+    fn parallel_critics_are_bit_identical() {
+        let mut r = rng::seeded(12);
+        let cfg = SacConfig {
+            hidden: vec![32, 32],
+            ..SacConfig::default()
+        };
+        let mut a = Sac::<f32>::new(cfg, 5, 3, &mut r);
+        let mut b = a.clone();
+        b.set_parallel(true);
+        let n = 16;
+        let mut u = |k: usize| (0..k).map(|_| rng::uniform(&mut r)).collect::<Vec<f32>>();
+        let batch = Batch {
+            size: n,
+            obs: u(n * 5),
+            act: u(n * 3),
+            rew: u(n),
+            next_obs: u(n * 5),
+            done: vec![0.0; n],
+            idx: (0..n).collect(),
+            weight: u(n),
+        };
+        let (mut ra, mut rb) = (rng::seeded(1), rng::seeded(1));
+        for _ in 0..3 {
+            assert_eq!(a.update(&batch, &mut ra), b.update(&batch, &mut rb));
+        }
+        assert_eq!(a.st, b.st);
+        assert_eq!(a.td_errors(), b.td_errors());
     }
 }

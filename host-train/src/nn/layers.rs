@@ -58,12 +58,12 @@ pub fn relu<T: Real>(x: &mut [T]) {
     }
 }
 
-/// ReLU backward in place: zero `dy` where the pre-activation was `<= 0`.
-pub fn relu_backward<T: Real>(pre: &[T], dy: &mut [T]) {
-    for (d, &p) in dy.iter_mut().zip(pre) {
-        if p <= T::zero() {
-            *d = T::zero();
-        }
+/// ReLU backward in place: zero `dy` where the ReLU output `out` is 0
+/// (`out > 0` exactly where the pre-activation was `> 0`). A select, not a
+/// branch, so it vectorises.
+pub fn relu_backward<T: Real>(out: &[T], dy: &mut [T]) {
+    for (d, &o) in dy.iter_mut().zip(out) {
+        *d = if o > T::zero() { *d } else { T::zero() };
     }
 }
 
@@ -74,16 +74,22 @@ fn sigmoid<T: Real>(x: T) -> T {
 
 /// SimAM forward, row by row (`m` units a row): `y = x sigmoid(e_inv)` with
 /// `e_inv = (x - mu)^2 / (4 (var + lambda)) + 0.5`, `var` over `m - 1`
-/// (`MODEL.md`; Yang et al. 2021).
-pub fn simam_forward<T: Real>(x: &[T], m: usize, lambda: T, y: &mut [T]) {
+/// (`MODEL.md`; Yang et al. 2021). The sigmoids go to `sig` for the
+/// backward pass.
+pub fn simam_forward<T: Real>(x: &[T], m: usize, lambda: T, y: &mut [T], sig: &mut [T]) {
     let mf = T::c(m as f64);
-    for (xr, yr) in x.chunks_exact(m).zip(y.chunks_exact_mut(m)) {
+    for ((xr, yr), sr) in x
+        .chunks_exact(m)
+        .zip(y.chunks_exact_mut(m))
+        .zip(sig.chunks_exact_mut(m))
+    {
         let mu = xr.iter().copied().sum::<T>() / mf;
         let var = xr.iter().map(|&v| (v - mu) * (v - mu)).sum::<T>() / (mf - T::one());
         let k = T::one() / (T::c(4.0) * (var + lambda));
-        for (o, &v) in yr.iter_mut().zip(xr) {
+        for ((o, s), &v) in yr.iter_mut().zip(sr.iter_mut()).zip(xr) {
             let d = v - mu;
-            *o = v * sigmoid(d * d * k + T::c(0.5));
+            *s = sigmoid(d * d * k + T::c(0.5));
+            *o = v * *s;
         }
     }
 }
@@ -95,26 +101,28 @@ pub fn simam_forward<T: Real>(x: &[T], m: usize, lambda: T, y: &mut [T]) {
 /// `dL/dx_j = g_j s_j + 2 k q_j d_j - (2 k / m) sum_i q_i d_i
 ///           - 8 k^2 / (m - 1) (sum_i q_i d_i^2) d_j`
 /// (the mean's own term vanishes because `sum_i d_i = 0`).
-pub fn simam_backward<T: Real>(x: &[T], m: usize, lambda: T, g: &mut [T]) {
+pub fn simam_backward<T: Real>(x: &[T], sig: &[T], m: usize, lambda: T, g: &mut [T]) {
     let mf = T::c(m as f64);
     let two = T::c(2.0);
-    for (xr, gr) in x.chunks_exact(m).zip(g.chunks_exact_mut(m)) {
+    for ((xr, sr), gr) in x
+        .chunks_exact(m)
+        .zip(sig.chunks_exact(m))
+        .zip(g.chunks_exact_mut(m))
+    {
         let mu = xr.iter().copied().sum::<T>() / mf;
         let var = xr.iter().map(|&v| (v - mu) * (v - mu)).sum::<T>() / (mf - T::one());
         let k = T::one() / (T::c(4.0) * (var + lambda));
         let (mut a, mut bq) = (T::zero(), T::zero());
-        for (&v, &gi) in xr.iter().zip(gr.iter()) {
+        for ((&v, &s), &gi) in xr.iter().zip(sr).zip(gr.iter()) {
             let d = v - mu;
-            let s = sigmoid(d * d * k + T::c(0.5));
             let q = gi * v * s * (T::one() - s);
             a += q * d;
             bq += q * d * d;
         }
         let c_mean = two * k / mf * a;
         let c_var = T::c(8.0) * k * k / (mf - T::one()) * bq;
-        for (&v, gi) in xr.iter().zip(gr.iter_mut()) {
+        for ((&v, &s), gi) in xr.iter().zip(sr).zip(gr.iter_mut()) {
             let d = v - mu;
-            let s = sigmoid(d * d * k + T::c(0.5));
             let q = *gi * v * s * (T::one() - s);
             *gi = *gi * s + two * k * q * d - c_mean - c_var * d;
         }
@@ -174,12 +182,14 @@ mod tests {
         let mut x: Vec<f64> = (0..b * m).map(|i| 1.0 + (i as f64 * 1.3).sin()).collect();
         let c = coeffs(b * m);
         let loss = |x: &[f64]| {
-            let mut y = vec![0.0; b * m];
-            simam_forward(x, m, 1e-4, &mut y);
+            let (mut y, mut s) = (vec![0.0; b * m], vec![0.0; b * m]);
+            simam_forward(x, m, 1e-4, &mut y, &mut s);
             y.iter().zip(&c).map(|(y, c)| y * c).sum::<f64>()
         };
         let mut g = c.clone();
-        simam_backward(&x, m, 1e-4, &mut g);
+        let (mut y, mut sig) = (vec![0.0; b * m], vec![0.0; b * m]);
+        simam_forward(&x, m, 1e-4, &mut y, &mut sig);
+        simam_backward(&x, &sig, m, 1e-4, &mut g);
         for i in 0..x.len() {
             let fd = central(&mut x, i, 1e-6, loss);
             assert!(rel(fd, g[i], 1e-6) < 1e-6, "x {i}: {fd} vs {}", g[i]);
@@ -189,8 +199,8 @@ mod tests {
     #[test]
     fn simam_matches_kernel() {
         let x: Vec<f32> = (0..16).map(|i| (i as f32 * 0.9).sin().abs()).collect();
-        let mut y = vec![0.0f32; 16];
-        simam_forward(&x, 16, 1e-4, &mut y);
+        let (mut y, mut sig) = (vec![0.0f32; 16], vec![0.0f32; 16]);
+        simam_forward(&x, 16, 1e-4, &mut y, &mut sig);
         let mut k = x.clone();
         aerocharge_core::policy::simam(&mut k, 1e-4);
         for (a, b) in y.iter().zip(&k) {
@@ -200,9 +210,10 @@ mod tests {
 
     #[test]
     fn relu_gradient_away_from_kink() {
-        let pre = [-1.0, 0.5, 2.0, -0.1];
+        let mut out = [-1.0, 0.5, 2.0, -0.1];
+        relu(&mut out);
         let mut dy = [1.0, 2.0, 3.0, 4.0];
-        relu_backward(&pre, &mut dy);
+        relu_backward(&out, &mut dy);
         assert_eq!(dy, [0.0, 2.0, 3.0, 0.0]);
     }
 }

@@ -7,21 +7,7 @@
 //! `unsafe` code.
 #![allow(unsafe_code)]
 
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use super::Real;
-
-static THREADS: AtomicUsize = AtomicUsize::new(1);
-
-/// Threads the products may use (1: single-threaded and bit-reproducible).
-pub fn set_threads(n: usize) {
-    THREADS.store(n.max(1), Ordering::Relaxed);
-}
-
-/// The thread count in force.
-pub fn threads() -> usize {
-    THREADS.load(Ordering::Relaxed)
-}
 
 /// `dst (m x n) [+]= lhs (m x k) * rhs (k x n)` with explicit strides.
 #[allow(clippy::too_many_arguments)]
@@ -59,10 +45,10 @@ fn raw<T: Real>(
         last(k, n, rhs_rs, rhs_cs) < rhs.len(),
         "gemm: rhs too small"
     );
-    let par = match threads() {
-        1 => gemm::Parallelism::None,
-        t => gemm::Parallelism::Rayon(t),
-    };
+    // Single-threaded: at these sizes (batch 256, width <= 256) gemm's own
+    // threading measured slower here (62.8 against 111.9 SAC updates/s);
+    // the trainer parallelises across the twin critics instead.
+    let par = gemm::Parallelism::None;
     // SAFETY: the asserts above bound every index `gemm` reads or writes
     // (row i < m, col j < n, inner l < k at the given strides) inside the
     // slices; `dst` is borrowed mutably and so cannot alias `lhs` or `rhs`.
@@ -116,6 +102,21 @@ pub fn gemm_nn<T: Real>(
     accumulate: bool,
 ) {
     raw(m, n, k, c, (n, 1), accumulate, a, (k, 1), b, (n, 1));
+}
+
+/// `c (m x n) = a (m x k) * b`, where `b` is `k x n` read with row stride
+/// `b_rs >= n` (a column block of a wider matrix, e.g. `W[:, c0..]` passed
+/// as `&w[c0..]`): the input gradient of selected columns only.
+pub fn gemm_nn_cols<T: Real>(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[T],
+    b: &[T],
+    b_rs: usize,
+    c: &mut [T],
+) {
+    raw(m, n, k, c, (n, 1), false, a, (k, 1), b, (b_rs, 1));
 }
 
 /// `c (m x n) [+]= a^T * b`, `a` being `k x m` and `b` `k x n`: the weight

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::layers::{
     linear_backward, linear_forward, relu, relu_backward, simam_backward, simam_forward,
 };
+use super::matmul::gemm_nn_cols;
 use super::Real;
 
 /// The network: layer sizes, where SimAM sits, and the parameters.
@@ -29,10 +30,10 @@ pub struct Mlp<T> {
 pub struct MlpCache<T> {
     batch: usize,
     x: Vec<T>,
-    /// Per hidden layer: pre-activation.
-    pre: Vec<Vec<T>>,
     /// Per hidden layer: ReLU output (the SimAM input), where SimAM is on.
     relu: Vec<Vec<T>>,
+    /// Per hidden layer: SimAM's sigmoids, where SimAM is on.
+    sig: Vec<Vec<T>>,
     /// Per hidden layer: the next layer's input.
     act: Vec<Vec<T>>,
     out: Vec<T>,
@@ -84,6 +85,13 @@ impl<T: Real> Mlp<T> {
         self.sizes.windows(2).map(|w| w[0] * w[1]).sum()
     }
 
+    /// Multiply-accumulates of the input gradient past the first layer
+    /// (what a backward pass costs besides the weight gradients when the
+    /// network's own input needs no gradient), per sample.
+    pub fn macs_after_first(&self) -> usize {
+        self.sizes.windows(2).skip(1).map(|w| w[0] * w[1]).sum()
+    }
+
     fn layer_range(&self, l: usize) -> (usize, usize, usize) {
         let start: usize = self
             .sizes
@@ -103,8 +111,8 @@ impl<T: Real> Mlp<T> {
         cache.batch = batch;
         fit(&mut cache.x, batch * self.sizes[0]);
         cache.x.copy_from_slice(&x[..batch * self.sizes[0]]);
-        cache.pre.resize_with(hidden, Vec::new);
         cache.relu.resize_with(hidden, Vec::new);
+        cache.sig.resize_with(hidden, Vec::new);
         cache.act.resize_with(hidden, Vec::new);
         for l in 0..layers {
             let (wo, bo, end) = self.layer_range(l);
@@ -116,42 +124,46 @@ impl<T: Real> Mlp<T> {
                 linear_forward(input, w, b, batch, ni, no, &mut cache.out);
                 break;
             }
-            fit(&mut cache.pre[l], batch * no);
             fit(&mut cache.act[l], batch * no);
-            {
-                let (before, rest) = cache.act.split_at_mut(l);
-                let input = if l == 0 { &cache.x } else { &before[l - 1] };
-                linear_forward(input, w, b, batch, ni, no, &mut cache.pre[l]);
-                let act = &mut rest[0];
-                act.copy_from_slice(&cache.pre[l]);
-                relu(act);
-                if self.pfam[l] {
-                    fit(&mut cache.relu[l], batch * no);
-                    cache.relu[l].copy_from_slice(act);
-                    simam_forward(&cache.relu[l], no, T::c(self.lambda), act);
-                }
+            let (before, rest) = cache.act.split_at_mut(l);
+            let input = if l == 0 { &cache.x } else { &before[l - 1] };
+            let act = &mut rest[0];
+            linear_forward(input, w, b, batch, ni, no, act);
+            relu(act);
+            if self.pfam[l] {
+                fit(&mut cache.relu[l], batch * no);
+                fit(&mut cache.sig[l], batch * no);
+                cache.relu[l].copy_from_slice(act);
+                simam_forward(
+                    &cache.relu[l],
+                    no,
+                    T::c(self.lambda),
+                    act,
+                    &mut cache.sig[l],
+                );
             }
         }
         &cache.out
     }
 
     /// Backward pass from `dout = dL/dy` (`batch x n_out`) of the last
-    /// forward: writes `dL/dparams` into `grad` (overwriting) and `dL/dx`
-    /// into `dx`, each only if asked.
+    /// forward: writes `dL/dparams` into `grad` (overwriting) and, for
+    /// `dx = Some((buf, c0))`, the input gradient of columns `c0..n_in` into
+    /// `buf` (`batch x (n_in - c0)`), each only if asked.
     pub fn backward(
         &self,
         cache: &mut MlpCache<T>,
         dout: &[T],
         mut grad: Option<&mut [T]>,
-        dx: Option<&mut [T]>,
+        dx: Option<(&mut [T], usize)>,
     ) {
         let layers = self.sizes.len() - 1;
         let batch = cache.batch;
         let width = *self.sizes.iter().max().expect("sizes is not empty");
         let MlpCache {
             x,
-            pre,
             relu: relu_out,
+            sig,
             act,
             da,
             db,
@@ -172,16 +184,11 @@ impl<T: Real> Mlp<T> {
             });
             let w = &self.params[wo..bo];
             if l == 0 {
-                linear_backward(
-                    input,
-                    &da[..batch * no],
-                    w,
-                    batch,
-                    ni,
-                    no,
-                    g,
-                    dx.as_deref_mut(),
-                );
+                linear_backward(input, &da[..batch * no], w, batch, ni, no, g, None);
+                if let Some((buf, c0)) = dx.as_mut() {
+                    // dx[:, c0..] = dy W[:, c0..]
+                    gemm_nn_cols(batch, ni - *c0, no, &da[..batch * no], &w[*c0..], ni, buf);
+                }
                 break;
             }
             linear_backward(
@@ -196,9 +203,17 @@ impl<T: Real> Mlp<T> {
             );
             let h = l - 1;
             if self.pfam[h] {
-                simam_backward(&relu_out[h], ni, T::c(self.lambda), &mut db[..batch * ni]);
+                simam_backward(
+                    &relu_out[h],
+                    &sig[h],
+                    ni,
+                    T::c(self.lambda),
+                    &mut db[..batch * ni],
+                );
+                relu_backward(&relu_out[h], &mut db[..batch * ni]);
+            } else {
+                relu_backward(&act[h], &mut db[..batch * ni]);
             }
-            relu_backward(&pre[h], &mut db[..batch * ni]);
             std::mem::swap(da, db);
         }
     }
@@ -235,11 +250,17 @@ mod tests {
         let c: Vec<f64> = (0..batch * n_out).map(|i| (i as f64 * 1.9).cos()).collect();
         let mut cache = MlpCache::default();
         net.forward(&x, batch, &mut cache);
-        // away from ReLU kinks: every pre-activation further than the step from 0
-        assert!(cache.pre.iter().flatten().all(|p| p.abs() > 1e-5));
         let mut grad = vec![0.0; net.n_params()];
         let mut dx = vec![0.0; batch * n_in];
-        net.backward(&mut cache, &c, Some(&mut grad), Some(&mut dx));
+        net.backward(&mut cache, &c, Some(&mut grad), Some((&mut dx, 0)));
+        // a column block alone agrees with the full input gradient
+        let mut tail = vec![0.0; batch * (n_in - 2)];
+        net.backward(&mut cache, &c, None, Some((&mut tail, 2)));
+        for r in 0..batch {
+            for j in 2..n_in {
+                assert!((tail[r * (n_in - 2) + j - 2] - dx[r * n_in + j]).abs() < 1e-12);
+            }
+        }
         let mut params = net.params.clone();
         for i in 0..params.len() {
             let fd = central(&mut params, i, 1e-6, |p| {
