@@ -96,6 +96,9 @@ enum Command {
         /// Checkpoint every N episodes.
         #[arg(long)]
         checkpoint_every: Option<usize>,
+        /// Threads (2: actor passes and twin critics side by side, bit-identical to 1).
+        #[arg(long)]
+        threads: Option<usize>,
         /// Episodes of the final comparison with the tour baseline.
         #[arg(long, default_value_t = 20)]
         final_episodes: usize,
@@ -224,6 +227,7 @@ fn run(cli: Cli) -> Result<()> {
             learning_starts,
             eval_every,
             checkpoint_every,
+            threads,
             final_episodes,
             out,
             resume,
@@ -253,6 +257,9 @@ fn run(cli: Cli) -> Result<()> {
                     }
                     if let Some(n) = checkpoint_every {
                         cfg.checkpoint_every = n;
+                    }
+                    if let Some(n) = threads {
+                        cfg.threads = n;
                     }
                     train::Trainer::new(cfg, s, dir)?
                 }

@@ -81,8 +81,8 @@ pub struct TrainConfig {
     pub eval_episodes: usize,
     /// Checkpoint every this many episodes. Default 50.
     pub checkpoint_every: usize,
-    /// Threads: 2 runs the twin critics side by side (results are
-    /// bit-identical to 1). Default 1.
+    /// Threads: 2 runs the two actor passes and the twin critics side by
+    /// side (results are bit-identical to 1). Default 2.
     pub threads: usize,
     /// The SAC networks and losses.
     pub sac: SacConfig,
@@ -104,7 +104,7 @@ impl Default for TrainConfig {
             eval_every: 50,
             eval_episodes: 10,
             checkpoint_every: 50,
-            threads: 1,
+            threads: 2,
             sac: SacConfig::default(),
         }
     }
@@ -654,6 +654,17 @@ mod tests {
         // an update happened: the critic loss column is non-zero at the end
         let last: Vec<&str> = ma[6].split(',').collect();
         assert!(last[9].parse::<f64>().unwrap() > 0.0);
+        // one thread or two: the same run
+        let d = tmp("d");
+        run(
+            &TrainConfig {
+                threads: 1,
+                ..cfg.clone()
+            },
+            &sc,
+            &d,
+        );
+        assert_eq!(ma, metrics(&d));
         // another seed gives another run
         let c = tmp("c");
         run(&TrainConfig { seed: 6, ..cfg }, &sc, &c);

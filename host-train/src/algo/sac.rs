@@ -128,6 +128,7 @@ struct Work<T> {
     done: Vec<T>,
     weight: Vec<T>,
     eps: Vec<T>,
+    eps_next: Vec<T>,
     qin: Vec<T>,
     y: Vec<T>,
     q: [Vec<T>; 2],
@@ -141,6 +142,8 @@ struct Work<T> {
     g_q: [Vec<T>; 2],
     g_alpha: Vec<T>,
     actor_cache: MlpCache<T>,
+    next_cache: MlpCache<T>,
+    head_next: HeadCache<T>,
     q_cache: [MlpCache<T>; 2],
     head: HeadCache<T>,
 }
@@ -311,15 +314,44 @@ impl<T: Real> Sac<T> {
         to_t(&b.weight, &mut w.weight);
     }
 
+    /// Draws the noise of the target actions `a'` and of the policy actions
+    /// `a~`, `n` values each (in that order).
     fn draw_eps(&mut self, n: usize, rng: &mut Rng) {
-        self.w.eps.clear();
-        self.w
-            .eps
-            .extend((0..n).map(|_| T::c(rng::standard_normal(rng) as f64)));
+        for e in [&mut self.w.eps_next, &mut self.w.eps] {
+            e.clear();
+            e.extend((0..n).map(|_| T::c(rng::standard_normal(rng) as f64)));
+        }
+    }
+
+    /// `a' ~ pi(.|s')` and `a~ ~ pi(.|s)`: both depend on the actor alone,
+    /// so they are sampled together (side by side when parallel) before the
+    /// critics move.
+    fn sample_actions(&mut self, batch: usize) {
+        let ad = self.act_dim;
+        let actor = &self.st.actor;
+        let w = &mut self.w;
+        let (next_obs, eps_next, next_cache, head_next) = (
+            &w.next_obs,
+            &w.eps_next,
+            &mut w.next_cache,
+            &mut w.head_next,
+        );
+        let (obs, eps, cache, head) = (&w.obs, &w.eps, &mut w.actor_cache, &mut w.head);
+        both(
+            self.parallel,
+            || {
+                let y = actor.forward(next_obs, batch, next_cache);
+                gaussian::sample(y, eps_next, batch, ad, head_next);
+            },
+            || {
+                let y = actor.forward(obs, batch, cache);
+                gaussian::sample(y, eps, batch, ad, head);
+            },
+        );
     }
 
     /// Steps 1-2: the target and the critic loss; gradients into `g_q`,
-    /// TD errors into `td`. Uses `w.eps` as the target action's noise.
+    /// TD errors into `td`. Needs [`Sac::sample_actions`] first.
     /// Returns `(J_Q, mean delta)`.
     fn critic_loss(&mut self, batch: usize) -> (f64, f64) {
         let (od, ad) = (self.obs_dim, self.act_dim);
@@ -329,12 +361,7 @@ impl<T: Real> Sac<T> {
         let par = self.parallel;
         let w = &mut self.w;
         // 1. y = (r - r_bar) + gamma (1 - d) (min Q'(s', a') - alpha log pi(a'|s'))
-        let y_actor = self
-            .st
-            .actor
-            .forward(&w.next_obs, batch, &mut w.actor_cache);
-        gaussian::sample(y_actor, &w.eps, batch, ad, &mut w.head);
-        concat_rows(&w.next_obs, od, &w.head.action, ad, batch, &mut w.qin);
+        concat_rows(&w.next_obs, od, &w.head_next.action, ad, batch, &mut w.qin);
         {
             let [t0, t1] = &self.st.q_target;
             let [c0, c1] = &mut w.q_cache;
@@ -349,7 +376,7 @@ impl<T: Real> Sac<T> {
         w.y.resize(batch, T::zero());
         for i in 0..batch {
             let min_q = w.q[0][i].min(w.q[1][i]);
-            let soft = min_q - alpha * w.head.log_prob[i];
+            let soft = min_q - alpha * w.head_next.log_prob[i];
             w.y[i] = (w.rew[i] - r_bar) + gamma * (T::one() - w.done[i]) * soft;
         }
         // 2. J_Q = sum_k mean_i w_i (Q_k - y)^2 / 2
@@ -378,15 +405,13 @@ impl<T: Real> Sac<T> {
         (l0 + l1, mean / batch as f64)
     }
 
-    /// Step 4: the actor loss; gradient into `g_actor`. Uses `w.eps`.
-    /// Returns `(J_pi, mean log pi)`.
+    /// Step 4: the actor loss; gradient into `g_actor`. Needs
+    /// [`Sac::sample_actions`] first. Returns `(J_pi, mean log pi)`.
     fn actor_loss(&mut self, batch: usize) -> (f64, f64) {
         let (od, ad) = (self.obs_dim, self.act_dim);
         let alpha = self.alpha();
         let par = self.parallel;
         let w = &mut self.w;
-        let y = self.st.actor.forward(&w.obs, batch, &mut w.actor_cache);
-        gaussian::sample(y, &w.eps, batch, ad, &mut w.head);
         concat_rows(&w.obs, od, &w.head.action, ad, batch, &mut w.qin);
         let inv_b = T::one() / T::c(batch as f64);
         {
@@ -454,6 +479,7 @@ impl<T: Real> Sac<T> {
         let n = b.size;
         self.load(b);
         self.draw_eps(n * self.act_dim, rng);
+        self.sample_actions(n);
         let (critic_loss, mean_td) = self.critic_loss(n);
         {
             let [q0, q1] = &mut self.st.q;
@@ -468,7 +494,6 @@ impl<T: Real> Sac<T> {
         if self.cfg.vrc {
             self.st.r_bar = vrc_step(self.st.r_bar, self.cfg.vrc_eta, self.cfg.lr, mean_td);
         }
-        self.draw_eps(n * self.act_dim, rng);
         let (actor_loss, log_prob) = self.actor_loss(n);
         self.st
             .actor_opt
@@ -544,6 +569,7 @@ mod tests {
         };
         sac.load(&b);
         sac.draw_eps(n * 2, &mut r);
+        sac.sample_actions(n);
         (sac, b)
     }
 
@@ -610,7 +636,10 @@ mod tests {
         sac.actor_loss(4);
         let g = sac.w.g_actor.clone();
         for i in 0..sac.st.actor.n_params() {
-            let num = fd(&mut sac, 0, i, |s| s.actor_loss(4).0);
+            let num = fd(&mut sac, 0, i, |s| {
+                s.sample_actions(4);
+                s.actor_loss(4).0
+            });
             assert!(rel(num, g[i], 1e-7) < 1e-5, "p{i}: {num} vs {}", g[i]);
         }
     }
@@ -635,6 +664,7 @@ mod tests {
         // the update draws the target noise first: replay that draw on a probe
         let mut probe = sac.clone();
         probe.draw_eps(8, &mut rng::seeded(99));
+        probe.sample_actions(4);
         let (_, mean_td) = probe.critic_loss(4);
         sac.update(&b, &mut rng::seeded(99));
         let want = before + 0.01 * 3e-4 * mean_td;
