@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
-# The main job on built-in defaults: evaluate the `tour` baseline on MODEL.md's
-# scenario for 100 episodes and write the result as JSON under runs/.
+# The main job on built-in defaults: train SAC-PPV on MODEL.md's scenario for
+# 400 episodes (about 10 minutes here), then print its evaluation through the
+# policy kernel beside the `tour` baseline on the same 20 seeds.
+# The run directory is runs/sac-ppv (metrics.csv, eval.csv, checkpoint.bin,
+# policy.bin); extra arguments are passed on to `aerocharge train`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/setup.sh
-mkdir -p runs
-cargo run --release --bin aerocharge -- evaluate --policy tour --episodes 100 --out runs/tour.json "$@"
-echo "wrote runs/tour.json"
+cargo build --release --bin aerocharge
+rm -rf runs/sac-ppv
+./target/release/aerocharge train --algo sac-ppv --episodes 400 --out runs/sac-ppv "$@"

@@ -9,9 +9,21 @@ if ! command -v cargo >/dev/null 2>&1; then
     exit 1
 fi
 
-# The Cortex-M4F target: core must build for it (proof that it is no_std).
+# The Cortex-M4F target: core and firmware-sim must build for it, and the
+# QEMU test cross-compiles the firmware image.
 if command -v rustup >/dev/null 2>&1; then
     if ! rustup target list --installed | grep -qx thumbv7em-none-eabihf; then
         rustup target add thumbv7em-none-eabihf
     fi
+fi
+
+# QEMU for the cross-compiled inference tests (Debian's qemu-system-arm).
+if ! command -v qemu-system-arm >/dev/null 2>&1; then
+    sudo=""
+    if [ "$(id -u)" -ne 0 ]; then
+        sudo="sudo"
+    fi
+    export DEBIAN_FRONTEND=noninteractive
+    $sudo apt-get update -qq
+    $sudo apt-get install -y -qq qemu-system-arm >/dev/null
 fi

@@ -5,8 +5,9 @@
 //!
 //! A `postcard` encoding of [`Blob`]: a [`Header`] (magic `b"ACPW"`, format
 //! version, observation mode and size, layer sizes, output head, PFAM
-//! placement and `lambda`, CRC-32 of the parameters) followed by the
-//! parameters as one length-prefixed byte string of little-endian `f32`s.
+//! placement and `lambda`, CRC-32 of the parameters), 0-3 padding bytes, and
+//! the parameters as one length-prefixed byte string of little-endian
+//! `f32`s, starting at a multiple of 4 from the blob's start.
 //! For each linear layer `l` with `n_in` inputs and `n_out` outputs:
 //! its weight matrix row by row (`W[o][i]`, one row per output), then its
 //! bias (`n_out` values).
@@ -18,7 +19,9 @@
 //! microcontroller the weights stay in flash, and the only RAM the kernel
 //! uses is the caller's [`Scratch`] (two activation vectors of
 //! [`MAX_WIDTH`]). After the check no accessor can fail on the weights: every
-//! later error is about the observation.
+//! later error is about the observation. A blob stored at a 4-aligned
+//! address (the firmware aligns its `include_bytes!`) is read as `f32`s
+//! directly; any other placement is read byte-wise, with the same result.
 //!
 //! ## The network (`MODEL.md` "Learning defaults")
 //!
@@ -94,11 +97,15 @@ pub struct Header {
     pub checksum: u32,
 }
 
-/// The whole blob: the header and the borrowed parameter bytes.
+/// The whole blob: the header, padding, and the borrowed parameter bytes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Blob<'a> {
     /// The header.
     pub header: Header,
+    /// 0 to 3 zero bytes that put the parameters at a multiple of 4 from
+    /// the blob's start, so a 4-aligned blob has 4-aligned parameters.
+    #[serde(borrow)]
+    pub pad: &'a [u8],
     /// Little-endian `f32` parameters, layer by layer (`W` rows, then `b`).
     #[serde(borrow)]
     pub params: &'a [u8],
@@ -237,13 +244,24 @@ pub fn encode(header: &Header, params_le: &[u8], out: &mut [u8]) -> Result<usize
             found: params_le.len(),
         });
     }
-    let blob = Blob {
-        header,
-        params: params_le,
-    };
-    postcard::to_slice(&blob, out)
-        .map(|used| used.len())
-        .map_err(|_| WeightError::BufferTooSmall)
+    // Choose the padding that puts the parameter bytes at a multiple of 4:
+    // the parameters start right after the blob minus their own length.
+    let zeros = [0u8; 3];
+    for pad in 0..4 {
+        let blob = Blob {
+            header: header.clone(),
+            pad: &zeros[..pad],
+            params: params_le,
+        };
+        let used = postcard::to_slice(&blob, out)
+            .map(|used| used.len())
+            .map_err(|_| WeightError::BufferTooSmall)?;
+        if (used - params_le.len()) % 4 == 0 {
+            return Ok(used);
+        }
+    }
+    // Four consecutive pad lengths cover every residue mod 4.
+    Err(WeightError::Malformed)
 }
 
 /// Activation storage for [`PolicyNet::act`]: the only RAM the kernel uses.
@@ -274,6 +292,9 @@ impl Default for Scratch {
 pub struct PolicyNet<'a> {
     header: Header,
     params: &'a [u8],
+    /// The same parameters as `f32`s, when they are 4-aligned in memory
+    /// (and the target is little-endian): the fast path.
+    floats: Option<&'a [f32]>,
 }
 
 #[inline]
@@ -294,6 +315,9 @@ impl<'a> PolicyNet<'a> {
                 _ => WeightError::Malformed,
             })?;
         check_shape(&blob.header)?;
+        if blob.pad.len() > 3 {
+            return Err(WeightError::Shape("more than 3 padding bytes"));
+        }
         if !rest.is_empty() {
             return Err(WeightError::TrailingBytes(rest.len()));
         }
@@ -318,9 +342,15 @@ impl<'a> PolicyNet<'a> {
         {
             return Err(WeightError::NonFinite(i));
         }
+        let floats = if cfg!(target_endian = "little") {
+            bytemuck::try_cast_slice::<u8, f32>(blob.params).ok()
+        } else {
+            None
+        };
         Ok(PolicyNet {
             header: blob.header,
             params: blob.params,
+            floats,
         })
     }
 
@@ -329,12 +359,32 @@ impl<'a> PolicyNet<'a> {
         &self.header
     }
 
+    /// True when the parameters are read as aligned `f32`s (a blob placed at
+    /// a 4-aligned address); else they are assembled from bytes. Both paths
+    /// compute the same values in the same order.
+    pub fn aligned(&self) -> bool {
+        self.floats.is_some()
+    }
+
     /// Runs the network on `obs` and returns the last layer's outputs (in
     /// `scratch`): `(mean, log_std)` for a Gaussian head.
     pub fn forward<'s>(
         &self,
         obs: &[f32],
         scratch: &'s mut Scratch,
+    ) -> Result<&'s [f32], KernelError> {
+        self.forward_with(obs, scratch, |_| {})
+    }
+
+    /// [`PolicyNet::forward`], calling `after_layer(l)` when linear layer
+    /// `l` (with its activation and SimAM) is done: the hook the firmware
+    /// uses to time each layer.
+    #[inline(never)]
+    pub fn forward_with<'s>(
+        &self,
+        obs: &[f32],
+        scratch: &'s mut Scratch,
+        mut after_layer: impl FnMut(usize),
     ) -> Result<&'s [f32], KernelError> {
         let n_in = self.header.obs_dim as usize;
         if obs.len() != n_in {
@@ -354,10 +404,24 @@ impl<'a> PolicyNet<'a> {
         let mut off = 0usize;
         for l in 0..layers {
             let (ni, no) = (sizes[l] as usize, sizes[l + 1] as usize);
-            let w = &self.params[off..off + 4 * ni * no];
-            let bias = &self.params[off + 4 * ni * no..off + 4 * (ni + 1) * no];
-            off += 4 * (ni + 1) * no;
-            linear(&x[..ni], w, bias, &mut y[..no]);
+            let (wo, bo) = (off, off + ni * no);
+            off += (ni + 1) * no;
+            match self.floats {
+                Some(p) => linear_f32(&x[..ni], &p[wo..bo], &p[bo..bo + no], &mut y[..no]),
+                None => {
+                    let p = self.params;
+                    linear(
+                        &x[..ni],
+                        |o| {
+                            p[4 * (wo + o * ni)..4 * (wo + (o + 1) * ni)]
+                                .chunks_exact(4)
+                                .map(le_f32)
+                        },
+                        |o| le_f32(&p[4 * (bo + o)..4 * (bo + o + 1)]),
+                        &mut y[..no],
+                    )
+                }
+            }
             if l + 1 < layers {
                 for v in &mut y[..no] {
                     *v = v.max(0.0);
@@ -367,6 +431,7 @@ impl<'a> PolicyNet<'a> {
                 }
             }
             core::mem::swap(&mut x, &mut y);
+            after_layer(l);
         }
         let out = &x[..sizes[layers] as usize];
         if out.iter().any(|v| !v.is_finite()) {
@@ -391,19 +456,96 @@ impl<'a> PolicyNet<'a> {
     }
 }
 
-/// `y = W x + b` with `W` row-major little-endian bytes (`y.len()` rows of
-/// `x.len()` values) and `b` little-endian bytes.
-#[inline]
-fn linear(x: &[f32], w: &[u8], b: &[u8], y: &mut [f32]) {
-    let row_bytes = 4 * x.len();
-    for ((yo, row), bo) in y
-        .iter_mut()
-        .zip(w.chunks_exact(row_bytes))
-        .zip(b.chunks_exact(4))
+/// `y = W x + b`, row `o` of `W` from `row(o)` (`x.len()` values) and
+/// `b[o]` from `bias(o)`.
+///
+/// Four output rows at a time: each `x[i]` is loaded once for four
+/// multiply-adds, which is what brings the Cortex-M4 below 2.5
+/// instructions per MAC. Every row still sums `b + w_0 x_0 + w_1 x_1 + ...`
+/// in index order, so the result does not depend on the blocking (or on the
+/// weights' path, aligned `f32` or bytes).
+#[inline(always)]
+fn linear<I: Iterator<Item = f32>>(
+    x: &[f32],
+    row: impl Fn(usize) -> I,
+    bias: impl Fn(usize) -> f32,
+    y: &mut [f32],
+) {
+    let n_out = y.len();
+    let mut o = 0;
+    while o + 4 <= n_out {
+        let mut acc = [bias(o), bias(o + 1), bias(o + 2), bias(o + 3)];
+        let rows = x
+            .iter()
+            .zip(row(o))
+            .zip(row(o + 1))
+            .zip(row(o + 2))
+            .zip(row(o + 3));
+        for ((((&xi, w0), w1), w2), w3) in rows {
+            acc[0] += w0 * xi;
+            acc[1] += w1 * xi;
+            acc[2] += w2 * xi;
+            acc[3] += w3 * xi;
+        }
+        y[o..o + 4].copy_from_slice(&acc);
+        o += 4;
+    }
+    while o < n_out {
+        let mut acc = bias(o);
+        for (&xi, w) in x.iter().zip(row(o)) {
+            acc += w * xi;
+        }
+        y[o] = acc;
+        o += 1;
+    }
+}
+
+/// [`linear`] for aligned `f32` weights (`w`: `y.len()` rows of `x.len()`),
+/// the fast path: four rows at a time and four inputs at a time, so the
+/// compiler can load each row's four weights with one `VLDM`. Same sums in
+/// the same order as [`linear`].
+#[inline(always)]
+fn linear_f32(x: &[f32], w: &[f32], b: &[f32], y: &mut [f32]) {
+    let n = x.len();
+    let n4 = n - n % 4;
+    let mut blocks = w.chunks_exact(4 * n);
+    let mut o = 0;
+    for block in &mut blocks {
+        let (r0, rest) = block.split_at(n);
+        let (r1, rest) = rest.split_at(n);
+        let (r2, r3) = rest.split_at(n);
+        let mut acc = [b[o], b[o + 1], b[o + 2], b[o + 3]];
+        let quads = x[..n4]
+            .chunks_exact(4)
+            .zip(r0[..n4].chunks_exact(4))
+            .zip(r1[..n4].chunks_exact(4))
+            .zip(r2[..n4].chunks_exact(4))
+            .zip(r3[..n4].chunks_exact(4));
+        for ((((xs, w0), w1), w2), w3) in quads {
+            for j in 0..4 {
+                acc[0] += w0[j] * xs[j];
+                acc[1] += w1[j] * xs[j];
+                acc[2] += w2[j] * xs[j];
+                acc[3] += w3[j] * xs[j];
+            }
+        }
+        for i in n4..n {
+            acc[0] += r0[i] * x[i];
+            acc[1] += r1[i] * x[i];
+            acc[2] += r2[i] * x[i];
+            acc[3] += r3[i] * x[i];
+        }
+        y[o..o + 4].copy_from_slice(&acc);
+        o += 4;
+    }
+    for (row, (yo, &bo)) in blocks
+        .remainder()
+        .chunks_exact(n)
+        .zip(y[o..].iter_mut().zip(&b[o..]))
     {
-        let mut acc = le_f32(bo);
-        for (c, &xi) in row.chunks_exact(4).zip(x) {
-            acc += le_f32(c) * xi;
+        let mut acc = bo;
+        for (&wi, &xi) in row.iter().zip(x) {
+            acc += wi * xi;
         }
         *yo = acc;
     }
@@ -588,6 +730,7 @@ mod tests {
                     checksum: crc32(&p),
                     ..hv
                 },
+                pad: &[],
                 params: &p,
             };
             postcard::to_slice(&blob, &mut out).unwrap().len()
@@ -657,6 +800,31 @@ mod tests {
         // huge but finite inputs overflow to inf inside: an error, not a NaN action
         let r = net.act(&[f32::MAX; 4], &mut s);
         assert!(r.is_err() || r.unwrap().iter().all(|u| u.is_finite()));
+    }
+
+    #[test]
+    fn aligned_and_byte_paths_agree() {
+        let b = blob();
+        let (blob_parsed, _): (Blob, &[u8]) = postcard::take_from_bytes(&b).unwrap();
+        let offset = blob_parsed.params.as_ptr() as usize - b.as_ptr() as usize;
+        assert_eq!(offset % 4, 0, "parameters at a multiple of 4");
+        // the same bytes at an address one past a 4-aligned one
+        let mut words = std::vec![0u32; b.len() / 4 + 2];
+        let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut words);
+        bytes[1..1 + b.len()].copy_from_slice(&b);
+        let odd = PolicyNet::from_bytes(&bytes[1..1 + b.len()]).unwrap();
+        let mut words2 = std::vec![0u32; b.len() / 4 + 1];
+        let bytes2: &mut [u8] = bytemuck::cast_slice_mut(&mut words2);
+        bytes2[..b.len()].copy_from_slice(&b);
+        let even = PolicyNet::from_bytes(&bytes2[..b.len()]).unwrap();
+        assert!(even.aligned() && !odd.aligned());
+        let (mut s1, mut s2) = (Scratch::new(), Scratch::new());
+        for k in 0..20 {
+            let obs: [f32; 4] = core::array::from_fn(|i| ((k * 5 + i) as f32).sin() * 2.0);
+            let a = even.forward(&obs, &mut s1).unwrap();
+            let c = odd.forward(&obs, &mut s2).unwrap();
+            assert_eq!(a, c);
+        }
     }
 
     proptest! {

@@ -1,0 +1,278 @@
+//! AeroCharge on a Cortex-M4F (QEMU mps2-an386), weights in flash.
+//!
+//! (a) Golden observations: the kernel's actions against the ones the host
+//!     trainer computed from the same weights (max abs error <= 1e-5).
+//! (b) A whole episode of core's MDP in the firmware loop, metrics against
+//!     the host's run of the same seed.
+//! Then the cost: instructions per inference per layer, from SysTick
+//! under `-icount shift=0` (1 instruction = 1 ns; SysTick at 25 MHz, so one
+//! tick = 40 instructions).
+//!
+//! Prints `N passed, N failed` and exits through semihosting, failing on any
+//! mismatch.
+#![no_std]
+#![no_main]
+
+use aerocharge_core::policy::{PolicyNet, Scratch};
+use aerocharge_core::{Scenario, OBS_MAX};
+use aerocharge_firmware_sim::{Clock, Controller};
+use cortex_m::peripheral::syst::SystClkSource;
+use cortex_m::peripheral::SYST;
+use cortex_m_rt::entry;
+use cortex_m_semihosting::{debug, hprintln};
+use panic_semihosting as _;
+
+/// A 4-aligned wrapper, so the kernel reads the weights as `f32`s.
+#[repr(C, align(4))]
+struct Aligned<T: ?Sized>(T);
+
+/// The actor, embedded 4-aligned: read in place from flash.
+static POLICY_ALIGNED: &Aligned<[u8]> =
+    &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/policy.bin")));
+static POLICY: &[u8] = &POLICY_ALIGNED.0;
+/// Golden data from the host (see `tests/tests/qemu.rs` for the layout).
+static GOLDEN: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/golden.bin"));
+
+/// Instructions per SysTick tick under `-icount shift=0` on the 25 MHz MPS2.
+const INSTR_PER_TICK: u64 = 40;
+
+/// SysTick as a 64-bit tick counter (it counts down from 2^24 - 1; read it
+/// at least every 0.67 s of virtual time).
+struct SysTickClock {
+    last: u32,
+    ticks: u64,
+}
+
+impl Clock for SysTickClock {
+    fn now(&mut self) -> u64 {
+        let cur = SYST::get_current();
+        self.ticks += (self.last.wrapping_sub(cur) & 0x00FF_FFFF) as u64;
+        self.last = cur;
+        self.ticks
+    }
+}
+
+/// A little-endian reader over the golden blob that never panics.
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        let s = self.b.get(self.at..self.at + n)?;
+        self.at += n;
+        Some(s)
+    }
+    fn u32(&mut self) -> Option<u32> {
+        let s = self.take(4)?;
+        Some(u32::from_le_bytes([s[0], s[1], s[2], s[3]]))
+    }
+    fn u64(&mut self) -> Option<u64> {
+        Some(self.u32()? as u64 | (self.u32()? as u64) << 32)
+    }
+    fn f32(&mut self) -> Option<f32> {
+        self.u32().map(f32::from_bits)
+    }
+}
+
+struct Tally {
+    passed: u32,
+    failed: u32,
+}
+
+impl Tally {
+    fn check(&mut self, name: &str, ok: bool) {
+        if ok {
+            self.passed += 1;
+        } else {
+            self.failed += 1;
+        }
+        hprintln!("{} {}", if ok { "ok  " } else { "FAIL" }, name);
+    }
+}
+
+fn finish(t: &Tally) -> ! {
+    hprintln!("{} passed, {} failed", t.passed, t.failed);
+    debug::exit(if t.failed == 0 {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
+    #[allow(clippy::empty_loop)]
+    loop {}
+}
+
+#[entry]
+fn main() -> ! {
+    let mut t = Tally {
+        passed: 0,
+        failed: 0,
+    };
+    let Some(mut cp) = cortex_m::Peripherals::take() else {
+        t.check("peripherals", false);
+        finish(&t)
+    };
+    cp.SYST.set_clock_source(SystClkSource::Core);
+    cp.SYST.set_reload(0x00FF_FFFF);
+    cp.SYST.clear_current();
+    cp.SYST.enable_counter();
+    let mut clock = SysTickClock {
+        last: SYST::get_current(),
+        ticks: 0,
+    };
+
+    let net = match PolicyNet::from_bytes(POLICY) {
+        Ok(n) => n,
+        Err(_) => {
+            t.check("weights decode", false);
+            finish(&t)
+        }
+    };
+    t.check("weights decode from flash", true);
+    t.check("weights read as aligned f32", net.aligned());
+
+    // (a) golden observations
+    let mut r = Reader { b: GOLDEN, at: 0 };
+    let header = (r.take(4), r.u32(), r.u32());
+    let (Some(b"ACGD"), Some(n_obs), Some(dim)) = header else {
+        t.check("golden header", false);
+        finish(&t)
+    };
+    let (n_obs, dim) = (n_obs as usize, dim as usize);
+    let obs_at = r.at;
+    let act_at = obs_at + 4 * n_obs * dim;
+    let mut scratch = Scratch::new();
+    let mut obs = [0.0f32; OBS_MAX];
+    let mut max_err = 0.0f32;
+    let mut ok = dim <= OBS_MAX;
+    for k in 0..n_obs {
+        if !ok {
+            break;
+        }
+        let mut ro = Reader {
+            b: GOLDEN,
+            at: obs_at + 4 * k * dim,
+        };
+        for v in obs[..dim].iter_mut() {
+            *v = ro.f32().unwrap_or(f32::NAN);
+        }
+        let mut ra = Reader {
+            b: GOLDEN,
+            at: act_at + 12 * k,
+        };
+        match net.act(&obs[..dim], &mut scratch) {
+            Ok(u) => {
+                for &ui in &u {
+                    let want = ra.f32().unwrap_or(f32::NAN);
+                    let e = (ui - want).abs();
+                    max_err = if e.is_nan() {
+                        f32::INFINITY
+                    } else {
+                        max_err.max(e)
+                    };
+                }
+            }
+            Err(_) => ok = false,
+        }
+    }
+    hprintln!(
+        "golden: {} observations, max abs action error {:e}",
+        n_obs,
+        max_err
+    );
+    t.check("golden actions within 1e-5", ok && max_err <= 1e-5);
+
+    // cost of one inference, per layer
+    let layers = net.header().sizes.len() - 1;
+    let mut marks = [0u64; 8];
+    let start = clock.now();
+    let _ = net.forward_with(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
+    let mut prev = start;
+    let mut total_macs = 0u64;
+    for l in 0..layers {
+        let s = &net.header().sizes;
+        let macs = s[l] as u64 * s[l + 1] as u64;
+        total_macs += macs;
+        let instr = (marks[l] - prev) * INSTR_PER_TICK;
+        hprintln!(
+            "layer {} ({}x{}): {} instructions, {} MACs",
+            l,
+            s[l],
+            s[l + 1],
+            instr,
+            macs
+        );
+        prev = marks[l];
+    }
+    let total = (prev - start) * INSTR_PER_TICK;
+    hprintln!(
+        "inference: {} instructions for {} MACs = {} milli-instructions per MAC",
+        total,
+        total_macs,
+        total * 1000 / total_macs.max(1)
+    );
+
+    // (b) one episode in the firmware loop against the host's
+    r.at = act_at + 12 * n_obs;
+    let (Some(seed), Some(slots)) = (r.u64(), r.u32()) else {
+        t.check("golden episode", false);
+        finish(&t)
+    };
+    let mut want = [0.0f32; 7];
+    for w in want.iter_mut() {
+        *w = r.f32().unwrap_or(f32::NAN);
+    }
+    let scenario = Scenario::default();
+    // period and budget: 25 ms of SysTick each (far above one step here)
+    let mut c = match Controller::new(scenario, POLICY, 625_000, 625_000) {
+        Ok(c) => c,
+        Err(_) => {
+            t.check("controller", false);
+            finish(&t)
+        }
+    };
+    match c.run_episode(seed, &mut clock) {
+        Ok(m) => {
+            let got = [
+                m.f1,
+                m.f2,
+                m.total_data_bits,
+                m.final_jain,
+                m.lost_bits,
+                m.backlog_left_bits,
+                m.episode_return,
+            ];
+            let exact = got
+                .iter()
+                .zip(&want)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            let close = got
+                .iter()
+                .zip(&want)
+                .all(|(a, b)| (a - b).abs() <= 1e-4 * b.abs().max(1.0));
+            hprintln!(
+                "episode seed {}: f1 {} (host {}), f2 {} (host {}), bit-identical: {}",
+                seed,
+                got[0],
+                want[0],
+                got[1],
+                want[1],
+                exact
+            );
+            let s = c.stats();
+            hprintln!(
+                "loop: {} steps, {} overruns, max {} instructions per step, mean {}",
+                s.steps,
+                s.overruns,
+                s.max_ticks * INSTR_PER_TICK,
+                s.total_ticks * INSTR_PER_TICK / s.steps.max(1) as u64
+            );
+            t.check("episode slots", m.slots == slots);
+            t.check("episode metrics match the host", close);
+            t.check("no step overran its budget", s.overruns == 0);
+        }
+        Err(_) => t.check("episode runs", false),
+    }
+    finish(&t)
+}

@@ -1,0 +1,315 @@
+//! # aerocharge-firmware-sim
+//!
+//! The trained policy running as flight-controller firmware would run it:
+//! one control step per slot at a fixed rate, all state in fixed-size
+//! structures (no heap), and deadline accounting: every step is timed
+//! against its budget, and a step that overruns is counted and reported,
+//! never silently absorbed.
+//!
+//! The crate is `no_std` and builds for the host and for
+//! `thumbv7em-none-eabihf`; the Cortex-M4F image in `firmware-sim/image`
+//! runs it under QEMU (`mps2-an386`), and the host runs the very same code in
+//! its tests, so the two can be compared number for number.
+//!
+//! Time comes from a [`Clock`]: SysTick on the microcontroller, a monotonic
+//! clock or a scripted one on the host.
+#![no_std]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+use aerocharge_core::policy::{PolicyNet, Scratch, WeightError, SAFE_ACTION};
+use aerocharge_core::{Env, EnvError, EpisodeMetrics, Scenario, ScenarioError, OBS_MAX};
+
+/// A monotonic tick source.
+pub trait Clock {
+    /// Ticks since an arbitrary origin; never decreases.
+    fn now(&mut self) -> u64;
+    /// Waits until `deadline` (ticks). The default returns at once: a
+    /// simulation skips idle time; a real loop would sleep (WFI) here.
+    fn wait_until(&mut self, deadline: u64) {
+        let _ = deadline;
+    }
+}
+
+/// Why the firmware refused to start or stopped.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FirmwareError {
+    /// The scenario is invalid.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The weights are invalid.
+    #[error(transparent)]
+    Weights(#[from] WeightError),
+    /// The weights were trained for another observation layout or size.
+    #[error("policy takes {policy} observation values, the scenario gives {scenario}")]
+    Observation {
+        /// The policy's `obs_dim`.
+        policy: usize,
+        /// The scenario's observation length.
+        scenario: usize,
+    },
+    /// The environment refused a step.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+}
+
+/// Deadline accounting of the loop so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LoopStats {
+    /// Steps run.
+    pub steps: u32,
+    /// Steps whose work took longer than the budget.
+    pub overruns: u32,
+    /// Longest step, ticks.
+    pub max_ticks: u64,
+    /// All steps' work, ticks.
+    pub total_ticks: u64,
+    /// Observations the kernel refused (the step flew [`SAFE_ACTION`]).
+    pub refused: u32,
+}
+
+/// The control loop: environment (standing in for the vehicle and the
+/// sensors), kernel, and the accounting. Fixed size; the weights are
+/// borrowed (from flash on the microcontroller).
+pub struct Controller<'w> {
+    env: Env,
+    net: PolicyNet<'w>,
+    scratch: Scratch,
+    obs: [f32; OBS_MAX],
+    period: u64,
+    budget: u64,
+    stats: LoopStats,
+}
+
+impl<'w> Controller<'w> {
+    /// Checks the scenario and the weights (and that they fit each other).
+    /// `period` is the slot length in ticks, `budget` the work allowed per
+    /// step (`budget <= period` on a real loop).
+    pub fn new(
+        scenario: Scenario,
+        weights: &'w [u8],
+        period: u64,
+        budget: u64,
+    ) -> Result<Self, FirmwareError> {
+        let net = PolicyNet::from_bytes(weights)?;
+        let dim = scenario.observation_len();
+        let h = net.header();
+        if h.obs_dim as usize != dim || h.observation != scenario.observation {
+            return Err(FirmwareError::Observation {
+                policy: h.obs_dim as usize,
+                scenario: dim,
+            });
+        }
+        Ok(Controller {
+            env: Env::new(scenario)?,
+            net,
+            scratch: Scratch::new(),
+            obs: [0.0; OBS_MAX],
+            period,
+            budget,
+            stats: LoopStats::default(),
+        })
+    }
+
+    /// Starts an episode with `seed` and clears the accounting.
+    pub fn reset(&mut self, seed: u64) {
+        self.env.reset(seed);
+        self.stats = LoopStats::default();
+    }
+
+    /// The kernel's action for the current state (or [`SAFE_ACTION`], counted,
+    /// if it refuses the observation).
+    fn decide(&mut self) -> [f32; 3] {
+        let n = match self.env.observe(&mut self.obs) {
+            Ok(n) => n,
+            Err(_) => return SAFE_ACTION,
+        };
+        match self.net.act(&self.obs[..n], &mut self.scratch) {
+            Ok(u) => u,
+            Err(_) => {
+                self.stats.refused += 1;
+                SAFE_ACTION
+            }
+        }
+    }
+
+    /// One slot: read the state, decide, act; time the work, account for
+    /// an overrun, then wait for the next slot boundary. Returns true when
+    /// the episode is over.
+    pub fn step<C: Clock>(&mut self, clock: &mut C) -> Result<bool, FirmwareError> {
+        let start = clock.now();
+        let u = self.decide();
+        let out = self.env.step(u)?;
+        let took = clock.now().saturating_sub(start);
+        let s = &mut self.stats;
+        s.steps += 1;
+        s.total_ticks += took;
+        s.max_ticks = s.max_ticks.max(took);
+        if took > self.budget {
+            s.overruns += 1;
+        }
+        clock.wait_until(start + self.period);
+        Ok(out.done)
+    }
+
+    /// Runs the episode to its end from `reset(seed)`.
+    pub fn run_episode<C: Clock>(
+        &mut self,
+        seed: u64,
+        clock: &mut C,
+    ) -> Result<EpisodeMetrics, FirmwareError> {
+        self.reset(seed);
+        while !self.step(clock)? {}
+        Ok(*self.env.metrics())
+    }
+
+    /// The accounting so far.
+    pub fn stats(&self) -> &LoopStats {
+        &self.stats
+    }
+
+    /// The environment (metrics, last slot).
+    pub fn env(&self) -> &Env {
+        &self.env
+    }
+
+    /// The kernel.
+    pub fn net(&self) -> &PolicyNet<'w> {
+        &self.net
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use aerocharge_core::policy::{encode, param_count, Head, Header, FORMAT_VERSION, MAGIC};
+    use aerocharge_core::ObservationMode;
+    use std::vec::Vec;
+
+    /// A 42-8-6 policy with parameters `0.05 sin(k)`.
+    fn blob(obs_dim: u16) -> Vec<u8> {
+        let mut sizes = heapless::Vec::new();
+        for s in [obs_dim, 8, 6] {
+            sizes.push(s).unwrap();
+        }
+        let h = Header {
+            magic: MAGIC,
+            version: FORMAT_VERSION,
+            observation: ObservationMode::Paper,
+            obs_dim,
+            action_dim: 3,
+            head: Head::Gaussian,
+            sizes,
+            pfam_mask: 1,
+            pfam_lambda: 1e-4,
+            checksum: 0,
+        };
+        let p: Vec<u8> = (0..param_count(&h.sizes))
+            .flat_map(|k| (0.05 * (k as f32).sin()).to_le_bytes())
+            .collect();
+        let mut out = std::vec![0u8; p.len() + 128];
+        let n = encode(&h, &p, &mut out).unwrap();
+        out.truncate(n);
+        out
+    }
+
+    /// A clock whose every `now()` returns the next scripted value.
+    struct Scripted<'a> {
+        times: &'a [u64],
+        i: usize,
+        waited: Vec<u64>,
+    }
+
+    impl Clock for Scripted<'_> {
+        fn now(&mut self) -> u64 {
+            let t = self.times[self.i.min(self.times.len() - 1)];
+            self.i += 1;
+            t
+        }
+        fn wait_until(&mut self, deadline: u64) {
+            self.waited.push(deadline);
+        }
+    }
+
+    #[test]
+    fn overruns_are_counted_not_absorbed() {
+        let b = blob(42);
+        let sc = Scenario {
+            slots: 3,
+            ..Scenario::default()
+        };
+        let mut c = Controller::new(sc, &b, 100, 50).unwrap();
+        c.reset(1);
+        // three steps taking 40, 70 and 50 ticks: one overrun (70 > 50)
+        let mut clock = Scripted {
+            times: &[0, 40, 100, 170, 200, 250],
+            i: 0,
+            waited: Vec::new(),
+        };
+        assert!(!c.step(&mut clock).unwrap());
+        assert!(!c.step(&mut clock).unwrap());
+        assert!(c.step(&mut clock).unwrap());
+        let s = *c.stats();
+        assert_eq!(
+            (s.steps, s.overruns, s.max_ticks, s.total_ticks),
+            (3, 1, 70, 160)
+        );
+        assert_eq!(clock.waited, [100, 200, 300]);
+        assert_eq!(s.refused, 0);
+        // the episode is over: a further step is an error, not a panic
+        assert!(matches!(
+            c.step(&mut clock),
+            Err(FirmwareError::Env(EnvError::EpisodeOver))
+        ));
+    }
+
+    #[test]
+    fn same_episode_as_the_env_with_the_kernel() {
+        let b = blob(42);
+        let mut c = Controller::new(Scenario::default(), &b, 1, 1).unwrap();
+        let mut clock = Scripted {
+            times: &[0],
+            i: 0,
+            waited: Vec::new(),
+        };
+        let m = c.run_episode(9, &mut clock).unwrap();
+        // the same loop by hand
+        let net = PolicyNet::from_bytes(&b).unwrap();
+        let mut env = Env::new(Scenario::default()).unwrap();
+        env.reset(9);
+        let (mut obs, mut s) = ([0.0f32; OBS_MAX], Scratch::new());
+        while !env.is_done() {
+            let n = env.observe(&mut obs).unwrap();
+            env.step(net.act(&obs[..n], &mut s).unwrap()).unwrap();
+        }
+        assert_eq!(&m, env.metrics());
+        assert_eq!(c.stats().steps, 200);
+    }
+
+    #[test]
+    fn refuses_mismatched_or_bad_weights() {
+        let b = blob(10);
+        assert!(matches!(
+            Controller::new(Scenario::default(), &b, 1, 1),
+            Err(FirmwareError::Observation {
+                policy: 10,
+                scenario: 42
+            })
+        ));
+        let b = blob(42);
+        assert!(matches!(
+            Controller::new(Scenario::default(), &b[..b.len() - 1], 1, 1),
+            Err(FirmwareError::Weights(WeightError::Truncated))
+        ));
+        let bad = Scenario {
+            n_sensors: 0,
+            ..Scenario::default()
+        };
+        assert!(matches!(
+            Controller::new(bad, &b, 1, 1),
+            Err(FirmwareError::Scenario(_))
+        ));
+    }
+}
