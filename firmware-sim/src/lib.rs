@@ -92,6 +92,7 @@ impl<'w> Controller<'w> {
         period: u64,
         budget: u64,
     ) -> Result<Self, FirmwareError> {
+        scenario.validate()?;
         let net = PolicyNet::from_bytes(weights)?;
         let dim = scenario.observation_len();
         let h = net.header();

@@ -119,3 +119,39 @@ pub fn sac_updates(
         gflops: sac.update_flops(batch) * updates_per_s / 1e9,
     }
 }
+
+/// End-to-end training throughput: environment steps per second of
+/// [`crate::train::Trainer`] with an update every step (acting, storing,
+/// sampling, updating, logging), over `episodes` episodes on the defaults
+/// after a warm-up of one batch of random steps. Writes its run directory
+/// under the system's temporary directory and removes it.
+pub fn train_steps(
+    hidden: &[usize],
+    episodes: usize,
+    threads: usize,
+) -> Result<EnvBench, crate::train::TrainError> {
+    let mut cfg = crate::train::TrainConfig::preset("sac-ppv").expect("sac-ppv is a preset");
+    cfg.episodes = episodes + 1;
+    cfg.sac.hidden = hidden.to_vec();
+    cfg.learning_starts = cfg.batch;
+    cfg.threads = threads;
+    cfg.eval_every = usize::MAX / 2;
+    cfg.checkpoint_every = usize::MAX / 2;
+    let dir = std::env::temp_dir().join(format!("aerocharge-bench-{}", std::process::id()));
+    let mut t = crate::train::Trainer::new(cfg, Scenario::default(), &dir)?;
+    t.episode()?; // warm-up: fills the buffer past one batch
+    let steps0 = t.ck.steps;
+    let start = Instant::now();
+    for _ in 0..episodes {
+        t.episode()?;
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let _ = std::fs::remove_dir_all(&dir);
+    let steps = t.ck.steps - steps0;
+    Ok(EnvBench {
+        steps,
+        seconds,
+        steps_per_s: steps as f64 / seconds,
+        ns_per_step: seconds * 1e9 / steps as f64,
+    })
+}

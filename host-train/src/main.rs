@@ -344,6 +344,13 @@ fn run(cli: Cli) -> Result<()> {
                     );
                 }
             }
+            for threads in [1, 2] {
+                let b = bench::train_steps(&[256, 256], 2, threads)?;
+                println!(
+                    "training end to end, 256-256, {} thread(s): {:.1} env steps/s ({} steps, one update each)",
+                    threads, b.steps_per_s, b.steps
+                );
+            }
         }
     }
     Ok(())
