@@ -340,12 +340,11 @@ impl Trainer {
     /// A fresh run writing into `dir` (created; existing files are replaced).
     pub fn new(cfg: TrainConfig, scenario: Scenario, dir: &Path) -> Result<Trainer, TrainError> {
         cfg.validate()?;
-        let env = Env::new(scenario.clone())?;
+        scenario.validate()?;
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         let od = scenario.observation_len();
         let mut rng = rng::seeded(cfg.seed ^ 0x5AC0_5AC0);
-        let mut sac = Sac::<f32>::new(cfg.sac.clone(), od, 3, &mut rng);
-        sac.set_parallel(cfg.threads > 1);
+        let sac = Sac::<f32>::new(cfg.sac.clone(), od, 3, &mut rng);
         let replay = if cfg.per {
             Replay::Prioritized(PrioritizedReplay::new(
                 od,
@@ -366,20 +365,13 @@ impl Trainer {
             episodes_done: 0,
             steps: 0,
             wall_s: 0.0,
-            sac: sac.st.clone(),
+            sac: sac.st,
             replay,
             rng,
             metrics_rows: Vec::new(),
             eval_rows: Vec::new(),
         };
-        let t = Trainer {
-            sac,
-            ck,
-            dir: dir.to_owned(),
-            env,
-        };
-        t.write_csvs()?;
-        Ok(t)
+        Trainer::start(ck, dir)
     }
 
     /// Continues the run in `dir` from its checkpoint; `episodes`, if given,
@@ -402,6 +394,12 @@ impl Trainer {
             ck.config.episodes = n;
         }
         ck.config.validate()?;
+        Trainer::start(ck, dir)
+    }
+
+    /// The run from its checkpointable state: the learner, the environment,
+    /// and the CSVs rewritten from the rows the state holds.
+    fn start(ck: Checkpoint, dir: &Path) -> Result<Trainer, TrainError> {
         let env = Env::new(ck.scenario.clone())?;
         let od = ck.scenario.observation_len();
         let mut sac = Sac::from_state(ck.config.sac.clone(), ck.sac.clone(), od, 3);
