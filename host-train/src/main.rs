@@ -149,7 +149,7 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Scenario { scenario } => {
             let s = scenario_file::load(scenario.as_deref())?;
-            print!("{}", scenario_file::to_toml(&s));
+            emit(&scenario_file::to_toml(&s))?;
         }
         Command::Trace {
             scenario,
@@ -208,7 +208,7 @@ fn run(cli: Cli) -> Result<()> {
             let bar = progress(episodes as u64, "episodes");
             let e = evaluate::evaluate(&s, &name, p.as_mut(), episodes, seed, || bar.inc(1))?;
             bar.finish_and_clear();
-            print!("{}", e.table());
+            emit(&e.table())?;
             if let Some(path) = out {
                 let json = serde_json::to_string_pretty(&e)?;
                 std::fs::write(&path, json)
@@ -287,14 +287,14 @@ fn run(cli: Cli) -> Result<()> {
                 bar.inc(1);
             }
             bar.finish_and_clear();
-            println!(
+            emitln(&format!(
                 "{}: {} episodes, {} steps, {:.0} s; run directory {}",
                 t.ck.config.name(),
                 t.ck.episodes_done,
                 t.ck.steps,
                 t.ck.wall_s,
                 dir.display()
-            );
+            ))?;
             let learned = t.evaluate(final_episodes)?;
             let mut tour = policy::baseline("tour").expect("tour exists");
             let base = evaluate::evaluate(
@@ -305,7 +305,7 @@ fn run(cli: Cli) -> Result<()> {
                 train::EVAL_SEED,
                 || {},
             )?;
-            print!("{}", evaluate::side_by_side(&learned, &base));
+            emit(&evaluate::side_by_side(&learned, &base))?;
         }
         Command::Bench {
             what: BenchCommand::Env { scenario, steps },
@@ -315,10 +315,10 @@ fn run(cli: Cli) -> Result<()> {
                 bail!("--steps must be at least 1");
             }
             let b = bench::env_steps(&s, steps)?;
-            println!(
+            emitln(&format!(
                 "env: {} steps in {:.3} s = {:.0} steps/s ({:.1} ns/step), N = {}, channel {:?}, observation {:?}",
                 b.steps, b.seconds, b.steps_per_s, b.ns_per_step, s.n_sensors, s.channel, s.observation
-            );
+            ))?;
         }
         Command::Bench {
             what: BenchCommand::Train { updates },
@@ -330,7 +330,7 @@ fn run(cli: Cli) -> Result<()> {
                         ..Default::default()
                     };
                     let b = bench::sac_updates(&cfg, 42, 256, updates, threads == 2);
-                    println!(
+                    emitln(&format!(
                         "sac-ppv {:?} batch 256, {} thread(s){}: {:.1} updates/s, {:.1} GFLOP/s",
                         hidden,
                         threads,
@@ -341,19 +341,35 @@ fn run(cli: Cli) -> Result<()> {
                         },
                         b.updates_per_s,
                         b.gflops
-                    );
+                    ))?;
                 }
             }
             for threads in [1, 2] {
                 let b = bench::train_steps(&[256, 256], 2, threads)?;
-                println!(
+                emitln(&format!(
                     "training end to end, 256-256, {} thread(s): {:.1} env steps/s ({} steps, one update each)",
                     threads, b.steps_per_s, b.steps
-                );
+                ))?;
             }
         }
     }
     Ok(())
+}
+
+/// Writes `text` to stdout. A closed pipe (`aerocharge scenario | head`)
+/// ends the program quietly, as it would a shell tool, instead of panicking.
+fn emit(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(0),
+        other => Ok(other?),
+    }
+}
+
+/// [`emit`] with a newline.
+fn emitln(line: &str) -> Result<()> {
+    emit(&format!("{line}\n"))
 }
 
 fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
