@@ -131,7 +131,9 @@ pub fn train_steps(
     threads: usize,
 ) -> Result<EnvBench, crate::train::TrainError> {
     let mut cfg = crate::train::TrainConfig::preset("sac-ppv").expect("sac-ppv is a preset");
-    cfg.episodes = episodes + 1;
+    // two more than timed: the warm-up, and one never run, so the timed
+    // episodes end before the final evaluation and checkpoint
+    cfg.episodes = episodes + 2;
     cfg.sac.hidden = hidden.to_vec();
     cfg.learning_starts = cfg.batch;
     cfg.threads = threads;
