@@ -44,6 +44,7 @@ pub mod energy;
 pub mod env;
 pub mod fairness;
 pub mod policy;
+pub mod qpolicy;
 pub mod rng;
 pub mod scenario;
 pub mod traffic;

@@ -188,9 +188,10 @@ pub fn param_count(sizes: &[u16]) -> usize {
         .sum()
 }
 
-/// Checks a header's shape (everything but the parameters themselves).
-fn check_shape(h: &Header) -> Result<(), WeightError> {
-    if h.magic != MAGIC {
+/// Checks a header's shape (everything but the parameters themselves)
+/// against the format's `magic`.
+pub(crate) fn check_shape(h: &Header, magic: [u8; 4]) -> Result<(), WeightError> {
+    if h.magic != magic {
         return Err(WeightError::BadMagic);
     }
     if h.version != FORMAT_VERSION {
@@ -234,10 +235,26 @@ fn check_shape(h: &Header) -> Result<(), WeightError> {
 /// Writes a blob for `header` (its `checksum` is computed here) and
 /// `params_le` (little-endian `f32` bytes) into `out`; returns the length.
 pub fn encode(header: &Header, params_le: &[u8], out: &mut [u8]) -> Result<usize, WeightError> {
+    encode_as(
+        header,
+        params_le,
+        out,
+        MAGIC,
+        4 * param_count(&header.sizes),
+    )
+}
+
+/// [`encode`] for a format with its own `magic` and parameter length.
+pub(crate) fn encode_as(
+    header: &Header,
+    params_le: &[u8],
+    out: &mut [u8],
+    magic: [u8; 4],
+    expected: usize,
+) -> Result<usize, WeightError> {
     let mut header = header.clone();
     header.checksum = crc32(params_le);
-    check_shape(&header)?;
-    let expected = 4 * param_count(&header.sizes);
+    check_shape(&header, magic)?;
     if params_le.len() != expected {
         return Err(WeightError::ParamLength {
             expected,
@@ -297,8 +314,45 @@ pub struct PolicyNet<'a> {
     floats: Option<&'a [f32]>,
 }
 
+/// Decodes a blob of the format with `magic` and checks everything but the
+/// parameter values: shape, padding, trailing bytes, length (`param_len`
+/// of the sizes), checksum.
+pub(crate) fn decode_as<'a>(
+    bytes: &'a [u8],
+    magic: [u8; 4],
+    param_len: impl Fn(&[u16]) -> usize,
+) -> Result<Blob<'a>, WeightError> {
+    let (blob, rest): (Blob<'a>, &[u8]) =
+        postcard::take_from_bytes(bytes).map_err(|e| match e {
+            postcard::Error::DeserializeUnexpectedEnd => WeightError::Truncated,
+            _ => WeightError::Malformed,
+        })?;
+    check_shape(&blob.header, magic)?;
+    if blob.pad.len() > 3 {
+        return Err(WeightError::Shape("more than 3 padding bytes"));
+    }
+    if !rest.is_empty() {
+        return Err(WeightError::TrailingBytes(rest.len()));
+    }
+    let expected = param_len(&blob.header.sizes);
+    if blob.params.len() != expected {
+        return Err(WeightError::ParamLength {
+            expected,
+            found: blob.params.len(),
+        });
+    }
+    let found = crc32(blob.params);
+    if found != blob.header.checksum {
+        return Err(WeightError::Checksum {
+            expected: blob.header.checksum,
+            found,
+        });
+    }
+    Ok(blob)
+}
+
 #[inline]
-fn le_f32(c: &[u8]) -> f32 {
+pub(crate) fn le_f32(c: &[u8]) -> f32 {
     match c {
         [a, b, c, d] => f32::from_le_bytes([*a, *b, *c, *d]),
         _ => 0.0,
@@ -309,32 +363,7 @@ impl<'a> PolicyNet<'a> {
     /// Decodes and checks a blob (shape, length, checksum, finiteness).
     /// O(parameters); nothing is copied.
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, WeightError> {
-        let (blob, rest): (Blob<'a>, &[u8]) =
-            postcard::take_from_bytes(bytes).map_err(|e| match e {
-                postcard::Error::DeserializeUnexpectedEnd => WeightError::Truncated,
-                _ => WeightError::Malformed,
-            })?;
-        check_shape(&blob.header)?;
-        if blob.pad.len() > 3 {
-            return Err(WeightError::Shape("more than 3 padding bytes"));
-        }
-        if !rest.is_empty() {
-            return Err(WeightError::TrailingBytes(rest.len()));
-        }
-        let expected = 4 * param_count(&blob.header.sizes);
-        if blob.params.len() != expected {
-            return Err(WeightError::ParamLength {
-                expected,
-                found: blob.params.len(),
-            });
-        }
-        let found = crc32(blob.params);
-        if found != blob.header.checksum {
-            return Err(WeightError::Checksum {
-                expected: blob.header.checksum,
-                found,
-            });
-        }
+        let blob = decode_as(bytes, MAGIC, |sizes| 4 * param_count(sizes))?;
         if let Some(i) = blob
             .params
             .chunks_exact(4)

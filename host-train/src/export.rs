@@ -2,6 +2,7 @@
 //! ([`aerocharge_core::policy`]), and the kernel as a [`Policy`].
 
 use aerocharge_core::policy::{self, Head, Header, KernelError, PolicyNet, Scratch, WeightError};
+use aerocharge_core::qpolicy::{self, QPolicyNet, QScratch};
 use aerocharge_core::{Env, ObservationMode, Scenario, OBS_MAX};
 
 use crate::nn::mlp::Mlp;
@@ -74,12 +75,18 @@ pub fn actor_blob(
     Ok(out)
 }
 
-/// The kernel flying a blob: what `aerocharge evaluate --policy policy.bin`
-/// and the in-training evaluations run.
+/// Which kernel a blob is for.
+enum Net<'a> {
+    F32(PolicyNet<'a>, Box<Scratch>),
+    Q8(QPolicyNet<'a>, Box<QScratch>),
+}
+
+/// The kernel flying a blob (float or int8, told apart by the magic): what
+/// `aerocharge evaluate --policy policy.bin` and the in-training
+/// evaluations run.
 pub struct KernelPolicy<'a> {
-    net: PolicyNet<'a>,
+    net: Net<'a>,
     obs: [f32; OBS_MAX],
-    scratch: Scratch,
     /// Observations the kernel refused (flown as [`policy::SAFE_ACTION`]).
     pub refused: u64,
 }
@@ -87,8 +94,15 @@ pub struct KernelPolicy<'a> {
 impl<'a> KernelPolicy<'a> {
     /// Checks the blob and that it fits `scenario`'s observation.
     pub fn new(bytes: &'a [u8], scenario: &Scenario) -> Result<Self, ExportError> {
-        let net = PolicyNet::from_bytes(bytes)?;
-        let h = net.header();
+        let net = if bytes.get(..4) == Some(&qpolicy::Q8_MAGIC[..]) {
+            Net::Q8(QPolicyNet::from_bytes(bytes)?, Box::default())
+        } else {
+            Net::F32(PolicyNet::from_bytes(bytes)?, Box::default())
+        };
+        let h = match &net {
+            Net::F32(n, _) => n.header(),
+            Net::Q8(n, _) => n.header(),
+        };
         let dim = scenario.observation_len();
         if h.observation != scenario.observation || h.obs_dim as usize != dim {
             return Err(ExportError::Observation {
@@ -101,14 +115,21 @@ impl<'a> KernelPolicy<'a> {
         Ok(KernelPolicy {
             net,
             obs: [0.0; OBS_MAX],
-            scratch: Scratch::new(),
             refused: 0,
         })
     }
 
+    /// True for an int8 blob.
+    pub fn is_q8(&self) -> bool {
+        matches!(self.net, Net::Q8(..))
+    }
+
     /// The kernel's action for an observation.
     pub fn act_obs(&mut self, obs: &[f32]) -> Result<[f32; 3], KernelError> {
-        self.net.act(obs, &mut self.scratch)
+        match &mut self.net {
+            Net::F32(n, s) => n.act(obs, s),
+            Net::Q8(n, s) => n.act(obs, s),
+        }
     }
 }
 
@@ -119,12 +140,107 @@ impl Policy for KernelPolicy<'_> {
         let n = env
             .observe(&mut self.obs)
             .expect("OBS_MAX fits every layout");
-        match self.net.act(&self.obs[..n], &mut self.scratch) {
+        let obs = self.obs;
+        match self.act_obs(&obs[..n]) {
             Ok(u) => u,
             Err(_) => {
                 self.refused += 1;
                 policy::SAFE_ACTION
             }
         }
+    }
+}
+
+/// Post-training quantization of a float blob into the int8 format
+/// ([`aerocharge_core::qpolicy`]): per output row, `s_w = max |w| / 127` and
+/// `w_q = round(w / s_w)`; biases stay `f32`.
+pub fn quantize_blob(f32_blob: &[u8]) -> Result<Vec<u8>, ExportError> {
+    PolicyNet::from_bytes(f32_blob)?;
+    let (blob, _): (policy::Blob, &[u8]) =
+        postcard::take_from_bytes(f32_blob).map_err(|_| WeightError::Malformed)?;
+    let params: Vec<f32> = blob
+        .params
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    let mut out = Vec::new();
+    let mut off = 0;
+    for w in blob.header.sizes.windows(2) {
+        let (ni, no) = (w[0] as usize, w[1] as usize);
+        let (weights, bias) = (
+            &params[off..off + ni * no],
+            &params[off + ni * no..off + (ni + 1) * no],
+        );
+        off += (ni + 1) * no;
+        let scales: Vec<f32> = weights
+            .chunks_exact(ni)
+            .map(|row| {
+                let m = row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                if m > 0.0 {
+                    m / 127.0
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        for s in &scales {
+            out.extend_from_slice(&s.to_le_bytes());
+        }
+        for b in bias {
+            out.extend_from_slice(&b.to_le_bytes());
+        }
+        for (row, s) in weights.chunks_exact(ni).zip(&scales) {
+            out.extend(
+                row.iter()
+                    .map(|v| (v / s).round().clamp(-127.0, 127.0) as i8 as u8),
+            );
+        }
+        while out.len() % 4 != 0 {
+            out.push(0);
+        }
+    }
+    let header = Header {
+        magic: qpolicy::Q8_MAGIC,
+        ..blob.header
+    };
+    let mut buf = vec![0u8; out.len() + 256];
+    let n = qpolicy::encode_q8(&header, &out, &mut buf)?;
+    buf.truncate(n);
+    Ok(buf)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::sac::{Sac, SacConfig};
+    use aerocharge_core::rng;
+
+    #[test]
+    fn quantized_actions_track_the_float_ones() {
+        let mut r = rng::seeded(3);
+        let sac = Sac::<f32>::new(SacConfig::default(), 42, 3, &mut r);
+        let blob = actor_blob(&sac.st.actor, ObservationMode::Paper, Head::Gaussian).unwrap();
+        let q8 = quantize_blob(&blob).unwrap();
+        // about a quarter of the size
+        assert!(q8.len() * 3 < blob.len(), "{} vs {}", q8.len(), blob.len());
+        let sc = Scenario::default();
+        let (mut f, mut q) = (
+            KernelPolicy::new(&blob, &sc).unwrap(),
+            KernelPolicy::new(&q8, &sc).unwrap(),
+        );
+        assert!(q.is_q8() && !f.is_q8());
+        let mut worst = 0.0f32;
+        for _ in 0..1000 {
+            let obs: Vec<f32> = (0..42).map(|_| rng::uniform(&mut r)).collect();
+            let (a, b) = (f.act_obs(&obs).unwrap(), q.act_obs(&obs).unwrap());
+            for j in 0..3 {
+                worst = worst.max((a[j] - b[j]).abs());
+            }
+        }
+        eprintln!("worst int8 action error over 1000 observations: {worst}");
+        assert!(worst < 0.02, "worst action error {worst}");
+        assert!(worst > 0.0, "quantization changes something");
+        // a corrupt float blob is refused before quantizing
+        assert!(quantize_blob(&blob[..blob.len() - 1]).is_err());
     }
 }

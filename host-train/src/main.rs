@@ -109,6 +109,24 @@ enum Command {
         #[arg(long, conflicts_with = "out")]
         resume: Option<PathBuf>,
     },
+    /// Post-training int8 quantization of a weight file, with its error report.
+    Quantize {
+        /// Float weight file (policy.bin).
+        #[arg(long)]
+        policy: PathBuf,
+        /// Int8 weight file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Scenario TOML for the evaluation.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Random observations for the action-error report.
+        #[arg(long, default_value_t = 10_000)]
+        samples: usize,
+        /// Episodes for the f1 comparison.
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+    },
     /// Throughput benchmarks.
     Bench {
         #[command(subcommand)]
@@ -306,6 +324,82 @@ fn run(cli: Cli) -> Result<()> {
                 || {},
             )?;
             emit(&evaluate::side_by_side(&learned, &base))?;
+        }
+        Command::Quantize {
+            policy: path,
+            out,
+            scenario,
+            samples,
+            episodes,
+        } => {
+            let s = scenario_file::load(scenario.as_deref())?;
+            if episodes == 0 || samples == 0 {
+                bail!("--episodes and --samples must be at least 1");
+            }
+            let blob =
+                std::fs::read(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+            let q8 = aerocharge_train::export::quantize_blob(&blob)
+                .with_context(|| path.display().to_string())?;
+            std::fs::write(&out, &q8)
+                .with_context(|| format!("{}: cannot write", out.display()))?;
+            let mut f = aerocharge_train::export::KernelPolicy::new(&blob, &s)
+                .with_context(|| path.display().to_string())?;
+            let mut q = aerocharge_train::export::KernelPolicy::new(&q8, &s)?;
+            let mut r = aerocharge_core::rng::seeded(1);
+            let dim = s.observation_len();
+            let (mut worst, mut sum) = (0.0f32, 0.0f64);
+            for _ in 0..samples {
+                let obs: Vec<f32> = (0..dim)
+                    .map(|_| aerocharge_core::rng::uniform(&mut r))
+                    .collect();
+                let (a, b) = (f.act_obs(&obs)?, q.act_obs(&obs)?);
+                for j in 0..3 {
+                    let e = (a[j] - b[j]).abs();
+                    worst = worst.max(e);
+                    sum += e as f64;
+                }
+            }
+            // and along the float policy's own trajectories (the states it flies)
+            let (mut worst_traj, mut sum_traj, mut n_traj) = (0.0f32, 0.0f64, 0usize);
+            let mut env = aerocharge_core::Env::new(s.clone())?;
+            let mut obs = [0.0f32; aerocharge_core::OBS_MAX];
+            let mut seed = 0;
+            while n_traj < samples {
+                env.reset(seed);
+                seed += 1;
+                while !env.is_done() && n_traj < samples {
+                    let n = env.observe(&mut obs)?;
+                    let (a, b) = (f.act_obs(&obs[..n])?, q.act_obs(&obs[..n])?);
+                    for j in 0..3 {
+                        let e = (a[j] - b[j]).abs();
+                        worst_traj = worst_traj.max(e);
+                        sum_traj += e as f64;
+                    }
+                    n_traj += 1;
+                    env.step(a)?;
+                }
+            }
+            let ef = evaluate::evaluate(&s, "f32", &mut f, episodes, 0, || {})?;
+            let eq = evaluate::evaluate(&s, "int8", &mut q, episodes, 0, || {})?;
+            let (f1f, f1q) = (
+                ef.get("f1").map_or(0.0, |x| x.mean),
+                eq.get("f1").map_or(0.0, |x| x.mean),
+            );
+            emitln(&format!(
+                "{}: {} bytes (float {} bytes); action error over {samples} uniform observations: max {worst:.3e}, mean {:.3e}",
+                out.display(),
+                q8.len(),
+                blob.len(),
+                sum / (3 * samples) as f64
+            ))?;
+            emitln(&format!(
+                "action error along the float policy's trajectories ({samples} states): max {worst_traj:.3e}, mean {:.3e}",
+                sum_traj / (3 * samples) as f64
+            ))?;
+            emitln(&format!(
+                "f1 over {episodes} episodes: float {f1f:.1}, int8 {f1q:.1} ({:+.2} %)",
+                100.0 * (f1q - f1f) / f1f.abs().max(1e-9)
+            ))?;
         }
         Command::Bench {
             what: BenchCommand::Env { scenario, steps },

@@ -21,7 +21,7 @@ use aerocharge_core::policy::Head;
 use aerocharge_core::{rng, Scenario};
 use aerocharge_firmware_sim::{Clock, Controller};
 use aerocharge_train::algo::sac::{Sac, SacConfig};
-use aerocharge_train::export::actor_blob;
+use aerocharge_train::export::{actor_blob, quantize_blob};
 use aerocharge_train::nn::mlp::MlpCache;
 
 const SEED: u64 = 7;
@@ -54,6 +54,7 @@ fn golden(dir: &Path) {
     )
     .unwrap();
     std::fs::write(dir.join("policy.bin"), &blob).unwrap();
+    std::fs::write(dir.join("policy_q8.bin"), quantize_blob(&blob).unwrap()).unwrap();
 
     let mut g = Vec::new();
     g.extend_from_slice(b"ACGD");
@@ -152,8 +153,9 @@ fn policy_on_cortex_m4_under_qemu() {
     let bytes = std::fs::read(&elf).unwrap();
     let (flash, ram) = footprint(&bytes);
     let weights = std::fs::metadata(data.join("policy.bin")).unwrap().len();
+    let weights_q8 = std::fs::metadata(data.join("policy_q8.bin")).unwrap().len();
     println!(
-        "image: flash {flash} bytes (weights {weights}), static RAM {ram} bytes; \
+        "image: flash {flash} bytes (float weights {weights}, int8 weights {weights_q8}), static RAM {ram} bytes; \
          the loop's state (Controller, on the stack) is {} bytes on this host",
         std::mem::size_of::<Controller>()
     );

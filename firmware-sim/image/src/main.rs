@@ -14,6 +14,7 @@
 #![no_main]
 
 use aerocharge_core::policy::{PolicyNet, Scratch};
+use aerocharge_core::qpolicy::{QPolicyNet, QScratch};
 use aerocharge_core::{Scenario, OBS_MAX};
 use aerocharge_firmware_sim::{Clock, Controller};
 use cortex_m::peripheral::syst::SystClkSource;
@@ -30,6 +31,8 @@ struct Aligned<T: ?Sized>(T);
 static POLICY_ALIGNED: &Aligned<[u8]> =
     &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/policy.bin")));
 static POLICY: &[u8] = &POLICY_ALIGNED.0;
+/// The same actor after `aerocharge quantize`: int8 weights.
+static POLICY_Q8: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/policy_q8.bin"));
 /// Golden data from the host (see `tests/tests/qemu.rs` for the layout).
 static GOLDEN: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/golden.bin"));
 
@@ -212,6 +215,69 @@ fn main() -> ! {
         total_macs,
         total * 1000 / total_macs.max(1)
     );
+
+    // the int8 kernel: error against the float golden actions, and its cost
+    match QPolicyNet::from_bytes(POLICY_Q8) {
+        Ok(qnet) => {
+            let mut qs = QScratch::new();
+            let mut q_err = 0.0f32;
+            let mut q_ok = dim <= OBS_MAX;
+            for k in 0..n_obs {
+                if !q_ok {
+                    break;
+                }
+                let mut ro = Reader {
+                    b: GOLDEN,
+                    at: obs_at + 4 * k * dim,
+                };
+                for v in obs[..dim].iter_mut() {
+                    *v = ro.f32().unwrap_or(f32::NAN);
+                }
+                let mut ra = Reader {
+                    b: GOLDEN,
+                    at: act_at + 12 * k,
+                };
+                match qnet.act(&obs[..dim], &mut qs) {
+                    Ok(u) => {
+                        for &ui in &u {
+                            let e = (ui - ra.f32().unwrap_or(f32::NAN)).abs();
+                            q_err = if e.is_nan() {
+                                f32::INFINITY
+                            } else {
+                                q_err.max(e)
+                            };
+                        }
+                    }
+                    Err(_) => q_ok = false,
+                }
+            }
+            hprintln!(
+                "int8: {} weight bytes, max abs action error {:e} against float",
+                POLICY_Q8.len(),
+                q_err
+            );
+            t.check("int8 actions within 0.05 of float", q_ok && q_err <= 0.05);
+            let mut qmarks = [0u64; 8];
+            let start = clock.now();
+            let _ = qnet.forward_with(&obs[..dim], &mut qs, |l| qmarks[l] = clock.now());
+            let mut prev = start;
+            for l in 0..layers {
+                hprintln!(
+                    "int8 layer {}: {} instructions",
+                    l,
+                    (qmarks[l] - prev) * INSTR_PER_TICK
+                );
+                prev = qmarks[l];
+            }
+            let total = (prev - start) * INSTR_PER_TICK;
+            hprintln!(
+                "int8 inference: {} instructions = {} milli-instructions per MAC",
+                total,
+                total * 1000 / total_macs.max(1)
+            );
+        }
+        Err(_) => t.check("int8 weights decode", false),
+    }
 
     // (b) one episode in the firmware loop against the host's
     r.at = act_at + 12 * n_obs;

@@ -1,0 +1,335 @@
+//! The int8 policy kernel: the same network as [`crate::policy`] with 8-bit
+//! weights and activations and 32-bit accumulation, for a quarter of the
+//! flash.
+//!
+//! ## Format (`b"ACQ8"`, version 1)
+//!
+//! A [`Blob`] with magic [`Q8_MAGIC`] and the same [`Header`]; per linear
+//! layer the parameter bytes hold `n_out` per-row weight scales (`f32`), the
+//! `n_out` biases (`f32`), then the `n_out x n_in` weights as `i8`, row by
+//! row, padded with zeros to a multiple of 4 bytes (so the next layer's
+//! floats stay 4-aligned).
+//!
+//! ## Arithmetic
+//!
+//! Each layer's input `x` is quantized symmetrically with one scale,
+//! `s_x = max |x| / 127`, `x_q = round(x / s_x)`; row `o` computes the exact
+//! integer dot product `acc = sum_i w_q[o][i] x_q[i]` (at most
+//! 256 * 127 * 127, far inside `i32`) and
+//! `y[o] = acc (s_w[o] s_x) + b[o]`. ReLU, SimAM and the tanh head run in
+//! `f32` as in the float kernel. Weights are quantized per output row
+//! (per channel) by `aerocharge quantize` on the host.
+
+use crate::policy::{
+    decode_as, encode_as, le_f32, simam, Blob, Header, KernelError, WeightError, MAX_WIDTH,
+};
+use crate::ACTION_DIM;
+
+/// The int8 blob's first four bytes.
+pub const Q8_MAGIC: [u8; 4] = *b"ACQ8";
+
+/// Bytes of one layer's int8 weights, padded to a multiple of 4.
+const fn padded(n: usize) -> usize {
+    n.div_ceil(4) * 4
+}
+
+/// Parameter bytes of an int8 network with layer sizes `sizes`.
+pub fn q8_param_bytes(sizes: &[u16]) -> usize {
+    sizes
+        .windows(2)
+        .map(|w| {
+            let (ni, no) = (w[0] as usize, w[1] as usize);
+            8 * no + padded(ni * no)
+        })
+        .sum()
+}
+
+/// Writes an int8 blob (header `magic` must be [`Q8_MAGIC`]; the checksum
+/// is computed here) into `out`; returns the length.
+pub fn encode_q8(header: &Header, params: &[u8], out: &mut [u8]) -> Result<usize, WeightError> {
+    encode_as(header, params, out, Q8_MAGIC, q8_param_bytes(&header.sizes))
+}
+
+/// Activation storage for [`QPolicyNet::act`].
+#[derive(Clone, Debug)]
+pub struct QScratch {
+    a: [f32; MAX_WIDTH],
+    b: [f32; MAX_WIDTH],
+    q: [i8; MAX_WIDTH],
+}
+
+impl QScratch {
+    /// Zeroed scratch, usable in a `static`.
+    pub const fn new() -> Self {
+        QScratch {
+            a: [0.0; MAX_WIDTH],
+            b: [0.0; MAX_WIDTH],
+            q: [0; MAX_WIDTH],
+        }
+    }
+}
+
+impl Default for QScratch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// A decoded, checked int8 policy borrowing its parameters.
+#[derive(Clone, Debug)]
+pub struct QPolicyNet<'a> {
+    header: Header,
+    params: &'a [u8],
+}
+
+impl<'a> QPolicyNet<'a> {
+    /// Decodes and checks an int8 blob (shape, length, checksum, every
+    /// scale and bias finite).
+    pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, WeightError> {
+        let Blob { header, params, .. } = decode_as(bytes, Q8_MAGIC, q8_param_bytes)?;
+        let mut off = 0;
+        for w in header.sizes.windows(2) {
+            let (ni, no) = (w[0] as usize, w[1] as usize);
+            let floats = &params[off..off + 8 * no];
+            if let Some(i) = floats.chunks_exact(4).position(|c| !le_f32(c).is_finite()) {
+                return Err(WeightError::NonFinite(off / 4 + i));
+            }
+            off += 8 * no + padded(ni * no);
+        }
+        Ok(QPolicyNet { header, params })
+    }
+
+    /// The header.
+    pub fn header(&self) -> &Header {
+        &self.header
+    }
+
+    /// Runs the network; returns the last layer's outputs.
+    pub fn forward<'s>(
+        &self,
+        obs: &[f32],
+        scratch: &'s mut QScratch,
+    ) -> Result<&'s [f32], KernelError> {
+        self.forward_with(obs, scratch, |_| {})
+    }
+
+    /// [`QPolicyNet::forward`] with a hook after each linear layer.
+    #[inline(never)]
+    pub fn forward_with<'s>(
+        &self,
+        obs: &[f32],
+        scratch: &'s mut QScratch,
+        mut after_layer: impl FnMut(usize),
+    ) -> Result<&'s [f32], KernelError> {
+        let n_in = self.header.obs_dim as usize;
+        if obs.len() != n_in {
+            return Err(KernelError::ObservationLength {
+                expected: n_in,
+                got: obs.len(),
+            });
+        }
+        if let Some(i) = obs.iter().position(|x| !x.is_finite()) {
+            return Err(KernelError::NonFiniteObservation(i));
+        }
+        let QScratch { a, b, q } = scratch;
+        let (mut x, mut y) = (a, b);
+        x[..n_in].copy_from_slice(obs);
+        let sizes = &self.header.sizes;
+        let layers = sizes.len() - 1;
+        let mut off = 0usize;
+        for l in 0..layers {
+            let (ni, no) = (sizes[l] as usize, sizes[l + 1] as usize);
+            let scales = &self.params[off..off + 4 * no];
+            let bias = &self.params[off + 4 * no..off + 8 * no];
+            let w = &self.params[off + 8 * no..off + 8 * no + ni * no];
+            off += 8 * no + padded(ni * no);
+            let s_x = quantize(&x[..ni], &mut q[..ni]);
+            for (((yo, row), sc), bo) in y[..no]
+                .iter_mut()
+                .zip(w.chunks_exact(ni))
+                .zip(scales.chunks_exact(4))
+                .zip(bias.chunks_exact(4))
+            {
+                let mut acc = 0i32;
+                for (&wi, &xi) in row.iter().zip(q.iter()) {
+                    acc += (wi as i8) as i32 * xi as i32;
+                }
+                *yo = acc as f32 * (le_f32(sc) * s_x) + le_f32(bo);
+            }
+            if l + 1 < layers {
+                for v in &mut y[..no] {
+                    *v = v.max(0.0);
+                }
+                if self.header.pfam_mask & (1 << l) != 0 {
+                    simam(&mut y[..no], self.header.pfam_lambda);
+                }
+            }
+            core::mem::swap(&mut x, &mut y);
+            after_layer(l);
+        }
+        let out = &x[..sizes[layers] as usize];
+        if out.iter().any(|v| !v.is_finite()) {
+            return Err(KernelError::NonFiniteOutput);
+        }
+        Ok(out)
+    }
+
+    /// The deterministic action `tanh(y[0..3])`, never NaN.
+    pub fn act(
+        &self,
+        obs: &[f32],
+        scratch: &mut QScratch,
+    ) -> Result<[f32; ACTION_DIM], KernelError> {
+        let y = self.forward(obs, scratch)?;
+        let mut u = [0.0f32; ACTION_DIM];
+        for (u, &m) in u.iter_mut().zip(y) {
+            *u = libm::tanhf(m);
+        }
+        Ok(u)
+    }
+}
+
+/// Symmetric int8 quantization of `x` into `q`; returns the scale `s_x`
+/// (0 for an all-zero input, which quantizes to zeros).
+#[inline]
+pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
+    let max = x.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    if !(max > 0.0) {
+        q.iter_mut().for_each(|v| *v = 0);
+        return 0.0;
+    }
+    let inv = 127.0 / max;
+    for (qi, &xi) in q.iter_mut().zip(x) {
+        *qi = libm::roundf(xi * inv).clamp(-127.0, 127.0) as i8;
+    }
+    max / 127.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::{Head, FORMAT_VERSION};
+    use crate::ObservationMode;
+
+    /// A 4-5-6 int8 net with PFAM, weights `((k * 37) mod 255) - 127`.
+    fn blob() -> std::vec::Vec<u8> {
+        let mut sizes = heapless::Vec::new();
+        for s in [4u16, 5, 6] {
+            sizes.push(s).unwrap();
+        }
+        let h = Header {
+            magic: Q8_MAGIC,
+            version: FORMAT_VERSION,
+            observation: ObservationMode::Paper,
+            obs_dim: 4,
+            action_dim: 3,
+            head: Head::Gaussian,
+            sizes,
+            pfam_mask: 1,
+            pfam_lambda: 1e-4,
+            checksum: 0,
+        };
+        let mut p = std::vec::Vec::new();
+        for (ni, no) in [(4usize, 5usize), (5, 6)] {
+            for o in 0..no {
+                p.extend_from_slice(&(0.01 * (o + 1) as f32).to_le_bytes());
+            }
+            for o in 0..no {
+                p.extend_from_slice(&(0.1 * o as f32 - 0.2).to_le_bytes());
+            }
+            for k in 0..ni * no {
+                p.push((((k * 37) % 255) as i32 - 127) as i8 as u8);
+            }
+            while p.len() % 4 != 0 {
+                p.push(0);
+            }
+        }
+        let mut out = std::vec![0u8; 1024];
+        let n = encode_q8(&h, &p, &mut out).unwrap();
+        out.truncate(n);
+        out
+    }
+
+    #[test]
+    fn quantize_by_hand() {
+        let mut q = [0i8; 4];
+        let s = quantize(&[0.5, -1.0, 0.25, 0.0], &mut q);
+        assert_eq!(q, [64, -127, 32, 0]);
+        assert!((s - 1.0 / 127.0).abs() < 1e-9);
+        assert_eq!(quantize(&[0.0; 4], &mut q), 0.0);
+        assert_eq!(q, [0; 4]);
+    }
+
+    #[test]
+    fn integer_layer_by_hand() {
+        let b = blob();
+        let net = QPolicyNet::from_bytes(&b).unwrap();
+        let mut s = QScratch::new();
+        let obs = [1.0f32, -0.5, 0.25, 0.0];
+        let y = net.forward(&obs, &mut s).unwrap().to_vec();
+        // layer 0 by hand: x_q = [127, -64, 32, 0], s_x = 1/127
+        let w = |k: usize| (((k * 37) % 255) as i32 - 127) as f32;
+        let xq = [127.0f32, -64.0, 32.0, 0.0];
+        let mut h = [0.0f32; 5];
+        for o in 0..5 {
+            let acc: f32 = (0..4).map(|i| w(o * 4 + i) * xq[i]).sum();
+            h[o] = (acc * (0.01 * (o + 1) as f32) / 127.0 + (0.1 * o as f32 - 0.2)).max(0.0);
+        }
+        simam(&mut h, 1e-4);
+        // layer 1 from the hand-made hidden activations
+        let mut q1 = [0i8; 5];
+        let s1 = quantize(&h, &mut q1);
+        for o in 0..6 {
+            let acc: f32 = (0..5).map(|i| w(o * 5 + i) * q1[i] as f32).sum();
+            let want = acc * (0.01 * (o + 1) as f32) * s1 + (0.1 * o as f32 - 0.2);
+            assert!(
+                (y[o] - want).abs() < 1e-4 * want.abs().max(1.0),
+                "{o}: {} vs {want}",
+                y[o]
+            );
+        }
+        let u = net.act(&obs, &mut s).unwrap();
+        assert!(u.iter().all(|v| v.abs() <= 1.0));
+    }
+
+    #[test]
+    fn malformed_q8_blobs_are_typed() {
+        let good = blob();
+        assert!(QPolicyNet::from_bytes(&good).is_ok());
+        assert_eq!(
+            QPolicyNet::from_bytes(&good[..good.len() - 1]).unwrap_err(),
+            WeightError::Truncated
+        );
+        let mut c = good.clone();
+        let last = c.len() - 2;
+        c[last] ^= 1;
+        assert!(matches!(
+            QPolicyNet::from_bytes(&c).unwrap_err(),
+            WeightError::Checksum { .. }
+        ));
+        // an f32 blob is not an int8 one, and the other way round
+        let mut m = good.clone();
+        m[3] = b'W';
+        assert_eq!(
+            QPolicyNet::from_bytes(&m).unwrap_err(),
+            WeightError::BadMagic
+        );
+        assert_eq!(
+            crate::policy::PolicyNet::from_bytes(&good).unwrap_err(),
+            WeightError::BadMagic
+        );
+        let net = QPolicyNet::from_bytes(&good).unwrap();
+        let mut s = QScratch::new();
+        assert_eq!(
+            net.act(&[f32::NAN, 0.0, 0.0, 0.0], &mut s).unwrap_err(),
+            KernelError::NonFiniteObservation(0)
+        );
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn never_panics_on_any_bytes(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..400)) {
+            let _ = QPolicyNet::from_bytes(&bytes);
+        }
+    }
+}
