@@ -194,7 +194,7 @@ impl<'a> QPolicyNet<'a> {
 #[inline]
 pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
     let max = x.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-    if !(max > 0.0) {
+    if max.is_nan() || max <= 0.0 {
         q.iter_mut().for_each(|v| *v = 0);
         return 0.0;
     }
