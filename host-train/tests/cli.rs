@@ -217,6 +217,57 @@ fn train_then_evaluate_through_the_kernel() {
         ]),
         "observations of 10 values",
     );
+    // int8: quantize with its report, then fly it through the int8 kernel
+    let q8 = dir.join("policy_q8.bin");
+    let out = aerocharge(&[
+        "quantize",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--out",
+        q8.to_str().unwrap(),
+        "--scenario",
+        sc.to_str().unwrap(),
+        "--samples",
+        "200",
+        "--episodes",
+        "2",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("f1 over 2 episodes: float") && text.contains("int8"),
+        "{text}"
+    );
+    let out = aerocharge(&[
+        "evaluate",
+        "--policy",
+        q8.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--scenario",
+        sc.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    fails_with(
+        &aerocharge(&[
+            "quantize",
+            "--policy",
+            q8.to_str().unwrap(),
+            "--out",
+            "/tmp/x.bin",
+            "--scenario",
+            sc.to_str().unwrap(),
+        ]),
+        "bad magic",
+    );
     // a corrupt blob is a typed one-line error
     let mut bytes = std::fs::read(&policy).unwrap();
     let n = bytes.len();
