@@ -4,6 +4,7 @@
 //!   PFAM in the actor, PER, and value-based reward centering (VRC).
 
 pub mod sac;
+pub mod td3;
 
 /// Concatenates `a` (`batch x na`) and `b` (`batch x nb`) row by row into
 /// `out` (`batch x (na + nb)`): the critic's `(s, a)` input.
@@ -19,5 +20,105 @@ pub fn concat_rows<T: Copy>(
     for r in 0..batch {
         out.extend_from_slice(&a[r * na..(r + 1) * na]);
         out.extend_from_slice(&b[r * nb..(r + 1) * nb]);
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod toy {
+    //! The toy task every off-policy algorithm must clear, and a central
+    //! difference helper.
+
+    use aerocharge_core::rng::{self, Rng};
+
+    use crate::replay::{Batch, ReplayBuffer};
+
+    /// What the toy harness needs of an agent.
+    pub trait ToyAgent {
+        /// An exploring action.
+        fn explore(&mut self, o: &[f32], r: &mut Rng) -> Vec<f32>;
+        /// One update on a minibatch.
+        fn learn(&mut self, b: &Batch, r: &mut Rng);
+        /// The deterministic action.
+        fn greedy(&mut self, o: &[f32]) -> Vec<f32>;
+    }
+
+    /// A point in [-1, 1]^2 steered to the origin: `p' = clip(p + 0.2 a)`,
+    /// `r = -|p'|`, 25 steps from a uniform start. Uniform random actions
+    /// score about -17; flying straight in scores about -2.
+    struct Point {
+        p: [f32; 2],
+        t: usize,
+    }
+
+    impl Point {
+        fn reset(r: &mut Rng) -> Point {
+            Point {
+                p: [2.0 * rng::uniform(r) - 1.0, 2.0 * rng::uniform(r) - 1.0],
+                t: 0,
+            }
+        }
+        fn step(&mut self, a: &[f32]) -> (f32, bool) {
+            for k in 0..2 {
+                self.p[k] = (self.p[k] + 0.2 * a[k].clamp(-1.0, 1.0)).clamp(-1.0, 1.0);
+            }
+            self.t += 1;
+            (-(self.p[0].hypot(self.p[1])), self.t == 25)
+        }
+    }
+
+    /// Trains `agent` for `steps` (uniform actions for the first `warmup`,
+    /// one update per step after), then returns its mean deterministic
+    /// return over 20 episodes.
+    pub fn point_task_return(
+        agent: &mut impl ToyAgent,
+        r: &mut Rng,
+        steps: usize,
+        warmup: usize,
+    ) -> f32 {
+        let mut buf = ReplayBuffer::new(2, 2, 100_000);
+        let mut batch = Batch::default();
+        let mut env = Point::reset(r);
+        for step in 0..steps {
+            let o = env.p;
+            let a: Vec<f32> = if step < warmup {
+                vec![2.0 * rng::uniform(r) - 1.0, 2.0 * rng::uniform(r) - 1.0]
+            } else {
+                agent.explore(&o, r)
+            };
+            let (rew, end) = env.step(&a);
+            buf.push(&o, &a, rew, &env.p, false);
+            if end {
+                env = Point::reset(r);
+            }
+            if step >= warmup {
+                buf.sample(r, 64, &mut batch);
+                agent.learn(&batch, r);
+            }
+        }
+        let mut total = 0.0;
+        for _ in 0..20 {
+            let mut e = Point::reset(r);
+            loop {
+                let a = agent.greedy(&e.p);
+                let (rew, end) = e.step(&a);
+                total += rew;
+                if end {
+                    break;
+                }
+            }
+        }
+        total / 20.0
+    }
+
+    /// `(f(x + h) - f(x - h)) / 2h` at coordinate `i`, `h = 1e-6`.
+    pub fn fd_param(x: &mut [f64], i: usize, mut f: impl FnMut(&[f64]) -> f64) -> f64 {
+        let h = 1e-6;
+        let x0 = x[i];
+        x[i] = x0 + h;
+        let fp = f(x);
+        x[i] = x0 - h;
+        let fm = f(x);
+        x[i] = x0;
+        (fp - fm) / (2.0 * h)
     }
 }

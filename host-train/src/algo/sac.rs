@@ -162,7 +162,7 @@ pub struct Sac<T> {
 }
 
 /// `(a(), b())`, on two threads when `par`.
-fn both<A: Send, B: Send>(
+pub(crate) fn both<A: Send, B: Send>(
     par: bool,
     a: impl FnOnce() -> A + Send,
     b: impl FnOnce() -> B + Send,
@@ -175,7 +175,7 @@ fn both<A: Send, B: Send>(
 }
 
 /// One critic's forward pass on `qin`, the values into `out`.
-fn q_forward<T: Real>(
+pub(crate) fn q_forward<T: Real>(
     net: &Mlp<T>,
     qin: &[T],
     batch: usize,
@@ -215,7 +215,7 @@ fn q_loss_grad<T: Real>(
     loss
 }
 
-fn to_t<T: Real>(src: &[f32], dst: &mut Vec<T>) {
+pub(crate) fn to_t<T: Real>(src: &[f32], dst: &mut Vec<T>) {
     dst.clear();
     dst.extend(src.iter().map(|&v| T::c(v as f64)));
 }
@@ -721,33 +721,22 @@ mod tests {
         assert!((tail - avg).abs() < 0.05 * avg);
     }
 
-    /// A point in [-1, 1]^2 steered to the origin: `p' = clip(p + 0.2 a)`,
-    /// `r = -|p'|`, 25 steps from a uniform start. Uniform random actions
-    /// score about -17; flying straight in scores about -2.
-    pub(crate) struct Point {
-        pub p: [f32; 2],
-        pub t: usize,
-    }
-
-    impl Point {
-        pub(crate) fn reset(r: &mut Rng) -> Point {
-            Point {
-                p: [2.0 * rng::uniform(r) - 1.0, 2.0 * rng::uniform(r) - 1.0],
-                t: 0,
-            }
+    impl crate::algo::toy::ToyAgent for Sac<f32> {
+        fn explore(&mut self, o: &[f32], r: &mut Rng) -> Vec<f32> {
+            self.act(o, r)
         }
-        pub(crate) fn step(&mut self, a: &[f32]) -> (f32, bool) {
-            for k in 0..2 {
-                self.p[k] = (self.p[k] + 0.2 * a[k].clamp(-1.0, 1.0)).clamp(-1.0, 1.0);
-            }
-            self.t += 1;
-            (-(self.p[0].hypot(self.p[1])), self.t == 25)
+        fn learn(&mut self, b: &Batch, r: &mut Rng) {
+            self.update(b, r);
+        }
+        fn greedy(&mut self, o: &[f32]) -> Vec<f32> {
+            let mut c = MlpCache::default();
+            let y = self.st.actor.forward(o, 1, &mut c);
+            (0..self.act_dim).map(|j| y[j].tanh()).collect()
         }
     }
 
     #[test]
     fn solves_point_to_target() {
-        use crate::replay::ReplayBuffer;
         let cfg = SacConfig {
             hidden: vec![64, 64],
             lr: 1e-3,
@@ -755,45 +744,7 @@ mod tests {
         };
         let mut r = rng::seeded(2024);
         let mut sac = Sac::<f32>::new(cfg, 2, 2, &mut r);
-        let mut buf = ReplayBuffer::new(2, 2, 100_000);
-        let mut batch = Batch::default();
-        let mut env = Point::reset(&mut r);
-        for step in 0..6000 {
-            let o = env.p;
-            let a: Vec<f32> = if step < 500 {
-                vec![
-                    2.0 * rng::uniform(&mut r) - 1.0,
-                    2.0 * rng::uniform(&mut r) - 1.0,
-                ]
-            } else {
-                sac.act(&o, &mut r)
-            };
-            let (rew, end) = env.step(&a);
-            buf.push(&o, &a, rew, &env.p, false);
-            if end {
-                env = Point::reset(&mut r);
-            }
-            if step >= 500 {
-                buf.sample(&mut r, 64, &mut batch);
-                sac.update(&batch, &mut r);
-            }
-        }
-        // deterministic evaluation: tanh(mean)
-        let mut total = 0.0;
-        let mut cache = MlpCache::default();
-        for _ in 0..20 {
-            let mut e = Point::reset(&mut r);
-            loop {
-                let y = sac.st.actor.forward(&e.p, 1, &mut cache);
-                let a = [y[0].tanh(), y[1].tanh()];
-                let (rew, end) = e.step(&a);
-                total += rew;
-                if end {
-                    break;
-                }
-            }
-        }
-        let mean = total / 20.0;
+        let mean = crate::algo::toy::point_task_return(&mut sac, &mut r, 6000, 500);
         assert!(
             mean > -5.0,
             "mean deterministic return {mean} (random is about -17)"
