@@ -5,6 +5,7 @@
 
 pub mod sac;
 pub mod td3;
+pub mod tqc;
 
 /// Concatenates `a` (`batch x na`) and `b` (`batch x nb`) row by row into
 /// `out` (`batch x (na + nb)`): the critic's `(s, a)` input.
