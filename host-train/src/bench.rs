@@ -134,7 +134,7 @@ pub fn train_steps(
     // two more than timed: the warm-up, and one never run, so the timed
     // episodes end before the final evaluation and checkpoint
     cfg.episodes = episodes + 2;
-    cfg.sac.hidden = hidden.to_vec();
+    cfg.set_hidden(hidden.to_vec());
     cfg.learning_starts = cfg.batch;
     cfg.threads = threads;
     cfg.eval_every = usize::MAX / 2;
@@ -156,4 +156,40 @@ pub fn train_steps(
         steps_per_s: steps as f64 / seconds,
         ns_per_step: seconds * 1e9 / steps as f64,
     })
+}
+
+/// Times `n` updates of the learner `cfg` describes (batch `cfg.batch`) on
+/// random transitions with random IS weights, after five warm-up updates.
+pub fn learner_updates(cfg: &crate::train::TrainConfig, obs_dim: usize, n: u64) -> UpdateBench {
+    use crate::replay::Batch;
+    let mut r = rng::seeded(7);
+    let state = cfg.fresh_learner(obs_dim, &mut r);
+    let mut learner = cfg.learner(state, obs_dim);
+    let batch = cfg.batch;
+    let mut u = |k: usize| (0..k).map(|_| rng::uniform(&mut r)).collect::<Vec<f32>>();
+    let b = Batch {
+        size: batch,
+        obs: u(batch * obs_dim),
+        act: u(batch * 3),
+        rew: u(batch),
+        next_obs: u(batch * obs_dim),
+        done: vec![0.0; batch],
+        idx: (0..batch).collect(),
+        weight: u(batch),
+    };
+    let mut r = rng::seeded(8);
+    for _ in 0..5 {
+        learner.update(&b, &mut r);
+    }
+    let start = Instant::now();
+    for _ in 0..n {
+        black_box(learner.update(&b, &mut r));
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    UpdateBench {
+        updates: n,
+        seconds,
+        updates_per_s: n as f64 / seconds,
+        gflops: f64::NAN,
+    }
 }

@@ -63,7 +63,7 @@ enum Command {
     },
     /// Train SAC-PPV, SAC or an ablation; writes a run directory (see README).
     Train {
-        /// sac-ppv (PFAM + PER + VRC) or sac (none); add components with --pfam/--per/--vrc.
+        /// sac-ppv (PFAM + PER + VRC), sac (none; add them with --pfam/--per/--vrc), td3 or tqc.
         #[arg(long, default_value = "sac-ppv")]
         algo: String,
         /// Add PFAM (SimAM) to the actor.
@@ -145,8 +145,12 @@ enum BenchCommand {
         #[arg(long, default_value_t = 5_000_000)]
         steps: u64,
     },
-    /// SAC-PPV updates per second at 256-256 and 64-64 (batch 256), and GFLOP/s.
+    /// Updates per second at 256-256 and 64-64 (batch 256): SAC-PPV with GFLOP/s
+    /// and end-to-end env steps/s, or another algorithm.
     Train {
+        /// sac-ppv, sac, td3 or tqc.
+        #[arg(long, default_value = "sac-ppv")]
+        algo: String,
         /// Updates to time per configuration.
         #[arg(long, default_value_t = 300)]
         updates: u64,
@@ -255,7 +259,7 @@ fn run(cli: Cli) -> Result<()> {
                 (None, Some(dir)) => {
                     let s = scenario_file::load(scenario.as_deref())?;
                     let Some(mut cfg) = train::TrainConfig::preset(&algo) else {
-                        bail!("--algo `{algo}`: unknown; choose sac-ppv or sac");
+                        bail!("--algo `{algo}`: unknown; choose sac-ppv, sac, td3 or tqc");
                     };
                     cfg.seed = seed;
                     cfg.per |= per;
@@ -265,7 +269,7 @@ fn run(cli: Cli) -> Result<()> {
                         cfg.episodes = n;
                     }
                     if let Some(h) = hidden {
-                        cfg.sac.hidden = h;
+                        cfg.set_hidden(h);
                     }
                     if let Some(n) = learning_starts {
                         cfg.learning_starts = n;
@@ -415,8 +419,28 @@ fn run(cli: Cli) -> Result<()> {
             ))?;
         }
         Command::Bench {
-            what: BenchCommand::Train { updates },
+            what: BenchCommand::Train { algo, updates },
         } => {
+            let Some(preset) = train::TrainConfig::preset(&algo) else {
+                bail!("--algo `{algo}`: unknown; choose sac-ppv, sac, td3 or tqc");
+            };
+            if algo != "sac-ppv" {
+                for threads in [1, 2] {
+                    for hidden in [vec![256, 256], vec![64, 64]] {
+                        let mut cfg = train::TrainConfig {
+                            threads,
+                            ..preset.clone()
+                        };
+                        cfg.set_hidden(hidden.clone());
+                        let b = bench::learner_updates(&cfg, 42, updates);
+                        emitln(&format!(
+                            "{algo} {hidden:?} batch 256, {threads} thread(s): {:.1} updates/s",
+                            b.updates_per_s
+                        ))?;
+                    }
+                }
+                return Ok(());
+            }
             for threads in [1, 2] {
                 for hidden in [vec![256, 256], vec![64, 64]] {
                     let cfg = aerocharge_train::algo::sac::SacConfig {

@@ -21,12 +21,14 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use aerocharge_core::policy::Head;
 use aerocharge_core::rng::{self, Rng};
 use aerocharge_core::{Env, Scenario, OBS_MAX};
 use serde::{Deserialize, Serialize};
 
-use crate::algo::sac::{Sac, SacConfig, SacState};
+use crate::algo::sac::{Sac, SacConfig};
+use crate::algo::td3::{Td3, Td3Config};
+use crate::algo::tqc::{Tqc, TqcConfig};
+use crate::algo::{Learner, LearnerState};
 use crate::evaluate::{evaluate, Evaluation};
 use crate::export::{actor_blob, KernelPolicy};
 use crate::replay::{Batch, PrioritizedReplay, ReplayBuffer};
@@ -49,6 +51,10 @@ pub const EVAL_HEADER: &str =
 pub enum Algo {
     /// SAC with the switches in [`TrainConfig`].
     Sac,
+    /// TD3.
+    Td3,
+    /// TQC.
+    Tqc,
 }
 
 /// Everything a training run is configured by.
@@ -86,6 +92,10 @@ pub struct TrainConfig {
     pub threads: usize,
     /// The SAC networks and losses.
     pub sac: SacConfig,
+    /// TD3's.
+    pub td3: Td3Config,
+    /// TQC's.
+    pub tqc: TqcConfig,
 }
 
 impl Default for TrainConfig {
@@ -106,6 +116,8 @@ impl Default for TrainConfig {
             checkpoint_every: 50,
             threads: 2,
             sac: SacConfig::default(),
+            td3: Td3Config::default(),
+            tqc: TqcConfig::default(),
         }
     }
 }
@@ -116,18 +128,35 @@ impl TrainConfig {
         let mut c = TrainConfig::default();
         match name {
             "sac-ppv" => {}
-            "sac" => {
+            "sac" | "td3" | "tqc" => {
                 c.per = false;
                 c.sac.pfam = false;
                 c.sac.vrc = false;
+                c.algo = match name {
+                    "td3" => Algo::Td3,
+                    "tqc" => Algo::Tqc,
+                    _ => Algo::Sac,
+                };
             }
             _ => return None,
         }
         Some(c)
     }
 
-    /// The variant's name: `sac-ppv`, `sac`, or `sac+pfam+per` and so on.
+    /// The variant's name: `sac-ppv`, `sac`, `sac+pfam+per` and so on,
+    /// `td3`, `tqc` (with `+per` where on).
     pub fn name(&self) -> String {
+        match self.algo {
+            Algo::Td3 => {
+                return if self.per {
+                    "td3+per".into()
+                } else {
+                    "td3".into()
+                }
+            }
+            Algo::Tqc => return "tqc".into(),
+            Algo::Sac => {}
+        }
         let on = [
             (self.sac.pfam, "pfam"),
             (self.per, "per"),
@@ -146,10 +175,63 @@ impl TrainConfig {
         s
     }
 
+    /// Fresh networks of the chosen algorithm for observations of `od`.
+    pub fn fresh_learner(&self, od: usize, rng: &mut Rng) -> LearnerState {
+        match self.algo {
+            Algo::Sac => LearnerState::Sac(Sac::<f32>::new(self.sac.clone(), od, 3, rng).st),
+            Algo::Td3 => LearnerState::Td3(Td3::<f32>::new(self.td3.clone(), od, 3, rng).st),
+            Algo::Tqc => LearnerState::Tqc(Tqc::<f32>::new(self.tqc.clone(), od, 3, rng).st),
+        }
+    }
+
+    /// The learner for `state` under this config.
+    pub fn learner(&self, state: LearnerState, od: usize) -> Learner {
+        Learner::from_state(state, &self.sac, &self.td3, &self.tqc, od, self.threads > 1)
+    }
+
+    /// Hidden widths of the chosen algorithm.
+    pub fn hidden(&self) -> &[usize] {
+        match self.algo {
+            Algo::Sac => &self.sac.hidden,
+            Algo::Td3 => &self.td3.hidden,
+            Algo::Tqc => &self.tqc.hidden,
+        }
+    }
+
+    /// Sets the hidden widths of the chosen algorithm.
+    pub fn set_hidden(&mut self, h: Vec<usize>) {
+        match self.algo {
+            Algo::Sac => self.sac.hidden = h,
+            Algo::Td3 => self.td3.hidden = h,
+            Algo::Tqc => self.tqc.hidden = h,
+        }
+    }
+
     /// Checks the values; the error names the field and the range.
     pub fn validate(&self) -> Result<(), TrainError> {
         let bad =
             |field: &'static str, allowed: &'static str| Err(TrainError::Config { field, allowed });
+        if self.algo == Algo::Tqc && self.per {
+            return bad(
+                "per",
+                "false for tqc (its quantile loss has no single TD error)",
+            );
+        }
+        if self.algo != Algo::Sac && (self.sac.pfam || self.sac.vrc) {
+            return bad("sac.pfam / sac.vrc", "false unless algo = sac");
+        }
+        if self.td3.policy_delay == 0 {
+            return bad("td3.policy_delay", ">= 1");
+        }
+        if self.tqc.n_critics == 0
+            || self.tqc.n_quantiles == 0
+            || self.tqc.drop_per_critic >= self.tqc.n_quantiles
+        {
+            return bad(
+                "tqc",
+                "n_critics >= 1, n_quantiles >= 1, drop_per_critic < n_quantiles",
+            );
+        }
         if self.episodes == 0 {
             return bad("episodes", ">= 1");
         }
@@ -171,17 +253,16 @@ impl TrainConfig {
         if !(self.sac.tau > 0.0 && self.sac.tau <= 1.0) {
             return bad("sac.tau", "(0, 1]");
         }
-        if self.sac.hidden.is_empty()
+        if self.hidden().is_empty()
             || self
-                .sac
-                .hidden
+                .hidden()
                 .iter()
                 .any(|h| !(2..=aerocharge_core::policy::MAX_WIDTH).contains(h))
         {
-            return bad("sac.hidden", "1..=5 layers of 2..=256 units");
+            return bad("hidden", "1..=5 layers of 2..=256 units");
         }
-        if self.sac.hidden.len() + 1 > aerocharge_core::policy::MAX_LAYERS {
-            return bad("sac.hidden", "1..=5 layers of 2..=256 units");
+        if self.hidden().len() + 1 > aerocharge_core::policy::MAX_LAYERS {
+            return bad("hidden", "1..=5 layers of 2..=256 units");
         }
         if self.eval_every == 0 || self.checkpoint_every == 0 || self.eval_episodes == 0 {
             return bad("eval_every / checkpoint_every / eval_episodes", ">= 1");
@@ -283,7 +364,7 @@ pub struct Checkpoint {
     /// Wall seconds so far.
     pub wall_s: f64,
     /// The learner.
-    pub sac: SacState<f32>,
+    pub learner: LearnerState,
     /// The replay buffer.
     pub replay: Replay,
     /// The run's RNG (actions, minibatches).
@@ -296,7 +377,7 @@ pub struct Checkpoint {
 pub struct Trainer {
     /// The checkpointable state.
     pub ck: Checkpoint,
-    sac: Sac<f32>,
+    learner: Learner,
     dir: PathBuf,
     env: Env,
 }
@@ -344,7 +425,7 @@ impl Trainer {
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         let od = scenario.observation_len();
         let mut rng = rng::seeded(cfg.seed ^ 0x5AC0_5AC0);
-        let sac = Sac::<f32>::new(cfg.sac.clone(), od, 3, &mut rng);
+        let learner = cfg.fresh_learner(od, &mut rng);
         let replay = if cfg.per {
             Replay::Prioritized(PrioritizedReplay::new(
                 od,
@@ -365,7 +446,7 @@ impl Trainer {
             episodes_done: 0,
             steps: 0,
             wall_s: 0.0,
-            sac: sac.st,
+            learner,
             replay,
             rng,
             metrics_rows: Vec::new(),
@@ -402,10 +483,9 @@ impl Trainer {
     fn start(ck: Checkpoint, dir: &Path) -> Result<Trainer, TrainError> {
         let env = Env::new(ck.scenario.clone())?;
         let od = ck.scenario.observation_len();
-        let mut sac = Sac::from_state(ck.config.sac.clone(), ck.sac.clone(), od, 3);
-        sac.set_parallel(ck.config.threads > 1);
+        let learner = ck.config.learner(ck.learner.clone(), od);
         let t = Trainer {
-            sac,
+            learner,
             ck,
             dir: dir.to_owned(),
             env,
@@ -446,11 +526,8 @@ impl Trainer {
 
     /// The actor as a weight blob.
     pub fn policy_blob(&self) -> Result<Vec<u8>, TrainError> {
-        Ok(actor_blob(
-            &self.sac.st.actor,
-            self.ck.scenario.observation,
-            Head::Gaussian,
-        )?)
+        let (actor, head) = self.learner.actor();
+        Ok(actor_blob(actor, self.ck.scenario.observation, head)?)
     }
 
     /// Evaluates the current actor through the kernel.
@@ -488,8 +565,7 @@ impl Trainer {
             let a: [f32; 3] = if (self.ck.steps as usize) < cfg.learning_starts {
                 std::array::from_fn(|_| 2.0 * rng::uniform(&mut self.ck.rng) - 1.0)
             } else {
-                let a = self.sac.act(&obs[..n], &mut self.ck.rng);
-                [a[0], a[1], a[2]]
+                self.learner.act(&obs[..n], &mut self.ck.rng)
             };
             let out = self
                 .env
@@ -505,14 +581,16 @@ impl Trainer {
                 let stats = match &mut self.ck.replay {
                     Replay::Uniform(b) => {
                         b.sample(&mut self.ck.rng, cfg.batch, &mut batch);
-                        self.sac.update(&batch, &mut self.ck.rng)
+                        self.learner.update(&batch, &mut self.ck.rng)
                     }
                     Replay::Prioritized(p) => {
                         let progress = (self.ck.steps as f64 / planned).min(1.0);
                         let beta = cfg.per_beta0 + (1.0 - cfg.per_beta0) * progress;
                         p.sample(&mut self.ck.rng, cfg.batch, beta, &mut batch);
-                        let s = self.sac.update(&batch, &mut self.ck.rng);
-                        p.update(&batch.idx, self.sac.td_errors());
+                        let s = self.learner.update(&batch, &mut self.ck.rng);
+                        if let Some(td) = self.learner.td_errors() {
+                            p.update(&batch.idx, td);
+                        }
                         s
                     }
                 };
@@ -538,9 +616,9 @@ impl Trainer {
             m.f1_over_f2,
             m.final_jain,
             m.lost_bits,
-            self.sac.alpha(),
+            self.learner.temperature(),
             critic_loss,
-            self.sac.st.r_bar,
+            self.learner.r_bar(),
             self.ck.wall_s
         );
         self.append("metrics.csv", &row)?;
@@ -575,7 +653,7 @@ impl Trainer {
 
     /// Writes `checkpoint.bin` and `policy.bin` atomically.
     pub fn checkpoint(&mut self) -> Result<(), TrainError> {
-        self.ck.sac = self.sac.st.clone();
+        self.ck.learner = self.learner.state();
         let bytes = postcard::to_allocvec(&self.ck).map_err(|e| io_err(&self.dir, e))?;
         write_atomic(&self.dir.join("checkpoint.bin"), &bytes)?;
         write_atomic(&self.dir.join("policy.bin"), &self.policy_blob()?)
@@ -585,6 +663,7 @@ impl Trainer {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use aerocharge_core::policy::Head;
 
     fn tiny() -> (TrainConfig, Scenario) {
         let mut cfg = TrainConfig::preset("sac-ppv").unwrap();
@@ -722,12 +801,59 @@ mod tests {
     }
 
     #[test]
+    fn td3_and_tqc_train_resume_and_fly() {
+        for algo in ["td3", "tqc"] {
+            let (base, sc) = tiny();
+            let mut cfg = TrainConfig::preset(algo).unwrap();
+            cfg.episodes = base.episodes;
+            cfg.batch = base.batch;
+            cfg.buffer = base.buffer;
+            cfg.learning_starts = base.learning_starts;
+            cfg.eval_every = base.eval_every;
+            cfg.eval_episodes = base.eval_episodes;
+            cfg.checkpoint_every = base.checkpoint_every;
+            cfg.set_hidden(vec![16, 16]);
+            if algo == "tqc" {
+                cfg.tqc.n_critics = 2;
+                cfg.tqc.n_quantiles = 5;
+                cfg.tqc.drop_per_critic = 1;
+            }
+            let (full, part) = (tmp(&format!("{algo}-full")), tmp(&format!("{algo}-part")));
+            run(&cfg, &sc, &full);
+            let mut t = Trainer::new(cfg.clone(), sc.clone(), &part).unwrap();
+            for _ in 0..3 {
+                t.episode().unwrap();
+            }
+            drop(t);
+            let mut t = Trainer::resume(&part, None).unwrap();
+            while !t.finished() {
+                t.episode().unwrap();
+            }
+            assert_eq!(metrics(&full), metrics(&part), "{algo}");
+            let blob = std::fs::read(full.join("policy.bin")).unwrap();
+            let net = aerocharge_core::policy::PolicyNet::from_bytes(&blob).unwrap();
+            let want = if algo == "td3" {
+                Head::Deterministic
+            } else {
+                Head::Gaussian
+            };
+            assert_eq!(net.header().head, want);
+            assert!(KernelPolicy::new(&blob, &sc).is_ok());
+        }
+        let mut bad = TrainConfig::preset("tqc").unwrap();
+        bad.per = true;
+        assert!(bad.validate().is_err());
+    }
+
+    #[test]
     fn presets_and_names() {
         assert_eq!(TrainConfig::preset("sac-ppv").unwrap().name(), "sac-ppv");
         let mut c = TrainConfig::preset("sac").unwrap();
         assert_eq!(c.name(), "sac");
         c.per = true;
         assert_eq!(c.name(), "sac+per");
-        assert!(TrainConfig::preset("td3").is_none());
+        assert_eq!(TrainConfig::preset("td3").unwrap().name(), "td3");
+        assert_eq!(TrainConfig::preset("tqc").unwrap().name(), "tqc");
+        assert!(TrainConfig::preset("ppo").is_none());
     }
 }

@@ -123,3 +123,134 @@ pub(crate) mod toy {
         (fp - fm) / (2.0 * h)
     }
 }
+
+use aerocharge_core::policy::Head;
+use aerocharge_core::rng::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::nn::mlp::Mlp;
+use crate::replay::Batch;
+
+/// The off-policy learners behind one interface, for the training loop.
+#[derive(Clone, Debug)]
+pub enum Learner {
+    /// SAC / SAC-PPV.
+    Sac(Box<sac::Sac<f32>>),
+    /// TD3.
+    Td3(Box<td3::Td3<f32>>),
+    /// TQC.
+    Tqc(Box<tqc::Tqc<f32>>),
+}
+
+/// A learner's checkpointable state.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum LearnerState {
+    /// SAC's.
+    Sac(sac::SacState<f32>),
+    /// TD3's.
+    Td3(td3::Td3State<f32>),
+    /// TQC's.
+    Tqc(tqc::TqcState<f32>),
+}
+
+/// What the training loop logs of an update.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Stats {
+    /// The critics' loss.
+    pub critic_loss: f64,
+}
+
+impl Learner {
+    /// Rebuilds a learner from its state and configs.
+    pub fn from_state(
+        st: LearnerState,
+        sac_cfg: &sac::SacConfig,
+        td3_cfg: &td3::Td3Config,
+        tqc_cfg: &tqc::TqcConfig,
+        obs_dim: usize,
+        parallel: bool,
+    ) -> Learner {
+        match st {
+            LearnerState::Sac(s) => {
+                let mut l = sac::Sac::from_state(sac_cfg.clone(), s, obs_dim, 3);
+                l.set_parallel(parallel);
+                Learner::Sac(Box::new(l))
+            }
+            LearnerState::Td3(s) => {
+                let mut l = td3::Td3::from_state(td3_cfg.clone(), s, obs_dim, 3);
+                l.set_parallel(parallel);
+                Learner::Td3(Box::new(l))
+            }
+            LearnerState::Tqc(s) => Learner::Tqc(Box::new(tqc::Tqc::from_state(
+                tqc_cfg.clone(),
+                s,
+                obs_dim,
+                3,
+            ))),
+        }
+    }
+
+    /// The state to checkpoint.
+    pub fn state(&self) -> LearnerState {
+        match self {
+            Learner::Sac(l) => LearnerState::Sac(l.st.clone()),
+            Learner::Td3(l) => LearnerState::Td3(l.st.clone()),
+            Learner::Tqc(l) => LearnerState::Tqc(l.st.clone()),
+        }
+    }
+
+    /// An exploring action.
+    pub fn act(&mut self, obs: &[f32], rng: &mut Rng) -> [f32; 3] {
+        let a = match self {
+            Learner::Sac(l) => l.act(obs, rng),
+            Learner::Td3(l) => l.act(obs, rng),
+            Learner::Tqc(l) => l.act(obs, rng),
+        };
+        [a[0], a[1], a[2]]
+    }
+
+    /// One update.
+    pub fn update(&mut self, b: &Batch, rng: &mut Rng) -> Stats {
+        let critic_loss = match self {
+            Learner::Sac(l) => l.update(b, rng).critic_loss,
+            Learner::Td3(l) => l.update(b, rng).0,
+            Learner::Tqc(l) => l.update(b, rng).0,
+        };
+        Stats { critic_loss }
+    }
+
+    /// TD errors of the last update, for PER (SAC and TD3).
+    pub fn td_errors(&self) -> Option<&[f32]> {
+        match self {
+            Learner::Sac(l) => Some(l.td_errors()),
+            Learner::Td3(l) => Some(l.td_errors()),
+            Learner::Tqc(_) => None,
+        }
+    }
+
+    /// The actor and the head to export it with.
+    pub fn actor(&self) -> (&Mlp<f32>, Head) {
+        match self {
+            Learner::Sac(l) => (&l.st.actor, Head::Gaussian),
+            Learner::Td3(l) => (&l.st.actor, Head::Deterministic),
+            Learner::Tqc(l) => (&l.st.actor, Head::Gaussian),
+        }
+    }
+
+    /// The entropy temperature (0 for TD3).
+    pub fn temperature(&self) -> f64 {
+        match self {
+            Learner::Sac(l) => l.alpha() as f64,
+            Learner::Td3(_) => 0.0,
+            Learner::Tqc(l) => l.alpha() as f64,
+        }
+    }
+
+    /// VRC's `r_bar` (0 where it does not apply).
+    pub fn r_bar(&self) -> f64 {
+        match self {
+            Learner::Sac(l) => l.st.r_bar,
+            _ => 0.0,
+        }
+    }
+}
