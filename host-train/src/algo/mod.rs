@@ -4,6 +4,7 @@
 //!   PFAM in the actor, PER, and value-based reward centering (VRC).
 
 pub mod sac;
+pub mod ppo;
 pub mod td3;
 pub mod tqc;
 
@@ -46,19 +47,19 @@ pub(crate) mod toy {
     /// A point in [-1, 1]^2 steered to the origin: `p' = clip(p + 0.2 a)`,
     /// `r = -|p'|`, 25 steps from a uniform start. Uniform random actions
     /// score about -17; flying straight in scores about -2.
-    struct Point {
-        p: [f32; 2],
+    pub struct Point {
+        pub p: [f32; 2],
         t: usize,
     }
 
     impl Point {
-        fn reset(r: &mut Rng) -> Point {
+        pub fn reset(r: &mut Rng) -> Point {
             Point {
                 p: [2.0 * rng::uniform(r) - 1.0, 2.0 * rng::uniform(r) - 1.0],
                 t: 0,
             }
         }
-        fn step(&mut self, a: &[f32]) -> (f32, bool) {
+        pub fn step(&mut self, a: &[f32]) -> (f32, bool) {
             for k in 0..2 {
                 self.p[k] = (self.p[k] + 0.2 * a[k].clamp(-1.0, 1.0)).clamp(-1.0, 1.0);
             }
