@@ -121,16 +121,21 @@ pub fn sac_updates(
 }
 
 /// End-to-end training throughput: environment steps per second of
-/// [`crate::train::Trainer`] with an update every step (acting, storing,
-/// sampling, updating, logging), over `episodes` episodes on the defaults
-/// after a warm-up of one batch of random steps. Writes its run directory
+/// [`crate::train::Trainer`] for `preset` (off-policy: an update every step
+/// after a warm-up of one batch of random steps; PPO: its rollouts and
+/// updates), over `episodes` episodes on the defaults. Writes its run directory
 /// under the system's temporary directory and removes it.
 pub fn train_steps(
+    preset: &str,
     hidden: &[usize],
     episodes: usize,
     threads: usize,
 ) -> Result<EnvBench, crate::train::TrainError> {
-    let mut cfg = crate::train::TrainConfig::preset("sac-ppv").expect("sac-ppv is a preset");
+    let mut cfg =
+        crate::train::TrainConfig::preset(preset).ok_or(crate::train::TrainError::Config {
+            field: "algo",
+            allowed: "sac-ppv, sac, td3, tqc or ppo",
+        })?;
     // two more than timed: the warm-up, and one never run, so the timed
     // episodes end before the final evaluation and checkpoint
     cfg.episodes = episodes + 2;

@@ -63,7 +63,7 @@ enum Command {
     },
     /// Train SAC-PPV, SAC or an ablation; writes a run directory (see README).
     Train {
-        /// sac-ppv (PFAM + PER + VRC), sac (none; add them with --pfam/--per/--vrc), td3 or tqc.
+        /// sac-ppv (PFAM + PER + VRC), sac (none; add them with --pfam/--per/--vrc), td3, tqc or ppo.
         #[arg(long, default_value = "sac-ppv")]
         algo: String,
         /// Add PFAM (SimAM) to the actor.
@@ -148,7 +148,7 @@ enum BenchCommand {
     /// Updates per second at 256-256 and 64-64 (batch 256): SAC-PPV with GFLOP/s
     /// and end-to-end env steps/s, or another algorithm.
     Train {
-        /// sac-ppv, sac, td3 or tqc.
+        /// sac-ppv, sac, td3, tqc or ppo.
         #[arg(long, default_value = "sac-ppv")]
         algo: String,
         /// Updates to time per configuration.
@@ -259,7 +259,7 @@ fn run(cli: Cli) -> Result<()> {
                 (None, Some(dir)) => {
                     let s = scenario_file::load(scenario.as_deref())?;
                     let Some(mut cfg) = train::TrainConfig::preset(&algo) else {
-                        bail!("--algo `{algo}`: unknown; choose sac-ppv, sac, td3 or tqc");
+                        bail!("--algo `{algo}`: unknown; choose sac-ppv, sac, td3, tqc or ppo");
                     };
                     cfg.seed = seed;
                     cfg.per |= per;
@@ -422,8 +422,18 @@ fn run(cli: Cli) -> Result<()> {
             what: BenchCommand::Train { algo, updates },
         } => {
             let Some(preset) = train::TrainConfig::preset(&algo) else {
-                bail!("--algo `{algo}`: unknown; choose sac-ppv, sac, td3 or tqc");
+                bail!("--algo `{algo}`: unknown; choose sac-ppv, sac, td3, tqc or ppo");
             };
+            if algo == "ppo" {
+                for threads in [1, 2] {
+                    let b = bench::train_steps("ppo", &preset.ppo.hidden, 20, threads)?;
+                    emitln(&format!(
+                        "ppo {:?} end to end, {threads} thread(s): {:.1} env steps/s ({} steps, a 2048-step rollout of 10 epochs x 32 minibatches every 2048)",
+                        preset.ppo.hidden, b.steps_per_s, b.steps
+                    ))?;
+                }
+                return Ok(());
+            }
             if algo != "sac-ppv" {
                 for threads in [1, 2] {
                     for hidden in [vec![256, 256], vec![64, 64]] {
@@ -463,7 +473,7 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
             for threads in [1, 2] {
-                let b = bench::train_steps(&[256, 256], 2, threads)?;
+                let b = bench::train_steps("sac-ppv", &[256, 256], 2, threads)?;
                 emitln(&format!(
                     "training end to end, 256-256, {} thread(s): {:.1} env steps/s ({} steps, one update each)",
                     threads, b.steps_per_s, b.steps

@@ -25,6 +25,7 @@ use aerocharge_core::rng::{self, Rng};
 use aerocharge_core::{Env, Scenario, OBS_MAX};
 use serde::{Deserialize, Serialize};
 
+use crate::algo::ppo::{Ppo, PpoConfig, Rollout};
 use crate::algo::sac::{Sac, SacConfig};
 use crate::algo::td3::{Td3, Td3Config};
 use crate::algo::tqc::{Tqc, TqcConfig};
@@ -55,6 +56,8 @@ pub enum Algo {
     Td3,
     /// TQC.
     Tqc,
+    /// PPO.
+    Ppo,
 }
 
 /// Everything a training run is configured by.
@@ -96,6 +99,8 @@ pub struct TrainConfig {
     pub td3: Td3Config,
     /// TQC's.
     pub tqc: TqcConfig,
+    /// PPO's.
+    pub ppo: PpoConfig,
 }
 
 impl Default for TrainConfig {
@@ -118,6 +123,7 @@ impl Default for TrainConfig {
             sac: SacConfig::default(),
             td3: Td3Config::default(),
             tqc: TqcConfig::default(),
+            ppo: PpoConfig::default(),
         }
     }
 }
@@ -128,13 +134,14 @@ impl TrainConfig {
         let mut c = TrainConfig::default();
         match name {
             "sac-ppv" => {}
-            "sac" | "td3" | "tqc" => {
+            "sac" | "td3" | "tqc" | "ppo" => {
                 c.per = false;
                 c.sac.pfam = false;
                 c.sac.vrc = false;
                 c.algo = match name {
                     "td3" => Algo::Td3,
                     "tqc" => Algo::Tqc,
+                    "ppo" => Algo::Ppo,
                     _ => Algo::Sac,
                 };
             }
@@ -155,6 +162,7 @@ impl TrainConfig {
                 }
             }
             Algo::Tqc => return "tqc".into(),
+            Algo::Ppo => return "ppo".into(),
             Algo::Sac => {}
         }
         let on = [
@@ -181,12 +189,21 @@ impl TrainConfig {
             Algo::Sac => LearnerState::Sac(Sac::<f32>::new(self.sac.clone(), od, 3, rng).st),
             Algo::Td3 => LearnerState::Td3(Td3::<f32>::new(self.td3.clone(), od, 3, rng).st),
             Algo::Tqc => LearnerState::Tqc(Tqc::<f32>::new(self.tqc.clone(), od, 3, rng).st),
+            Algo::Ppo => LearnerState::Ppo(Ppo::<f32>::new(self.ppo.clone(), od, 3, rng).st),
         }
     }
 
     /// The learner for `state` under this config.
     pub fn learner(&self, state: LearnerState, od: usize) -> Learner {
-        Learner::from_state(state, &self.sac, &self.td3, &self.tqc, od, self.threads > 1)
+        Learner::from_state(
+            state,
+            &self.sac,
+            &self.td3,
+            &self.tqc,
+            &self.ppo,
+            od,
+            self.threads > 1,
+        )
     }
 
     /// Hidden widths of the chosen algorithm.
@@ -195,6 +212,7 @@ impl TrainConfig {
             Algo::Sac => &self.sac.hidden,
             Algo::Td3 => &self.td3.hidden,
             Algo::Tqc => &self.tqc.hidden,
+            Algo::Ppo => &self.ppo.hidden,
         }
     }
 
@@ -204,6 +222,7 @@ impl TrainConfig {
             Algo::Sac => self.sac.hidden = h,
             Algo::Td3 => self.td3.hidden = h,
             Algo::Tqc => self.tqc.hidden = h,
+            Algo::Ppo => self.ppo.hidden = h,
         }
     }
 
@@ -369,6 +388,8 @@ pub struct Checkpoint {
     pub replay: Replay,
     /// The run's RNG (actions, minibatches).
     pub rng: Rng,
+    /// PPO's rollout in progress (empty for the off-policy learners).
+    pub rollout: Rollout,
     metrics_rows: Vec<String>,
     eval_rows: Vec<String>,
 }
@@ -449,6 +470,7 @@ impl Trainer {
             learner,
             replay,
             rng,
+            rollout: Rollout::default(),
             metrics_rows: Vec::new(),
             eval_rows: Vec::new(),
         };
@@ -562,6 +584,29 @@ impl Trainer {
         let mut batch = Batch::default();
         let (mut loss_sum, mut updates) = (0.0, 0u64);
         while !self.env.is_done() {
+            if let Learner::Ppo(ppo) = &mut self.learner {
+                // on-policy: act from the current policy, learn every rollout
+                let (a, u, lp) = ppo.act(&obs[..n], &mut self.ck.rng);
+                let out = self.env.step(a).expect("tanh actions are finite");
+                self.env
+                    .observe(&mut next)
+                    .expect("OBS_MAX fits every layout");
+                let r = &mut self.ck.rollout;
+                r.obs.extend_from_slice(&obs[..n]);
+                r.next_obs.extend_from_slice(&next[..n]);
+                r.u.extend_from_slice(&u);
+                r.log_prob.push(lp);
+                r.rew.push(out.reward);
+                r.end.push(out.done);
+                obs = next;
+                self.ck.steps += 1;
+                if r.len() >= cfg.ppo.rollout {
+                    let rollout = std::mem::take(&mut self.ck.rollout);
+                    loss_sum += ppo.update(&rollout, &mut self.ck.rng).1;
+                    updates += 1;
+                }
+                continue;
+            }
             let a: [f32; 3] = if (self.ck.steps as usize) < cfg.learning_starts {
                 std::array::from_fn(|_| 2.0 * rng::uniform(&mut self.ck.rng) - 1.0)
             } else {
@@ -594,8 +639,10 @@ impl Trainer {
                         s
                     }
                 };
-                loss_sum += stats.critic_loss;
-                updates += 1;
+                if let Some(stats) = stats {
+                    loss_sum += stats.critic_loss;
+                    updates += 1;
+                }
             }
         }
         let m = *self.env.metrics();
@@ -801,8 +848,8 @@ mod tests {
     }
 
     #[test]
-    fn td3_and_tqc_train_resume_and_fly() {
-        for algo in ["td3", "tqc"] {
+    fn td3_tqc_and_ppo_train_resume_and_fly() {
+        for algo in ["td3", "tqc", "ppo"] {
             let (base, sc) = tiny();
             let mut cfg = TrainConfig::preset(algo).unwrap();
             cfg.episodes = base.episodes;
@@ -817,6 +864,13 @@ mod tests {
                 cfg.tqc.n_critics = 2;
                 cfg.tqc.n_quantiles = 5;
                 cfg.tqc.drop_per_critic = 1;
+            }
+            if algo == "ppo" {
+                // rollouts of 30 steps over 20-slot episodes: the checkpoint
+                // after episode 3 holds half a rollout, which resume continues
+                cfg.ppo.rollout = 30;
+                cfg.ppo.minibatch = 8;
+                cfg.ppo.epochs = 2;
             }
             let (full, part) = (tmp(&format!("{algo}-full")), tmp(&format!("{algo}-part")));
             run(&cfg, &sc, &full);
@@ -854,6 +908,7 @@ mod tests {
         assert_eq!(c.name(), "sac+per");
         assert_eq!(TrainConfig::preset("td3").unwrap().name(), "td3");
         assert_eq!(TrainConfig::preset("tqc").unwrap().name(), "tqc");
-        assert!(TrainConfig::preset("ppo").is_none());
+        assert_eq!(TrainConfig::preset("ppo").unwrap().name(), "ppo");
+        assert!(TrainConfig::preset("a2c").is_none());
     }
 }

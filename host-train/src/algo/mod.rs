@@ -3,8 +3,8 @@
 //! - [`sac`]: SAC (Haarnoja et al. 2018) with the three SAC-PPV switches:
 //!   PFAM in the actor, PER, and value-based reward centering (VRC).
 
-pub mod sac;
 pub mod ppo;
+pub mod sac;
 pub mod td3;
 pub mod tqc;
 
@@ -141,6 +141,8 @@ pub enum Learner {
     Td3(Box<td3::Td3<f32>>),
     /// TQC.
     Tqc(Box<tqc::Tqc<f32>>),
+    /// PPO (on-policy: the training loop drives it through rollouts).
+    Ppo(Box<ppo::Ppo<f32>>),
 }
 
 /// A learner's checkpointable state.
@@ -152,6 +154,8 @@ pub enum LearnerState {
     Td3(td3::Td3State<f32>),
     /// TQC's.
     Tqc(tqc::TqcState<f32>),
+    /// PPO's.
+    Ppo(ppo::PpoState<f32>),
 }
 
 /// What the training loop logs of an update.
@@ -163,15 +167,23 @@ pub struct Stats {
 
 impl Learner {
     /// Rebuilds a learner from its state and configs.
+    #[allow(clippy::too_many_arguments)]
     pub fn from_state(
         st: LearnerState,
         sac_cfg: &sac::SacConfig,
         td3_cfg: &td3::Td3Config,
         tqc_cfg: &tqc::TqcConfig,
+        ppo_cfg: &ppo::PpoConfig,
         obs_dim: usize,
         parallel: bool,
     ) -> Learner {
         match st {
+            LearnerState::Ppo(s) => Learner::Ppo(Box::new(ppo::Ppo::from_state(
+                ppo_cfg.clone(),
+                s,
+                obs_dim,
+                3,
+            ))),
             LearnerState::Sac(s) => {
                 let mut l = sac::Sac::from_state(sac_cfg.clone(), s, obs_dim, 3);
                 l.set_parallel(parallel);
@@ -197,6 +209,7 @@ impl Learner {
             Learner::Sac(l) => LearnerState::Sac(l.st.clone()),
             Learner::Td3(l) => LearnerState::Td3(l.st.clone()),
             Learner::Tqc(l) => LearnerState::Tqc(l.st.clone()),
+            Learner::Ppo(l) => LearnerState::Ppo(l.st.clone()),
         }
     }
 
@@ -206,18 +219,20 @@ impl Learner {
             Learner::Sac(l) => l.act(obs, rng),
             Learner::Td3(l) => l.act(obs, rng),
             Learner::Tqc(l) => l.act(obs, rng),
+            Learner::Ppo(l) => return l.act(obs, rng).0,
         };
         [a[0], a[1], a[2]]
     }
 
-    /// One update.
-    pub fn update(&mut self, b: &Batch, rng: &mut Rng) -> Stats {
+    /// One off-policy update; `None` for PPO, which learns from rollouts.
+    pub fn update(&mut self, b: &Batch, rng: &mut Rng) -> Option<Stats> {
         let critic_loss = match self {
             Learner::Sac(l) => l.update(b, rng).critic_loss,
             Learner::Td3(l) => l.update(b, rng).0,
             Learner::Tqc(l) => l.update(b, rng).0,
+            Learner::Ppo(_) => return None,
         };
-        Stats { critic_loss }
+        Some(Stats { critic_loss })
     }
 
     /// TD errors of the last update, for PER (SAC and TD3).
@@ -225,7 +240,7 @@ impl Learner {
         match self {
             Learner::Sac(l) => Some(l.td_errors()),
             Learner::Td3(l) => Some(l.td_errors()),
-            Learner::Tqc(_) => None,
+            Learner::Tqc(_) | Learner::Ppo(_) => None,
         }
     }
 
@@ -235,6 +250,7 @@ impl Learner {
             Learner::Sac(l) => (&l.st.actor, Head::Gaussian),
             Learner::Td3(l) => (&l.st.actor, Head::Deterministic),
             Learner::Tqc(l) => (&l.st.actor, Head::Gaussian),
+            Learner::Ppo(l) => (&l.st.actor, Head::Gaussian),
         }
     }
 
@@ -242,7 +258,7 @@ impl Learner {
     pub fn temperature(&self) -> f64 {
         match self {
             Learner::Sac(l) => l.alpha() as f64,
-            Learner::Td3(_) => 0.0,
+            Learner::Td3(_) | Learner::Ppo(_) => 0.0,
             Learner::Tqc(l) => l.alpha() as f64,
         }
     }

@@ -72,7 +72,14 @@ impl Default for PpoConfig {
 /// V(s_{t+1}) - V(s_t)` (every episode end here is a time limit, so it
 /// bootstraps) and `A_t = delta_t + gamma lambda (1 - end_t) A_{t+1}`;
 /// returns `(A, A + V)`.
-pub fn gae(rew: &[f64], v: &[f64], v_next: &[f64], end: &[bool], gamma: f64, lambda: f64) -> (Vec<f64>, Vec<f64>) {
+pub fn gae(
+    rew: &[f64],
+    v: &[f64],
+    v_next: &[f64],
+    end: &[bool],
+    gamma: f64,
+    lambda: f64,
+) -> (Vec<f64>, Vec<f64>) {
     let n = rew.len();
     let mut adv = vec![0.0; n];
     let mut next = 0.0;
@@ -233,7 +240,15 @@ impl<T: Real> Ppo<T> {
     /// The loss on minibatch `idx` of the rollout (advantages normalised
     /// over the minibatch); gradients into `ga` (actor) and `gv` (value).
     #[allow(clippy::too_many_arguments)]
-    fn loss(&mut self, r: &Rollout, idx: &[usize], adv: &[f64], ret: &[f64], ga: &mut Vec<T>, gv: &mut Vec<T>) -> (f64, f64) {
+    fn loss(
+        &mut self,
+        r: &Rollout,
+        idx: &[usize],
+        adv: &[f64],
+        ret: &[f64],
+        ga: &mut Vec<T>,
+        gv: &mut Vec<T>,
+    ) -> (f64, f64) {
         let (od, ad, b) = (self.obs_dim, self.act_dim, idx.len());
         let mut x = Vec::with_capacity(b * od);
         for &i in idx {
@@ -241,7 +256,8 @@ impl<T: Real> Ppo<T> {
         }
         let a: Vec<f64> = idx.iter().map(|&i| adv[i]).collect();
         let mean = a.iter().sum::<f64>() / b as f64;
-        let sd = (a.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (b as f64 - 1.0).max(1.0)).sqrt();
+        let sd =
+            (a.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (b as f64 - 1.0).max(1.0)).sqrt();
         let y = self.st.actor.forward(&x, b, &mut self.actor_cache).to_vec();
         let mut dy = vec![T::zero(); b * 2 * ad];
         let mut pg = 0.0;
@@ -262,7 +278,9 @@ impl<T: Real> Ppo<T> {
             }
         }
         ga.resize(self.st.actor.n_params(), T::zero());
-        self.st.actor.backward(&mut self.actor_cache, &dy, Some(ga), None);
+        self.st
+            .actor
+            .backward(&mut self.actor_cache, &dy, Some(ga), None);
         let v = self.st.value.forward(&x, b, &mut self.value_cache).to_vec();
         let mut dv = vec![T::zero(); b];
         let mut vl = 0.0;
@@ -273,7 +291,9 @@ impl<T: Real> Ppo<T> {
             dv[k] = T::c(c * e / b as f64);
         }
         gv.resize(self.st.value.n_params(), T::zero());
-        self.st.value.backward(&mut self.value_cache, &dv, Some(gv), None);
+        self.st
+            .value
+            .backward(&mut self.value_cache, &dv, Some(gv), None);
         (pg, vl)
     }
 
@@ -283,11 +303,30 @@ impl<T: Real> Ppo<T> {
         let (od, n) = (self.obs_dim, r.len());
         let mut x: Vec<T> = Vec::new();
         to_t(&r.obs, &mut x);
-        let v: Vec<f64> = self.st.value.forward(&x, n, &mut self.value_cache).iter().map(|v| v.f64()).collect();
+        let v: Vec<f64> = self
+            .st
+            .value
+            .forward(&x, n, &mut self.value_cache)
+            .iter()
+            .map(|v| v.f64())
+            .collect();
         to_t(&r.next_obs, &mut x);
-        let v_next: Vec<f64> = self.st.value.forward(&x, n, &mut self.value_cache).iter().map(|v| v.f64()).collect();
+        let v_next: Vec<f64> = self
+            .st
+            .value
+            .forward(&x, n, &mut self.value_cache)
+            .iter()
+            .map(|v| v.f64())
+            .collect();
         let rew: Vec<f64> = r.rew.iter().map(|&v| v as f64).collect();
-        let (adv, ret) = gae(&rew, &v, &v_next, &r.end, self.cfg.gamma, self.cfg.gae_lambda);
+        let (adv, ret) = gae(
+            &rew,
+            &v,
+            &v_next,
+            &r.end,
+            self.cfg.gamma,
+            self.cfg.gae_lambda,
+        );
         let _ = od;
         let mut order: Vec<usize> = (0..n).collect();
         let (mut ga, mut gv) = (Vec::new(), Vec::new());
@@ -302,7 +341,12 @@ impl<T: Real> Ppo<T> {
             for idx in order.chunks(self.cfg.minibatch) {
                 let (p, l) = self.loss(r, idx, &adv, &ret, &mut ga, &mut gv);
                 // clip the global gradient norm
-                let norm = ga.iter().chain(&gv).map(|g| g.f64() * g.f64()).sum::<f64>().sqrt();
+                let norm = ga
+                    .iter()
+                    .chain(&gv)
+                    .map(|g| g.f64() * g.f64())
+                    .sum::<f64>()
+                    .sqrt();
                 if norm > self.cfg.max_grad_norm {
                     let s = T::c(self.cfg.max_grad_norm / (norm + 1e-6));
                     ga.iter_mut().chain(gv.iter_mut()).for_each(|g| *g *= s);
@@ -340,7 +384,12 @@ mod tests {
         // A1 = -.13 + .72 * 2.24 = 1.4828; A0 = .86 + .72 * 1.4828 = 1.927616
         let want = [1.927616, 1.4828, 2.24, 0.098, -1.1];
         for t in 0..5 {
-            assert!((a[t] - want[t]).abs() < 1e-12, "{t}: {} vs {}", a[t], want[t]);
+            assert!(
+                (a[t] - want[t]).abs() < 1e-12,
+                "{t}: {} vs {}",
+                a[t],
+                want[t]
+            );
             assert!((r[t] - (want[t] + v[t])).abs() < 1e-12);
         }
     }
@@ -398,7 +447,11 @@ mod tests {
                 p.st.actor.params.copy_from_slice(x);
                 total(&mut p)
             });
-            assert!(rel(num, ga[i], 1e-7) < 1e-4, "actor p{i}: {num} vs {}", ga[i]);
+            assert!(
+                rel(num, ga[i], 1e-7) < 1e-4,
+                "actor p{i}: {num} vs {}",
+                ga[i]
+            );
         }
         p.st.actor.params.copy_from_slice(&params);
         let mut params = p.st.value.params.clone();
@@ -407,7 +460,11 @@ mod tests {
                 p.st.value.params.copy_from_slice(x);
                 total(&mut p)
             });
-            assert!(rel(num, gv[i], 1e-7) < 1e-5, "value p{i}: {num} vs {}", gv[i]);
+            assert!(
+                rel(num, gv[i], 1e-7) < 1e-5,
+                "value p{i}: {num} vs {}",
+                gv[i]
+            );
         }
     }
 
@@ -455,6 +512,9 @@ mod tests {
             }
         }
         let mean = total / 20.0;
-        assert!(mean > -5.0, "mean deterministic return {mean} (random is about -17)");
+        assert!(
+            mean > -5.0,
+            "mean deterministic return {mean} (random is about -17)"
+        );
     }
 }
