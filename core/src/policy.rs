@@ -416,15 +416,7 @@ impl<'a> PolicyNet<'a> {
         mut after_layer: impl FnMut(usize),
     ) -> Result<&'s [f32], KernelError> {
         let n_in = self.header.obs_dim as usize;
-        if obs.len() != n_in {
-            return Err(KernelError::ObservationLength {
-                expected: n_in,
-                got: obs.len(),
-            });
-        }
-        if let Some(i) = obs.iter().position(|x| !x.is_finite()) {
-            return Err(KernelError::NonFiniteObservation(i));
-        }
+        check_observation(obs, n_in)?;
         let Scratch { a, b } = scratch;
         let (mut x, mut y) = (a, b);
         x[..n_in].copy_from_slice(obs);
@@ -452,21 +444,16 @@ impl<'a> PolicyNet<'a> {
                 }
             }
             if l + 1 < layers {
-                for v in &mut y[..no] {
-                    *v = v.max(0.0);
-                }
-                if self.header.pfam_mask & (1 << l) != 0 {
-                    simam(&mut y[..no], self.header.pfam_lambda);
-                }
+                hidden_activation(
+                    &mut y[..no],
+                    self.header.pfam_mask & (1 << l) != 0,
+                    self.header.pfam_lambda,
+                );
             }
             core::mem::swap(&mut x, &mut y);
             after_layer(l);
         }
-        let out = &x[..sizes[layers] as usize];
-        if out.iter().any(|v| !v.is_finite()) {
-            return Err(KernelError::NonFiniteOutput);
-        }
-        Ok(out)
+        checked_output(&x[..sizes[layers] as usize])
     }
 
     /// The deterministic action `tanh(mean)` in `[-1, 1]^3` for `obs`.
@@ -476,21 +463,58 @@ impl<'a> PolicyNet<'a> {
         obs: &[f32],
         scratch: &mut Scratch,
     ) -> Result<[f32; ACTION_DIM], KernelError> {
-        let y = self.forward(obs, scratch)?;
-        let mut u = [0.0f32; ACTION_DIM];
-        for (u, &m) in u.iter_mut().zip(y) {
-            *u = libm::tanhf(m);
-        }
-        Ok(u)
+        Ok(squash(self.forward(obs, scratch)?))
     }
+}
+
+/// Refuses an observation of the wrong length or with a non-finite value.
+pub(crate) fn check_observation(obs: &[f32], n_in: usize) -> Result<(), KernelError> {
+    if obs.len() != n_in {
+        return Err(KernelError::ObservationLength {
+            expected: n_in,
+            got: obs.len(),
+        });
+    }
+    match obs.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(KernelError::NonFiniteObservation(i)),
+        None => Ok(()),
+    }
+}
+
+/// What follows each hidden layer: ReLU, then SimAM where PFAM is placed.
+#[inline]
+pub(crate) fn hidden_activation(y: &mut [f32], pfam: bool, lambda: f32) {
+    for v in y.iter_mut() {
+        *v = v.max(0.0);
+    }
+    if pfam {
+        simam(y, lambda);
+    }
+}
+
+/// The last layer's outputs, refused if any is not finite.
+pub(crate) fn checked_output(out: &[f32]) -> Result<&[f32], KernelError> {
+    if out.iter().any(|v| !v.is_finite()) {
+        return Err(KernelError::NonFiniteOutput);
+    }
+    Ok(out)
+}
+
+/// The action head: `tanh` of the first [`ACTION_DIM`] outputs.
+pub(crate) fn squash(y: &[f32]) -> [f32; ACTION_DIM] {
+    let mut u = [0.0f32; ACTION_DIM];
+    for (u, &m) in u.iter_mut().zip(y) {
+        *u = libm::tanhf(m);
+    }
+    u
 }
 
 /// `y = W x + b`, row `o` of `W` from `row(o)` (`x.len()` values) and
 /// `b[o]` from `bias(o)`.
 ///
 /// Four output rows at a time: each `x[i]` is loaded once for four
-/// multiply-adds, which is what brings the Cortex-M4 below 2.5
-/// instructions per MAC. Every row still sums `b + w_0 x_0 + w_1 x_1 + ...`
+/// multiply-adds (on the Cortex-M4 this took the 256x256 layer from 4.6 to
+/// 2.6 instructions per MAC, `docs/embedded.md`). Every row still sums `b + w_0 x_0 + w_1 x_1 + ...`
 /// in index order, so the result does not depend on the blocking (or on the
 /// weights' path, aligned `f32` or bytes).
 #[inline(always)]

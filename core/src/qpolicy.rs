@@ -21,7 +21,8 @@
 //! (per channel) by `aerocharge quantize` on the host.
 
 use crate::policy::{
-    decode_as, encode_as, le_f32, simam, Blob, Header, KernelError, WeightError, MAX_WIDTH,
+    check_observation, checked_output, decode_as, encode_as, hidden_activation, le_f32, squash,
+    Blob, Header, KernelError, WeightError, MAX_WIDTH,
 };
 use crate::ACTION_DIM;
 
@@ -122,15 +123,7 @@ impl<'a> QPolicyNet<'a> {
         mut after_layer: impl FnMut(usize),
     ) -> Result<&'s [f32], KernelError> {
         let n_in = self.header.obs_dim as usize;
-        if obs.len() != n_in {
-            return Err(KernelError::ObservationLength {
-                expected: n_in,
-                got: obs.len(),
-            });
-        }
-        if let Some(i) = obs.iter().position(|x| !x.is_finite()) {
-            return Err(KernelError::NonFiniteObservation(i));
-        }
+        check_observation(obs, n_in)?;
         let QScratch { a, b, q } = scratch;
         let (mut x, mut y) = (a, b);
         x[..n_in].copy_from_slice(obs);
@@ -157,21 +150,16 @@ impl<'a> QPolicyNet<'a> {
                 *yo = acc as f32 * (le_f32(sc) * s_x) + le_f32(bo);
             }
             if l + 1 < layers {
-                for v in &mut y[..no] {
-                    *v = v.max(0.0);
-                }
-                if self.header.pfam_mask & (1 << l) != 0 {
-                    simam(&mut y[..no], self.header.pfam_lambda);
-                }
+                hidden_activation(
+                    &mut y[..no],
+                    self.header.pfam_mask & (1 << l) != 0,
+                    self.header.pfam_lambda,
+                );
             }
             core::mem::swap(&mut x, &mut y);
             after_layer(l);
         }
-        let out = &x[..sizes[layers] as usize];
-        if out.iter().any(|v| !v.is_finite()) {
-            return Err(KernelError::NonFiniteOutput);
-        }
-        Ok(out)
+        checked_output(&x[..sizes[layers] as usize])
     }
 
     /// The deterministic action `tanh(y[0..3])`, never NaN.
@@ -180,12 +168,7 @@ impl<'a> QPolicyNet<'a> {
         obs: &[f32],
         scratch: &mut QScratch,
     ) -> Result<[f32; ACTION_DIM], KernelError> {
-        let y = self.forward(obs, scratch)?;
-        let mut u = [0.0f32; ACTION_DIM];
-        for (u, &m) in u.iter_mut().zip(y) {
-            *u = libm::tanhf(m);
-        }
-        Ok(u)
+        Ok(squash(self.forward(obs, scratch)?))
     }
 }
 
@@ -208,7 +191,7 @@ pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::{Head, FORMAT_VERSION};
+    use crate::policy::{simam, Head, FORMAT_VERSION};
     use crate::ObservationMode;
 
     /// A 4-5-6 int8 net with PFAM, weights `((k * 37) mod 255) - 127`.
