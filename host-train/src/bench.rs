@@ -64,6 +64,21 @@ mod tests {
     }
 }
 
+/// A minibatch of uniform random transitions (and IS weights) for timing.
+fn random_batch(obs_dim: usize, batch: usize, r: &mut rng::Rng) -> crate::replay::Batch {
+    let mut u = |k: usize| (0..k).map(|_| rng::uniform(r)).collect::<Vec<f32>>();
+    crate::replay::Batch {
+        size: batch,
+        obs: u(batch * obs_dim),
+        act: u(batch * 3),
+        rew: u(batch),
+        next_obs: u(batch * obs_dim),
+        done: vec![0.0; batch],
+        idx: (0..batch).collect(),
+        weight: u(batch),
+    }
+}
+
 /// The result of [`sac_updates`].
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct UpdateBench {
@@ -87,21 +102,10 @@ pub fn sac_updates(
     parallel_critics: bool,
 ) -> UpdateBench {
     use crate::algo::sac::Sac;
-    use crate::replay::Batch;
     let mut r = rng::seeded(7);
     let mut sac = Sac::<f32>::new(cfg.clone(), obs_dim, 3, &mut r);
     sac.set_parallel(parallel_critics);
-    let mut u = |k: usize| (0..k).map(|_| rng::uniform(&mut r)).collect::<Vec<f32>>();
-    let b = Batch {
-        size: batch,
-        obs: u(batch * obs_dim),
-        act: u(batch * 3),
-        rew: u(batch),
-        next_obs: u(batch * obs_dim),
-        done: vec![0.0; batch],
-        idx: (0..batch).collect(),
-        weight: u(batch),
-    };
+    let b = random_batch(obs_dim, batch, &mut r);
     let mut r = rng::seeded(8);
     for _ in 0..5 {
         sac.update(&b, &mut r);
@@ -166,22 +170,11 @@ pub fn train_steps(
 /// Times `n` updates of the learner `cfg` describes (batch `cfg.batch`) on
 /// random transitions with random IS weights, after five warm-up updates.
 pub fn learner_updates(cfg: &crate::train::TrainConfig, obs_dim: usize, n: u64) -> UpdateBench {
-    use crate::replay::Batch;
     let mut r = rng::seeded(7);
     let state = cfg.fresh_learner(obs_dim, &mut r);
     let mut learner = cfg.learner(state, obs_dim);
     let batch = cfg.batch;
-    let mut u = |k: usize| (0..k).map(|_| rng::uniform(&mut r)).collect::<Vec<f32>>();
-    let b = Batch {
-        size: batch,
-        obs: u(batch * obs_dim),
-        act: u(batch * 3),
-        rew: u(batch),
-        next_obs: u(batch * obs_dim),
-        done: vec![0.0; batch],
-        idx: (0..batch).collect(),
-        weight: u(batch),
-    };
+    let b = random_batch(obs_dim, batch, &mut r);
     let mut r = rng::seeded(8);
     for _ in 0..5 {
         learner.update(&b, &mut r);
