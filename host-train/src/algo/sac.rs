@@ -215,6 +215,17 @@ fn q_loss_grad<T: Real>(
     loss
 }
 
+/// Copies a minibatch's observations, actions, rewards, next observations
+/// and done flags into the working precision.
+pub(crate) fn load_batch<T: Real>(b: &Batch, dst: [&mut Vec<T>; 5]) {
+    let [obs, act, rew, next_obs, done] = dst;
+    to_t(&b.obs, obs);
+    to_t(&b.act, act);
+    to_t(&b.rew, rew);
+    to_t(&b.next_obs, next_obs);
+    to_t(&b.done, done);
+}
+
 pub(crate) fn to_t<T: Real>(src: &[f32], dst: &mut Vec<T>) {
     dst.clear();
     dst.extend(src.iter().map(|&v| T::c(v as f64)));
@@ -306,11 +317,16 @@ impl<T: Real> Sac<T> {
     /// Copies the minibatch into the working precision.
     fn load(&mut self, b: &Batch) {
         let w = &mut self.w;
-        to_t(&b.obs, &mut w.obs);
-        to_t(&b.act, &mut w.act);
-        to_t(&b.rew, &mut w.rew);
-        to_t(&b.next_obs, &mut w.next_obs);
-        to_t(&b.done, &mut w.done);
+        load_batch(
+            b,
+            [
+                &mut w.obs,
+                &mut w.act,
+                &mut w.rew,
+                &mut w.next_obs,
+                &mut w.done,
+            ],
+        );
         to_t(&b.weight, &mut w.weight);
     }
 

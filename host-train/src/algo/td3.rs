@@ -18,7 +18,7 @@ use aerocharge_core::rng::{self, Rng};
 use serde::{Deserialize, Serialize};
 
 use super::concat_rows;
-use super::sac::{both, q_forward, to_t};
+use super::sac::{both, load_batch, q_forward, to_t};
 use crate::nn::adam::Adam;
 use crate::nn::mlp::{Mlp, MlpCache};
 use crate::nn::Real;
@@ -183,11 +183,16 @@ impl<T: Real> Td3<T> {
 
     fn load(&mut self, b: &Batch) {
         let w = &mut self.w;
-        to_t(&b.obs, &mut w.obs);
-        to_t(&b.act, &mut w.act);
-        to_t(&b.rew, &mut w.rew);
-        to_t(&b.next_obs, &mut w.next_obs);
-        to_t(&b.done, &mut w.done);
+        load_batch(
+            b,
+            [
+                &mut w.obs,
+                &mut w.act,
+                &mut w.rew,
+                &mut w.next_obs,
+                &mut w.done,
+            ],
+        );
         to_t(&b.weight, &mut w.weight);
     }
 

@@ -17,7 +17,7 @@ use aerocharge_core::rng::{self, Rng};
 use serde::{Deserialize, Serialize};
 
 use super::concat_rows;
-use super::sac::{q_forward, to_t};
+use super::sac::{load_batch, q_forward, to_t};
 use crate::nn::adam::Adam;
 use crate::nn::gaussian::{self, HeadCache};
 use crate::nn::mlp::{Mlp, MlpCache};
@@ -229,11 +229,16 @@ impl<T: Real> Tqc<T> {
 
     fn load(&mut self, b: &Batch, rng: &mut Rng) {
         let w = &mut self.w;
-        to_t(&b.obs, &mut w.obs);
-        to_t(&b.act, &mut w.act);
-        to_t(&b.rew, &mut w.rew);
-        to_t(&b.next_obs, &mut w.next_obs);
-        to_t(&b.done, &mut w.done);
+        load_batch(
+            b,
+            [
+                &mut w.obs,
+                &mut w.act,
+                &mut w.rew,
+                &mut w.next_obs,
+                &mut w.done,
+            ],
+        );
         let n = b.size * self.act_dim;
         for e in [&mut w.eps_next, &mut w.eps] {
             e.clear();
