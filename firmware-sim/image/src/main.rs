@@ -79,6 +79,88 @@ impl<'a> Reader<'a> {
     }
 }
 
+/// Where the golden observations and actions lie in [`GOLDEN`].
+struct Golden {
+    n_obs: usize,
+    dim: usize,
+    obs_at: usize,
+    act_at: usize,
+}
+
+impl Golden {
+    /// The largest `|act(obs_k) - golden_k|` over every golden observation,
+    /// or `None` if the kernel refused one (or the data does not fit).
+    fn max_error(
+        &self,
+        obs: &mut [f32],
+        mut act: impl FnMut(&[f32]) -> Option<[f32; 3]>,
+    ) -> Option<f32> {
+        if self.dim > obs.len() {
+            return None;
+        }
+        let mut max_err = 0.0f32;
+        for k in 0..self.n_obs {
+            let mut ro = Reader {
+                b: GOLDEN,
+                at: self.obs_at + 4 * k * self.dim,
+            };
+            for v in obs[..self.dim].iter_mut() {
+                *v = ro.f32().unwrap_or(f32::NAN);
+            }
+            let mut ra = Reader {
+                b: GOLDEN,
+                at: self.act_at + 12 * k,
+            };
+            for ui in act(&obs[..self.dim])? {
+                let e = (ui - ra.f32().unwrap_or(f32::NAN)).abs();
+                max_err = if e.is_nan() {
+                    f32::INFINITY
+                } else {
+                    max_err.max(e)
+                };
+            }
+        }
+        Some(max_err)
+    }
+}
+
+/// Times one inference (`run` records `clock.now()` after each layer into
+/// its marks) and prints instructions per layer and per MAC.
+fn report_cost(
+    label: &str,
+    sizes: &[u16],
+    clock: &mut SysTickClock,
+    run: impl FnOnce(&mut SysTickClock, &mut [u64; 8]),
+) {
+    let layers = sizes.len() - 1;
+    let mut marks = [0u64; 8];
+    let start = clock.now();
+    run(clock, &mut marks);
+    let (mut prev, mut total_macs) = (start, 0u64);
+    for l in 0..layers {
+        let macs = sizes[l] as u64 * sizes[l + 1] as u64;
+        total_macs += macs;
+        hprintln!(
+            "{} layer {} ({}x{}): {} instructions, {} MACs",
+            label,
+            l,
+            sizes[l],
+            sizes[l + 1],
+            (marks[l] - prev) * INSTR_PER_TICK,
+            macs
+        );
+        prev = marks[l];
+    }
+    let total = (prev - start) * INSTR_PER_TICK;
+    hprintln!(
+        "{} inference: {} instructions for {} MACs = {} milli-instructions per MAC",
+        label,
+        total,
+        total_macs,
+        total * 1000 / total_macs.max(1)
+    );
+}
+
 struct Tally {
     passed: u32,
     failed: u32,
@@ -143,138 +225,46 @@ fn main() -> ! {
         finish(&t)
     };
     let (n_obs, dim) = (n_obs as usize, dim as usize);
-    let obs_at = r.at;
-    let act_at = obs_at + 4 * n_obs * dim;
+    let golden = Golden {
+        n_obs,
+        dim,
+        obs_at: r.at,
+        act_at: r.at + 4 * n_obs * dim,
+    };
+    let act_at = golden.act_at;
     let mut scratch = Scratch::new();
     let mut obs = [0.0f32; OBS_MAX];
-    let mut max_err = 0.0f32;
-    let mut ok = dim <= OBS_MAX;
-    for k in 0..n_obs {
-        if !ok {
-            break;
-        }
-        let mut ro = Reader {
-            b: GOLDEN,
-            at: obs_at + 4 * k * dim,
-        };
-        for v in obs[..dim].iter_mut() {
-            *v = ro.f32().unwrap_or(f32::NAN);
-        }
-        let mut ra = Reader {
-            b: GOLDEN,
-            at: act_at + 12 * k,
-        };
-        match net.act(&obs[..dim], &mut scratch) {
-            Ok(u) => {
-                for &ui in &u {
-                    let want = ra.f32().unwrap_or(f32::NAN);
-                    let e = (ui - want).abs();
-                    max_err = if e.is_nan() {
-                        f32::INFINITY
-                    } else {
-                        max_err.max(e)
-                    };
-                }
-            }
-            Err(_) => ok = false,
-        }
-    }
+    let err = golden.max_error(&mut obs, |o| net.act(o, &mut scratch).ok());
     hprintln!(
-        "golden: {} observations, max abs action error {:e}",
+        "golden: {} observations, max abs action error {:?}",
         n_obs,
-        max_err
+        err
     );
-    t.check("golden actions within 1e-5", ok && max_err <= 1e-5);
+    t.check("golden actions within 1e-5", err.is_some_and(|e| e <= 1e-5));
 
     // cost of one inference, per layer
-    let layers = net.header().sizes.len() - 1;
-    let mut marks = [0u64; 8];
-    let start = clock.now();
-    let _ = net.forward_with(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
-    let mut prev = start;
-    let mut total_macs = 0u64;
-    for l in 0..layers {
-        let s = &net.header().sizes;
-        let macs = s[l] as u64 * s[l + 1] as u64;
-        total_macs += macs;
-        let instr = (marks[l] - prev) * INSTR_PER_TICK;
-        hprintln!(
-            "layer {} ({}x{}): {} instructions, {} MACs",
-            l,
-            s[l],
-            s[l + 1],
-            instr,
-            macs
-        );
-        prev = marks[l];
-    }
-    let total = (prev - start) * INSTR_PER_TICK;
-    hprintln!(
-        "inference: {} instructions for {} MACs = {} milli-instructions per MAC",
-        total,
-        total_macs,
-        total * 1000 / total_macs.max(1)
-    );
+    let sizes = &net.header().sizes;
+    report_cost("float", sizes, &mut clock, |clock, marks| {
+        let _ = net.forward_with(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
+    });
 
     // the int8 kernel: error against the float golden actions, and its cost
     match QPolicyNet::from_bytes(POLICY_Q8) {
         Ok(qnet) => {
             let mut qs = QScratch::new();
-            let mut q_err = 0.0f32;
-            let mut q_ok = dim <= OBS_MAX;
-            for k in 0..n_obs {
-                if !q_ok {
-                    break;
-                }
-                let mut ro = Reader {
-                    b: GOLDEN,
-                    at: obs_at + 4 * k * dim,
-                };
-                for v in obs[..dim].iter_mut() {
-                    *v = ro.f32().unwrap_or(f32::NAN);
-                }
-                let mut ra = Reader {
-                    b: GOLDEN,
-                    at: act_at + 12 * k,
-                };
-                match qnet.act(&obs[..dim], &mut qs) {
-                    Ok(u) => {
-                        for &ui in &u {
-                            let e = (ui - ra.f32().unwrap_or(f32::NAN)).abs();
-                            q_err = if e.is_nan() {
-                                f32::INFINITY
-                            } else {
-                                q_err.max(e)
-                            };
-                        }
-                    }
-                    Err(_) => q_ok = false,
-                }
-            }
+            let q_err = golden.max_error(&mut obs, |o| qnet.act(o, &mut qs).ok());
             hprintln!(
-                "int8: {} weight bytes, max abs action error {:e} against float",
+                "int8: {} weight bytes, max abs action error {:?} against float",
                 POLICY_Q8.len(),
                 q_err
             );
-            t.check("int8 actions within 0.05 of float", q_ok && q_err <= 0.05);
-            let mut qmarks = [0u64; 8];
-            let start = clock.now();
-            let _ = qnet.forward_with(&obs[..dim], &mut qs, |l| qmarks[l] = clock.now());
-            let mut prev = start;
-            for l in 0..layers {
-                hprintln!(
-                    "int8 layer {}: {} instructions",
-                    l,
-                    (qmarks[l] - prev) * INSTR_PER_TICK
-                );
-                prev = qmarks[l];
-            }
-            let total = (prev - start) * INSTR_PER_TICK;
-            hprintln!(
-                "int8 inference: {} instructions = {} milli-instructions per MAC",
-                total,
-                total * 1000 / total_macs.max(1)
+            t.check(
+                "int8 actions within 0.05 of float",
+                q_err.is_some_and(|e| e <= 0.05),
             );
+            report_cost("int8", sizes, &mut clock, |clock, marks| {
+                let _ = qnet.forward_with(&obs[..dim], &mut qs, |l| marks[l] = clock.now());
+            });
         }
         Err(_) => t.check("int8 weights decode", false),
     }
