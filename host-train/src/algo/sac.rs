@@ -215,6 +215,28 @@ fn q_loss_grad<T: Real>(
     loss
 }
 
+/// A stochastic action from a tanh-Gaussian actor for one observation
+/// (SAC's and TQC's exploration), with the caller's buffers.
+pub(crate) fn explore_gaussian<T: Real>(
+    actor: &Mlp<T>,
+    obs: &[f32],
+    act_dim: usize,
+    rng: &mut Rng,
+    (x, eps, cache, head): (
+        &mut Vec<T>,
+        &mut Vec<T>,
+        &mut MlpCache<T>,
+        &mut HeadCache<T>,
+    ),
+) -> Vec<f32> {
+    to_t(obs, x);
+    eps.clear();
+    eps.extend((0..act_dim).map(|_| T::c(rng::standard_normal(rng) as f64)));
+    let y = actor.forward(x, 1, cache);
+    gaussian::sample(y, eps, 1, act_dim, head);
+    head.action.iter().map(|a| a.f64() as f32).collect()
+}
+
 /// Copies a minibatch's observations, actions, rewards, next observations
 /// and done flags into the working precision.
 pub(crate) fn load_batch<T: Real>(b: &Batch, dst: [&mut Vec<T>; 5]) {
@@ -305,13 +327,8 @@ impl<T: Real> Sac<T> {
     /// A stochastic action for one observation (exploration).
     pub fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Vec<f32> {
         let w = &mut self.w;
-        to_t(obs, &mut w.obs);
-        w.eps.clear();
-        w.eps
-            .extend((0..self.act_dim).map(|_| T::c(rng::standard_normal(rng) as f64)));
-        let y = self.st.actor.forward(&w.obs, 1, &mut w.actor_cache);
-        gaussian::sample(y, &w.eps, 1, self.act_dim, &mut w.head);
-        w.head.action.iter().map(|a| a.f64() as f32).collect()
+        let bufs = (&mut w.obs, &mut w.eps, &mut w.actor_cache, &mut w.head);
+        explore_gaussian(&self.st.actor, obs, self.act_dim, rng, bufs)
     }
 
     /// Copies the minibatch into the working precision.

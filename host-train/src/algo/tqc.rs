@@ -17,7 +17,7 @@ use aerocharge_core::rng::{self, Rng};
 use serde::{Deserialize, Serialize};
 
 use super::concat_rows;
-use super::sac::{load_batch, q_forward, to_t};
+use super::sac::{explore_gaussian, load_batch, q_forward};
 use crate::nn::adam::Adam;
 use crate::nn::gaussian::{self, HeadCache};
 use crate::nn::mlp::{Mlp, MlpCache};
@@ -218,13 +218,8 @@ impl<T: Real> Tqc<T> {
     /// A stochastic action (exploration).
     pub fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Vec<f32> {
         let w = &mut self.w;
-        to_t(obs, &mut w.obs);
-        w.eps.clear();
-        w.eps
-            .extend((0..self.act_dim).map(|_| T::c(rng::standard_normal(rng) as f64)));
-        let y = self.st.actor.forward(&w.obs, 1, &mut w.actor_cache);
-        gaussian::sample(y, &w.eps, 1, self.act_dim, &mut w.head);
-        w.head.action.iter().map(|a| a.f64() as f32).collect()
+        let bufs = (&mut w.obs, &mut w.eps, &mut w.actor_cache, &mut w.head);
+        explore_gaussian(&self.st.actor, obs, self.act_dim, rng, bufs)
     }
 
     fn load(&mut self, b: &Batch, rng: &mut Rng) {
