@@ -307,12 +307,41 @@ impl Env {
             return Err(EnvError::NonFiniteAction(i));
         }
         let u = action.map(|a| a.clamp(-1.0, 1.0));
-        let k = self.k;
-        let n = k.n;
         let (ax, ay, p_u) = controls(&self.sc, u);
-
         // Motion, clipped to the area (C1, C2).
         let want = [self.pos[0] + ax, self.pos[1] + ay];
+        Ok(self.advance(want, p_u))
+    }
+
+    /// Scores one slot that a real (or simulated) vehicle flew: it ended the
+    /// slot at `position_m` (area frame, m) while charging with `p_u_w` W.
+    ///
+    /// This is [`Env::step`] with the motion of Eq. 9 replaced by the
+    /// measured position: the propulsion energy (Eq. 10) takes the speed from
+    /// the displacement actually flown in the slot, and the harvest, uplink
+    /// and score (Eq. 1-8, 12-13, 18) are computed at `position_m`. A
+    /// position outside the area is clipped onto its border and pays `r_P`,
+    /// as a clipped move does in `step`; `p_u_w` is clamped to
+    /// `[P_min^U, P_max^U]` (C5). Non-finite inputs are refused with nothing
+    /// changed ([`EnvError::NonFiniteAction`], component 0-1 for the
+    /// position, 2 for the power).
+    pub fn step_at(&mut self, position_m: [f32; 2], p_u_w: f32) -> Result<StepOutcome, EnvError> {
+        if self.metrics.slots >= self.sc.slots {
+            return Err(EnvError::EpisodeOver);
+        }
+        let input = [position_m[0], position_m[1], p_u_w];
+        if let Some(i) = input.iter().position(|a| !a.is_finite()) {
+            return Err(EnvError::NonFiniteAction(i));
+        }
+        let p_u = p_u_w.clamp(self.sc.p_u_min_w, self.sc.p_u_max_w);
+        Ok(self.advance(position_m, p_u))
+    }
+
+    /// The slot dynamics after the motion has been decided: the UAV wants to
+    /// end the slot at `want` (clipped to the area here) with power `p_u`.
+    fn advance(&mut self, want: [f32; 2], p_u: f32) -> StepOutcome {
+        let k = self.k;
+        let n = k.n;
         let new = [
             want[0].clamp(0.0, self.sc.area_width_m),
             want[1].clamp(0.0, self.sc.area_height_m),
@@ -406,10 +435,10 @@ impl Env {
             reward,
             border_hit,
         };
-        Ok(StepOutcome {
+        StepOutcome {
             reward,
             done: m.slots >= self.sc.slots,
-        })
+        }
     }
 
     /// Data BLS `i` at squared 3-D distance `d2 <= D_max^2` delivers in this
@@ -632,6 +661,66 @@ mod tests {
         assert_eq!(env.step([0.0; 3]), Err(EnvError::EpisodeOver));
         env.reset(1);
         assert!(env.step([0.0; 3]).is_ok());
+    }
+
+    #[test]
+    fn flown_positions_score_like_the_model() {
+        // Replaying the positions and powers `step` produced through
+        // `step_at` gives the same episode, bit for bit, random channel
+        // included (the draws happen in the same order).
+        let s = Scenario {
+            channel: ChannelMode::Random,
+            ..Scenario::default()
+        };
+        let actions = [
+            [0.7, -0.2, 0.3],
+            [-1.0, 0.4, -1.0],
+            [0.0, 1.0, 1.0],
+            [2.0, 0.0, 0.5],
+        ];
+        let (slots, metrics) = run(&s, 11, &actions);
+        let mut env = Env::new(s).unwrap();
+        env.reset(11);
+        for (i, info) in slots.iter().enumerate() {
+            env.step_at(info.position_m, info.p_u_w).unwrap();
+            assert_eq!(env.last_slot().data_bits, info.data_bits, "slot {i}");
+            assert_eq!(
+                env.last_slot().energy_propulsion_j,
+                info.energy_propulsion_j
+            );
+        }
+        let m = env.metrics();
+        assert_eq!(
+            (m.f1, m.f2, m.lost_bits),
+            (metrics.f1, metrics.f2, metrics.lost_bits)
+        );
+        // The border penalty of clipped moves is not replayed: the flown
+        // positions are inside the area, so only the reward differs.
+        assert!(metrics.border_slots > 0);
+        assert_eq!(m.border_slots, 0);
+    }
+
+    #[test]
+    fn step_at_clips_and_refuses() {
+        let mut env = Env::new(Scenario::default()).unwrap();
+        assert_eq!(
+            env.step_at([f32::NAN, 0.0], 1.0),
+            Err(EnvError::NonFiniteAction(0))
+        );
+        assert_eq!(
+            env.step_at([0.0, 0.0], f32::INFINITY),
+            Err(EnvError::NonFiniteAction(2))
+        );
+        assert_eq!(env.metrics().slots, 0);
+        // 30 m east of the start in one slot, power above P_max: 10 W used.
+        env.step_at([130.0, 100.0], 50.0).unwrap();
+        assert_eq!(env.last_slot().p_u_w, 10.0);
+        let p = env.propulsion().power_w(30.0);
+        assert!((env.last_slot().energy_propulsion_j - p).abs() < 1e-3 * p);
+        // Outside the area: clipped onto the border and penalised.
+        env.step_at([-5.0, 100.0], 1.0).unwrap();
+        assert_eq!(env.position(), [0.0, 100.0]);
+        assert!(env.last_slot().border_hit);
     }
 
     #[test]
