@@ -112,7 +112,7 @@ impl SlotInfo {
 }
 
 /// The per-episode metrics `MODEL.md` asks every evaluation to report.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct EpisodeMetrics {
     /// Slots run so far.
     pub slots: u32,

@@ -43,6 +43,7 @@ pub mod checksum;
 pub mod energy;
 pub mod env;
 pub mod fairness;
+pub mod kernel;
 pub mod policy;
 pub mod qpolicy;
 pub mod rng;

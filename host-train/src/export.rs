@@ -1,8 +1,9 @@
 //! Export of a trained actor into the kernel's weight format
 //! ([`aerocharge_core::policy`]), and the kernel as a [`Policy`].
 
-use aerocharge_core::policy::{self, Head, Header, KernelError, PolicyNet, Scratch, WeightError};
-use aerocharge_core::qpolicy::{self, QPolicyNet, QScratch};
+use aerocharge_core::kernel::{Kernel, KernelScratch};
+use aerocharge_core::policy::{self, Head, Header, KernelError, PolicyNet, WeightError};
+use aerocharge_core::qpolicy;
 use aerocharge_core::{Env, ObservationMode, Scenario, OBS_MAX};
 
 use crate::nn::mlp::Mlp;
@@ -75,45 +76,39 @@ pub fn actor_blob(
     Ok(out)
 }
 
-/// Which kernel a blob is for.
-enum Net<'a> {
-    F32(PolicyNet<'a>, Box<Scratch>),
-    Q8(QPolicyNet<'a>, Box<QScratch>),
-}
-
 /// The kernel flying a blob (float or int8, told apart by the magic): what
 /// `aerocharge evaluate --policy policy.bin` and the in-training
 /// evaluations run.
 pub struct KernelPolicy<'a> {
-    net: Net<'a>,
+    net: Kernel<'a>,
+    scratch: Box<KernelScratch>,
     obs: [f32; OBS_MAX],
     /// Observations the kernel refused (flown as [`policy::SAFE_ACTION`]).
     pub refused: u64,
 }
 
+/// Checks that a policy's observation layout is the scenario's.
+pub fn check_fits(h: &Header, scenario: &Scenario) -> Result<(), ExportError> {
+    let dim = scenario.observation_len();
+    if h.observation != scenario.observation || h.obs_dim as usize != dim {
+        return Err(ExportError::Observation {
+            policy_mode: h.observation,
+            policy_dim: h.obs_dim as usize,
+            scenario_mode: scenario.observation,
+            scenario_dim: dim,
+        });
+    }
+    Ok(())
+}
+
 impl<'a> KernelPolicy<'a> {
     /// Checks the blob and that it fits `scenario`'s observation.
     pub fn new(bytes: &'a [u8], scenario: &Scenario) -> Result<Self, ExportError> {
-        let net = if bytes.get(..4) == Some(&qpolicy::Q8_MAGIC[..]) {
-            Net::Q8(QPolicyNet::from_bytes(bytes)?, Box::default())
-        } else {
-            Net::F32(PolicyNet::from_bytes(bytes)?, Box::default())
-        };
-        let h = match &net {
-            Net::F32(n, _) => n.header(),
-            Net::Q8(n, _) => n.header(),
-        };
-        let dim = scenario.observation_len();
-        if h.observation != scenario.observation || h.obs_dim as usize != dim {
-            return Err(ExportError::Observation {
-                policy_mode: h.observation,
-                policy_dim: h.obs_dim as usize,
-                scenario_mode: scenario.observation,
-                scenario_dim: dim,
-            });
-        }
+        let net = Kernel::from_bytes(bytes)?;
+        check_fits(net.header(), scenario)?;
         Ok(KernelPolicy {
             net,
+            scratch: Box::default(),
             obs: [0.0; OBS_MAX],
             refused: 0,
         })
@@ -121,15 +116,12 @@ impl<'a> KernelPolicy<'a> {
 
     /// True for an int8 blob.
     pub fn is_q8(&self) -> bool {
-        matches!(self.net, Net::Q8(..))
+        self.net.is_q8()
     }
 
     /// The kernel's action for an observation.
     pub fn act_obs(&mut self, obs: &[f32]) -> Result<[f32; 3], KernelError> {
-        match &mut self.net {
-            Net::F32(n, s) => n.act(obs, s),
-            Net::Q8(n, s) => n.act(obs, s),
-        }
+        self.net.act(obs, &mut self.scratch)
     }
 }
 

@@ -1,0 +1,42 @@
+//! AeroCharge over MAVLink: a trained policy flying a real autopilot's
+//! position controller, and a SITL-style vehicle to fly it against.
+//!
+//! - [`bridge`]: the companion computer. Handshake (heartbeat, message
+//!   intervals, GUIDED / OFFBOARD, arming, take-off), then one policy step
+//!   per slot: freshest `LOCAL_POSITION_NED` in, absolute geofenced
+//!   `SET_POSITION_TARGET_LOCAL_NED` out, re-sent at >= 10 Hz, `P_U`
+//!   published as `NAMED_VALUE_FLOAT "wpt_pwr"`; failsafes for link loss and
+//!   pilot take-over; RTL or land at the end.
+//! - [`sitl`]: a simulated multicopter (system 1, component 1) with
+//!   ArduPilot and PX4 flavours, a speed- and acceleration-limited position
+//!   controller, telemetry at the requested rates, fault injection, and the
+//!   BLS field of `aerocharge-core` scoring the trajectory actually flown.
+//! - [`autopilot`]: the two autopilots' mode numbers and conventions.
+//! - [`frame`]: the area frame of the model against the vehicle's NED frame.
+//! - [`link`]: a MAVLink connection that never blocks and never dies of a
+//!   bad packet.
+//! - [`clock`]: scaled time, so a 200-slot episode flies in seconds.
+//! - [`msg`]: the messages both sides build.
+//!
+//! Data flows one way: this crate uses core's models and kernel; core knows
+//! nothing of MAVLink.
+
+#![forbid(unsafe_code)]
+
+pub mod autopilot;
+pub mod bridge;
+pub mod clock;
+pub mod frame;
+pub mod link;
+pub mod msg;
+pub mod sitl;
+
+pub use sitl::{Sitl, SitlConfig, SitlReport};
+
+pub use autopilot::Autopilot;
+
+pub use frame::AreaFrame;
+pub use link::Link;
+
+/// The dialect both sides speak (ArduPilot's, which includes `common`).
+pub use mavlink::dialects::ardupilotmega as dialect;

@@ -1,0 +1,163 @@
+//! The MAVLink messages the bridge and the vehicle build, in one place so
+//! the interoperability tests check exactly what flies.
+
+use crate::autopilot::Autopilot;
+use crate::dialect::{
+    MavAutopilot, MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavState, MavType,
+    PositionTargetTypemask, COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
+    NAMED_VALUE_FLOAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+
+/// `type_mask` of a position-only target: ignore velocity (bits 3-5),
+/// acceleration (6-8), yaw (10) and yaw rate (11); `0b1101_1111_1000`.
+pub const TYPE_MASK_POSITION: u16 = 0x0DF8;
+
+/// `LOCAL_POSITION_NED` message id.
+pub const ID_LOCAL_POSITION_NED: u32 = 32;
+/// `GLOBAL_POSITION_INT` message id.
+pub const ID_GLOBAL_POSITION_INT: u32 = 33;
+
+/// The name of the `P_U` value (at most 10 characters).
+pub const WPT_POWER_NAME: &str = "wpt_pwr";
+
+/// The ground station's / companion's HEARTBEAT: `MAV_TYPE_GCS`,
+/// `MAV_AUTOPILOT_INVALID`, active.
+pub fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+/// A quadrotor's HEARTBEAT with its flavour's base and custom mode.
+pub fn vehicle_heartbeat(ap: Autopilot, custom_mode: u32, armed: bool, flying: bool) -> MavMessage {
+    let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
+        | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED;
+    if ap.is_mission_mode(custom_mode) {
+        base |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
+    }
+    if armed {
+        base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+    }
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode,
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: ap.mav_autopilot(),
+        base_mode: base,
+        system_status: if flying {
+            MavState::MAV_STATE_ACTIVE
+        } else {
+            MavState::MAV_STATE_STANDBY
+        },
+        mavlink_version: 3,
+    })
+}
+
+/// A COMMAND_LONG to `target` (system, component).
+pub fn command(target: (u8, u8), cmd: MavCmd, p: [f32; 7], confirmation: u8) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command: cmd,
+        target_system: target.0,
+        target_component: target.1,
+        confirmation,
+    })
+}
+
+/// A COMMAND_ACK.
+pub fn ack(cmd: MavCmd, result: MavResult) -> MavMessage {
+    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command: cmd,
+        result,
+    })
+}
+
+/// An absolute position-only target in `MAV_FRAME_LOCAL_NED`
+/// (`type_mask` [`TYPE_MASK_POSITION`]), never an offset frame: re-sending
+/// it any number of times commands the same point.
+pub fn position_target(target: (u8, u8), time_boot_ms: u32, ned: [f32; 3]) -> MavMessage {
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms,
+        x: ned[0],
+        y: ned[1],
+        z: ned[2],
+        vx: 0.0,
+        vy: 0.0,
+        vz: 0.0,
+        afx: 0.0,
+        afy: 0.0,
+        afz: 0.0,
+        yaw: 0.0,
+        yaw_rate: 0.0,
+        type_mask: PositionTargetTypemask::from_bits_retain(TYPE_MASK_POSITION),
+        target_system: target.0,
+        target_component: target.1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
+}
+
+/// `NAMED_VALUE_FLOAT "wpt_pwr"`: the UAV's transmit power `P_U`, W.
+pub fn wpt_power(time_boot_ms: u32, p_u_w: f32) -> MavMessage {
+    MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+        time_boot_ms,
+        value: p_u_w,
+        name: WPT_POWER_NAME.into(),
+    })
+}
+
+/// The name of a NAMED_VALUE_FLOAT, up to its first NUL.
+pub fn value_name(d: &NAMED_VALUE_FLOAT_DATA) -> &str {
+    let bytes: &[u8] = &d.name[..];
+    let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
+    core::str::from_utf8(&bytes[..end]).unwrap_or("")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn type_mask_ignores_everything_but_position() {
+        let m = PositionTargetTypemask::from_bits_retain(TYPE_MASK_POSITION);
+        for f in [
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE,
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE,
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VZ_IGNORE,
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AX_IGNORE,
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AY_IGNORE,
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AZ_IGNORE,
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE,
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+        ] {
+            assert!(m.contains(f));
+        }
+        for f in [
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE,
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE,
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE,
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_FORCE_SET,
+        ] {
+            assert!(!m.contains(f));
+        }
+    }
+
+    #[test]
+    fn named_value_name_round_trips() {
+        let MavMessage::NAMED_VALUE_FLOAT(d) = wpt_power(5, 3.5) else {
+            unreachable!()
+        };
+        assert_eq!(value_name(&d), "wpt_pwr");
+        assert_eq!(d.value, 3.5);
+    }
+}

@@ -1,0 +1,1066 @@
+//! A SITL-style simulated multicopter speaking MAVLink as ArduPilot Copter
+//! or PX4 does, carrying the BLS field of `aerocharge-core` to score the
+//! trajectory it actually flies.
+//!
+//! **Vehicle.** System 1, component 1. HEARTBEAT at 1 Hz with the flavour's
+//! `autopilot`, base mode and custom mode ([`crate::autopilot`]).
+//! `LOCAL_POSITION_NED` and `GLOBAL_POSITION_INT` stream only at the rates
+//! asked for with `MAV_CMD_SET_MESSAGE_INTERVAL` (as ArduPilot's and PX4's
+//! companion links do when no stream is configured). Commands are answered
+//! with COMMAND_ACK and refused as the real autopilots refuse them:
+//!
+//! | command | refused when | result |
+//! |---|---|---|
+//! | `COMPONENT_ARM_DISARM` (arm) | pre-arm checks still running (first `prearm_s`) | ArduPilot `FAILED`, PX4 `TEMPORARILY_REJECTED` |
+//! | | ArduPilot in RTL / LAND / AUTO; PX4 in OFFBOARD without a setpoint stream | `DENIED` |
+//! | `COMPONENT_ARM_DISARM` (disarm) | flying (without the 21196 force code) | `DENIED` |
+//! | `DO_SET_MODE` | no `CUSTOM_MODE_ENABLED`, unknown mode | `DENIED` |
+//! | | PX4 OFFBOARD while setpoints do not stream | `TEMPORARILY_REJECTED` |
+//! | `NAV_TAKEOFF` | ArduPilot: not armed, not GUIDED, already flying | `FAILED` |
+//! | | PX4 (its AUTO.TAKEOFF is not modelled) | `UNSUPPORTED` |
+//! | `NAV_RETURN_TO_LAUNCH`, `NAV_LAND` | not flying | `DENIED` |
+//! | anything else | always | `UNSUPPORTED` |
+//!
+//! Position targets (`SET_POSITION_TARGET_LOCAL_NED`, `MAV_FRAME_LOCAL_NED`,
+//! position bits used) are obeyed in GUIDED / OFFBOARD only, and by
+//! ArduPilot only once airborne (take-off is `NAV_TAKEOFF`'s job); PX4 takes
+//! off on a z setpoint. PX4 leaves OFFBOARD for AUTO.LOITER when setpoints
+//! stop for more than 0.5 s (below 2 Hz). ArduPilot GUIDED holds the last
+//! target indefinitely.
+//!
+//! **Dynamics.** A kinematic point with a speed- and acceleration-limited
+//! position controller, integrated at `physics_hz`: the commanded velocity
+//! points at the target with magnitude `min(v_max, sqrt(2 a_max d), k_p d)`
+//! (`d` the distance left: it can always stop in time), and the velocity
+//! moves towards it by at most `a_max dt` per step; vertical likewise with
+//! climb and descent limits.
+//!
+//! **Scoring.** The first `NAMED_VALUE_FLOAT "wpt_pwr"` received in the
+//! mission mode while airborne starts the episode at `t0`. Slot `k`
+//! (1-based) closes at `t0 + k t_d`: the vehicle's position then, mapped to
+//! the area frame ([`AreaFrame`]), and the `P_U` the bridge stamped for that
+//! slot (its `time_boot_ms` gives the slot; a lost one keeps the previous
+//! power, as a charger holds its last command) go through
+//! [`Env::step_at`]. The BLS field runs on the vehicle's clock: if the
+//! bridge pauses, the slots keep closing with the UAV where it is.
+//!
+//! **Faults.** Every message in either direction is dropped with
+//! probability `drop`, delayed by `latency_s`, and lost entirely during the
+//! blackout interval, given in seconds after the episode start `t0` so that
+//! it falls mid-mission whatever the handshake took.
+//!
+//! All times are simulated seconds ([`Clock`] at `speedup`).
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use aerocharge_core::rng::{self, Rng};
+use aerocharge_core::{Env, EpisodeMetrics, Scenario, ScenarioError};
+
+use crate::autopilot::{copter, px4, Autopilot};
+use crate::clock::{Clock, Every};
+use crate::dialect::{
+    MavCmd, MavFrame, MavMessage, MavResult, PositionTargetTypemask, COMMAND_LONG_DATA,
+    GLOBAL_POSITION_INT_DATA, LOCAL_POSITION_NED_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+use crate::frame::AreaFrame;
+use crate::link::{Link, LinkStats};
+use crate::msg;
+
+/// The simulated vehicle's settings. Defaults in brackets.
+#[derive(Clone, Debug)]
+pub struct SitlConfig {
+    /// Which autopilot to imitate.
+    pub flavour: Autopilot,
+    /// The BLS field and slot timing [`Scenario::default`].
+    pub scenario: Scenario,
+    /// Episode seed of the BLS field (as `aerocharge evaluate --seed`) [0].
+    pub seed: u64,
+    /// Simulated seconds per wall second [1].
+    pub speedup: f64,
+    /// Probability that a message (either direction) is lost [0].
+    pub drop: f32,
+    /// Added one-way latency, s [0].
+    pub latency_s: f64,
+    /// Link blackout `[start, end)`, s after the episode start `t0`.
+    pub blackout: Option<(f64, f64)>,
+    /// A "pilot" switches to the hold mode this many seconds after `t0`.
+    pub pilot_takeover_s: Option<f64>,
+    /// Seed of the fault injector [1].
+    pub fault_seed: u64,
+    /// Horizontal speed limit, m/s [30]: the rotary-wing model's speed
+    /// range; one slot of the MDP may ask for up to `sqrt(2) 20 m` per second.
+    pub max_speed_mps: f32,
+    /// Horizontal acceleration limit, m/s^2 [40].
+    pub max_accel_mps2: f32,
+    /// Position-loop gain `k_p`, 1/s [6].
+    pub position_gain: f32,
+    /// Climb rate limit, m/s [5].
+    pub climb_mps: f32,
+    /// Descent rate limit, m/s [3].
+    pub descent_mps: f32,
+    /// Seconds after boot during which pre-arm checks fail [2].
+    pub prearm_s: f64,
+    /// Physics rate, Hz [200].
+    pub physics_hz: f64,
+    /// Give up after this many simulated seconds [1200].
+    pub max_time_s: f64,
+}
+
+impl Default for SitlConfig {
+    fn default() -> Self {
+        SitlConfig {
+            flavour: Autopilot::ArduPilot,
+            scenario: Scenario::default(),
+            seed: 0,
+            speedup: 1.0,
+            drop: 0.0,
+            latency_s: 0.0,
+            blackout: None,
+            pilot_takeover_s: None,
+            fault_seed: 1,
+            max_speed_mps: 30.0,
+            max_accel_mps2: 40.0,
+            position_gain: 6.0,
+            climb_mps: 5.0,
+            descent_mps: 3.0,
+            prearm_s: 2.0,
+            physics_hz: 200.0,
+            max_time_s: 1200.0,
+        }
+    }
+}
+
+/// A setting outside its range.
+#[derive(Debug, thiserror::Error)]
+pub enum SitlError {
+    /// A field of [`SitlConfig`] is out of range.
+    #[error("sitl setting `{field}` = {value}: allowed {allowed}")]
+    Config {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: String,
+        /// What it may be.
+        allowed: &'static str,
+    },
+    /// The scenario does not validate.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+}
+
+impl SitlConfig {
+    /// Checks every setting, naming the first bad one.
+    pub fn validate(&self) -> Result<(), SitlError> {
+        let bad = |field, value: String, allowed| {
+            Err(SitlError::Config {
+                field,
+                value,
+                allowed,
+            })
+        };
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !pos(self.speedup) || self.speedup > 1000.0 {
+            return bad("speedup", self.speedup.to_string(), "in (0, 1000]");
+        }
+        if !(0.0..=1.0).contains(&self.drop) {
+            return bad("drop", self.drop.to_string(), "in [0, 1]");
+        }
+        if !(self.latency_s.is_finite() && (0.0..=10.0).contains(&self.latency_s)) {
+            return bad("latency_s", self.latency_s.to_string(), "in [0, 10] s");
+        }
+        if let Some((a, b)) = self.blackout {
+            if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b) {
+                return bad("blackout", format!("{a}..{b}"), "T0..T1 with 0 <= T0 < T1");
+            }
+        }
+        if let Some(t) = self.pilot_takeover_s {
+            if !(t.is_finite() && t >= 0.0) {
+                return bad("pilot_takeover_s", t.to_string(), ">= 0");
+            }
+        }
+        for (field, v) in [
+            ("max_speed_mps", self.max_speed_mps),
+            ("max_accel_mps2", self.max_accel_mps2),
+            ("position_gain", self.position_gain),
+            ("climb_mps", self.climb_mps),
+            ("descent_mps", self.descent_mps),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, v.to_string(), "> 0");
+            }
+        }
+        if !(self.prearm_s.is_finite() && self.prearm_s >= 0.0) {
+            return bad("prearm_s", self.prearm_s.to_string(), ">= 0");
+        }
+        if !pos(self.physics_hz) || self.physics_hz > 10_000.0 {
+            return bad("physics_hz", self.physics_hz.to_string(), "in (0, 10000]");
+        }
+        if !pos(self.max_time_s) {
+            return bad("max_time_s", self.max_time_s.to_string(), "> 0");
+        }
+        self.scenario.validate()?;
+        Ok(())
+    }
+}
+
+/// One scored slot of the flown episode.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct FlownSlot {
+    /// Slot `k`, 1-based.
+    pub slot: u32,
+    /// Vehicle position at the slot's end, area frame, m.
+    pub x_m: f32,
+    /// See `x_m`.
+    pub y_m: f32,
+    /// Altitude, m.
+    pub altitude_m: f32,
+    /// `P_U` in force, W.
+    pub p_u_w: f32,
+    /// Data collected in the slot, bit.
+    pub data_bits: f32,
+}
+
+/// A timestamped vehicle event (mode changes, commands, faults).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct VehicleEvent {
+    /// Simulated seconds since boot.
+    pub t_s: f64,
+    /// What happened.
+    pub what: String,
+}
+
+/// What the simulated flight did and how it scored.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SitlReport {
+    /// Flavour flown.
+    pub flavour: Autopilot,
+    /// Episode seed of the BLS field.
+    pub seed: u64,
+    /// The episode's metrics from the flown trajectory (f1, f2, ...).
+    pub metrics: EpisodeMetrics,
+    /// Slots scored (the scenario's `T` when the episode completed).
+    pub slots_scored: u32,
+    /// Episode start `t0`, simulated s since boot (`None`: never started).
+    pub t0_s: Option<f64>,
+    /// Every scored slot.
+    pub track: Vec<FlownSlot>,
+    /// Position targets obeyed or recorded.
+    pub setpoints: u64,
+    /// Position targets refused (wrong frame, ignored position bits,
+    /// non-finite, wrong target system).
+    pub setpoints_refused: u64,
+    /// Position targets outside the area (0.5 m slack).
+    pub setpoints_outside_area: u64,
+    /// `wpt_pwr` values received.
+    pub wpt_power_msgs: u64,
+    /// `DO_SET_MODE` commands received after the pilot took over.
+    pub set_mode_after_takeover: u64,
+    /// Times PX4 left OFFBOARD because setpoints stopped.
+    pub offboard_losses: u32,
+    /// Messages lost to `drop`, inbound and outbound.
+    pub dropped: u64,
+    /// Messages lost to the blackout.
+    pub blacked_out: u64,
+    /// Horizontal distance flown, m.
+    pub distance_m: f64,
+    /// Highest horizontal speed, m/s.
+    pub max_speed_mps: f32,
+    /// Final custom mode and its name.
+    pub final_mode: String,
+    /// Armed at the end.
+    pub armed: bool,
+    /// On the ground at the end.
+    pub landed: bool,
+    /// Link counters.
+    pub link: LinkStats,
+    /// Mode changes, commands and faults, in order.
+    pub events: Vec<VehicleEvent>,
+    /// Wall instants of the blackout (tests compare them with the bridge's).
+    #[serde(skip)]
+    pub blackout_wall: Option<(Instant, Instant)>,
+}
+
+/// Home of the simulated vehicle: ArduPilot SITL's default (CMAC, Canberra).
+const HOME_LAT_DEG: f64 = -35.363_262;
+const HOME_LON_DEG: f64 = 149.165_237;
+const HOME_ALT_M: f64 = 584.0;
+const EARTH_RADIUS_M: f64 = 6_378_137.0;
+/// PX4's OFFBOARD watchdog: setpoints older than this (below 2 Hz) end it.
+const OFFBOARD_TIMEOUT_S: f64 = 0.5;
+/// ArduPilot's force-disarm magic number.
+const FORCE_DISARM: f32 = 21196.0;
+
+/// The simulated vehicle and its world.
+pub struct Sitl {
+    cfg: SitlConfig,
+    clock: Clock,
+    frame: AreaFrame,
+    env: Env,
+    fault_rng: Rng,
+    // vehicle state
+    pos: [f32; 3],
+    vel: [f32; 3],
+    armed: bool,
+    mode: u32,
+    target: Option<[f32; 3]>,
+    last_setpoint_t: f64,
+    setpoint_times: VecDeque<f64>,
+    intervals: [Option<f64>; 2],
+    local_timer: Every,
+    global_timer: Every,
+    // scoring
+    t0: Option<f64>,
+    bridge_t0_ms: u32,
+    power_by_slot: Vec<f32>,
+    last_power: f32,
+    takeover_done: bool,
+    // queues for latency: (release time, message)
+    inbound: VecDeque<(f64, MavMessage)>,
+    outbound: VecDeque<(f64, MavMessage)>,
+    report: SitlReport,
+}
+
+impl Sitl {
+    /// Checks the settings and boots the vehicle on the ground at home,
+    /// disarmed, in STABILIZE (ArduPilot) or POSCTL (PX4).
+    pub fn new(cfg: SitlConfig) -> Result<Sitl, SitlError> {
+        cfg.validate()?;
+        let mut env = Env::new(cfg.scenario.clone())?;
+        env.reset(cfg.seed);
+        let mode = match cfg.flavour {
+            Autopilot::ArduPilot => copter::STABILIZE,
+            Autopilot::Px4 => px4::POSCTL,
+        };
+        let report = SitlReport {
+            flavour: cfg.flavour,
+            seed: cfg.seed,
+            metrics: *env.metrics(),
+            slots_scored: 0,
+            t0_s: None,
+            track: Vec::new(),
+            setpoints: 0,
+            setpoints_refused: 0,
+            setpoints_outside_area: 0,
+            wpt_power_msgs: 0,
+            set_mode_after_takeover: 0,
+            offboard_losses: 0,
+            dropped: 0,
+            blacked_out: 0,
+            distance_m: 0.0,
+            max_speed_mps: 0.0,
+            final_mode: String::new(),
+            armed: false,
+            landed: true,
+            link: LinkStats::default(),
+            events: Vec::new(),
+            blackout_wall: None,
+        };
+        Ok(Sitl {
+            frame: AreaFrame::of(&cfg.scenario),
+            clock: Clock::new(cfg.speedup),
+            fault_rng: rng::seeded(cfg.fault_seed),
+            env,
+            pos: [0.0; 3],
+            vel: [0.0; 3],
+            armed: false,
+            mode,
+            target: None,
+            last_setpoint_t: f64::NEG_INFINITY,
+            setpoint_times: VecDeque::new(),
+            intervals: [None, None],
+            local_timer: Every::new(1.0, 0.0),
+            global_timer: Every::new(1.0, 0.0),
+            t0: None,
+            bridge_t0_ms: 0,
+            power_by_slot: vec![f32::NAN; cfg.scenario.slots as usize + 2],
+            last_power: cfg.scenario.p_u_min_w,
+            takeover_done: false,
+            inbound: VecDeque::new(),
+            outbound: VecDeque::new(),
+            report,
+            cfg,
+        })
+    }
+
+    /// Flies until the episode is scored and the vehicle has landed and
+    /// disarmed, `stop` is set, or `max_time_s` passes. I/O errors on the
+    /// link are counted and the loop goes on (UDP has no connection to lose).
+    pub fn run(mut self, link: &mut Link, stop: &AtomicBool) -> SitlReport {
+        let dt = 1.0 / self.cfg.physics_hz;
+        let mut heartbeat = Every::new(1.0, 0.0);
+        let mut physics_t = 0.0;
+        loop {
+            let now = self.clock.now();
+            if stop.load(Ordering::Relaxed) || now > self.cfg.max_time_s {
+                break;
+            }
+            while physics_t + dt <= now {
+                physics_t += dt;
+                self.physics(dt as f32, physics_t);
+                self.score(physics_t);
+            }
+            loop {
+                match link.poll() {
+                    Ok(Some((h, m))) => self.receive(now, h.system_id, m),
+                    Ok(None) => break,
+                    Err(e) => {
+                        self.event(now, format!("link read error: {e}"));
+                        break;
+                    }
+                }
+            }
+            while self.inbound.front().is_some_and(|(t, _)| *t <= now) {
+                if let Some((_, m)) = self.inbound.pop_front() {
+                    self.handle(now, m);
+                }
+            }
+            self.watchdogs(now);
+            if heartbeat.due(now) {
+                let flying = self.airborne();
+                self.emit(
+                    now,
+                    msg::vehicle_heartbeat(self.cfg.flavour, self.mode, self.armed, flying),
+                );
+            }
+            self.telemetry(now);
+            while self.outbound.front().is_some_and(|(t, _)| *t <= now) {
+                if let Some((_, m)) = self.outbound.pop_front() {
+                    if let Err(e) = link.send(&m) {
+                        self.event(now, format!("link write error: {e}"));
+                    }
+                }
+            }
+            if self.finished() {
+                break;
+            }
+            self.clock.sleep_towards(now + dt);
+        }
+        self.finish(link.stats)
+    }
+
+    fn finished(&self) -> bool {
+        self.report.slots_scored >= self.cfg.scenario.slots && !self.armed && !self.airborne()
+    }
+
+    fn finish(mut self, link: LinkStats) -> SitlReport {
+        self.report.metrics = *self.env.metrics();
+        self.report.final_mode = self.cfg.flavour.mode_name(self.mode);
+        self.report.armed = self.armed;
+        self.report.landed = !self.airborne();
+        self.report.link = link;
+        self.report
+    }
+
+    fn airborne(&self) -> bool {
+        self.pos[2] < -0.2
+    }
+
+    fn event(&mut self, t: f64, what: String) {
+        self.report.events.push(VehicleEvent { t_s: t, what });
+    }
+
+    /// True while the blackout cuts the link.
+    fn blacked_out(&mut self, now: f64) -> bool {
+        let (Some((a, b)), Some(t0)) = (self.cfg.blackout, self.t0) else {
+            return false;
+        };
+        let on = now >= t0 + a && now < t0 + b;
+        if on && self.report.blackout_wall.is_none() {
+            self.report.blackout_wall =
+                Some((self.clock.instant(t0 + a), self.clock.instant(t0 + b)));
+            self.event(now, format!("blackout {a}..{b} s after t0 begins"));
+        }
+        on
+    }
+
+    /// The fault injector: true when this message is lost.
+    fn lost(&mut self, now: f64) -> bool {
+        if self.blacked_out(now) {
+            self.report.blacked_out += 1;
+            return true;
+        }
+        if self.cfg.drop > 0.0 && rng::bernoulli(&mut self.fault_rng, self.cfg.drop) {
+            self.report.dropped += 1;
+            return true;
+        }
+        false
+    }
+
+    fn receive(&mut self, now: f64, _sys: u32, m: MavMessage) {
+        if self.lost(now) {
+            return;
+        }
+        if self.cfg.latency_s > 0.0 {
+            self.inbound.push_back((now + self.cfg.latency_s, m));
+        } else {
+            self.handle(now, m);
+        }
+    }
+
+    fn emit(&mut self, now: f64, m: MavMessage) {
+        if self.lost(now) {
+            return;
+        }
+        self.outbound.push_back((now + self.cfg.latency_s, m));
+    }
+
+    fn for_us(sys: u8, comp: u8) -> bool {
+        (sys == 1 || sys == 0) && (comp == 1 || comp == 0)
+    }
+
+    fn handle(&mut self, now: f64, m: MavMessage) {
+        match m {
+            MavMessage::COMMAND_LONG(c) if Self::for_us(c.target_system, c.target_component) => {
+                let result = self.command(now, &c);
+                self.event(now, format!("{:?} -> {:?}", c.command, result));
+                self.emit(now, msg::ack(c.command, result));
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => self.setpoint(now, &s),
+            MavMessage::NAMED_VALUE_FLOAT(v) if msg::value_name(&v) == msg::WPT_POWER_NAME => {
+                self.report.wpt_power_msgs += 1;
+                if !v.value.is_finite() {
+                    return;
+                }
+                let p = v
+                    .value
+                    .clamp(self.cfg.scenario.p_u_min_w, self.cfg.scenario.p_u_max_w);
+                if self.t0.is_none() {
+                    if !(self.cfg.flavour.is_mission_mode(self.mode) && self.airborne()) {
+                        return;
+                    }
+                    self.t0 = Some(now);
+                    self.report.t0_s = Some(now);
+                    self.bridge_t0_ms = v.time_boot_ms;
+                    self.event(now, "episode starts (first wpt_pwr)".into());
+                }
+                // the slot the bridge stamped: 1 + whole slots since its first
+                let slot_ms = f64::from(self.cfg.scenario.slot_s) * 1000.0;
+                let k = (f64::from(v.time_boot_ms.wrapping_sub(self.bridge_t0_ms)) / slot_ms)
+                    .round() as usize
+                    + 1;
+                if let Some(s) = self.power_by_slot.get_mut(k) {
+                    *s = p;
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn setpoint_stream_alive(&self, now: f64) -> bool {
+        // at least 2 Hz over the last second
+        now - self.last_setpoint_t <= OFFBOARD_TIMEOUT_S
+            && self
+                .setpoint_times
+                .iter()
+                .filter(|&&t| now - t <= 1.0)
+                .count()
+                >= 2
+    }
+
+    fn setpoint(&mut self, now: f64, s: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
+        let pos_ignored = PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE;
+        if !Self::for_us(s.target_system, s.target_component)
+            || s.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED
+            || s.type_mask.intersects(pos_ignored)
+            || !(s.x.is_finite() && s.y.is_finite() && s.z.is_finite())
+        {
+            self.report.setpoints_refused += 1;
+            return;
+        }
+        self.report.setpoints += 1;
+        if !self.frame.contains(self.frame.from_ned(s.x, s.y), 0.5) {
+            self.report.setpoints_outside_area += 1;
+        }
+        self.last_setpoint_t = now;
+        self.setpoint_times.push_back(now);
+        while self.setpoint_times.front().is_some_and(|&t| now - t > 1.0) {
+            self.setpoint_times.pop_front();
+        }
+        let obey = self.cfg.flavour.is_mission_mode(self.mode)
+            && self.armed
+            && match self.cfg.flavour {
+                Autopilot::ArduPilot => self.airborne(),
+                Autopilot::Px4 => true,
+            };
+        if obey {
+            self.target = Some([s.x, s.y, s.z.min(0.0)]);
+        }
+    }
+
+    fn set_mode(&mut self, now: f64, mode: u32, why: &str) {
+        if mode == self.mode {
+            return;
+        }
+        let ap = self.cfg.flavour;
+        self.event(
+            now,
+            format!(
+                "mode {} -> {} ({why})",
+                ap.mode_name(self.mode),
+                ap.mode_name(mode)
+            ),
+        );
+        self.mode = mode;
+        if mode == ap.hold_mode() || mode == px4::POSCTL || mode == ap.mission_mode() {
+            // hold where we are until told otherwise
+            self.target = self.airborne().then_some(self.pos);
+        }
+    }
+
+    fn known_mode(&self, mode: u32) -> bool {
+        match self.cfg.flavour {
+            Autopilot::ArduPilot => matches!(
+                mode,
+                copter::STABILIZE
+                    | copter::AUTO
+                    | copter::GUIDED
+                    | copter::LOITER
+                    | copter::RTL
+                    | copter::LAND
+            ),
+            Autopilot::Px4 => matches!(
+                mode,
+                px4::POSCTL | px4::LOITER | px4::RTL | px4::LAND | px4::OFFBOARD
+            ),
+        }
+    }
+
+    fn command(&mut self, now: f64, c: &COMMAND_LONG_DATA) -> MavResult {
+        let ap = self.cfg.flavour;
+        match c.command {
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                let slot = match c.param1 {
+                    p if p == msg::ID_LOCAL_POSITION_NED as f32 => 0,
+                    p if p == msg::ID_GLOBAL_POSITION_INT as f32 => 1,
+                    _ => return MavResult::MAV_RESULT_UNSUPPORTED,
+                };
+                let us = c.param2;
+                let period = if us < 0.0 {
+                    None
+                } else if us == 0.0 {
+                    Some(0.25) // the default rate, 4 Hz
+                } else if us.is_finite() {
+                    Some((f64::from(us) * 1e-6).max(0.001))
+                } else {
+                    return MavResult::MAV_RESULT_DENIED;
+                };
+                self.intervals[slot] = period;
+                let timer = Every::new(period.unwrap_or(1.0), now);
+                if slot == 0 {
+                    self.local_timer = timer;
+                } else {
+                    self.global_timer = timer;
+                }
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                if self.takeover_done {
+                    self.report.set_mode_after_takeover += 1;
+                }
+                let Some(mode) = ap.decode_set_mode(c.param1, c.param2, c.param3) else {
+                    return MavResult::MAV_RESULT_DENIED;
+                };
+                if !self.known_mode(mode) {
+                    return MavResult::MAV_RESULT_DENIED;
+                }
+                if ap == Autopilot::Px4 && mode == px4::OFFBOARD && !self.setpoint_stream_alive(now)
+                {
+                    return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+                }
+                self.set_mode(now, mode, "DO_SET_MODE");
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                if c.param1 == 1.0 {
+                    if self.armed {
+                        return MavResult::MAV_RESULT_ACCEPTED;
+                    }
+                    if now < self.cfg.prearm_s {
+                        return match ap {
+                            Autopilot::ArduPilot => MavResult::MAV_RESULT_FAILED,
+                            Autopilot::Px4 => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                        };
+                    }
+                    let refused = match ap {
+                        Autopilot::ArduPilot => {
+                            matches!(self.mode, copter::RTL | copter::LAND | copter::AUTO)
+                        }
+                        Autopilot::Px4 => {
+                            self.mode == px4::OFFBOARD && !self.setpoint_stream_alive(now)
+                        }
+                    };
+                    if refused {
+                        return MavResult::MAV_RESULT_DENIED;
+                    }
+                    self.armed = true;
+                    self.event(now, "armed".into());
+                    MavResult::MAV_RESULT_ACCEPTED
+                } else if c.param1 == 0.0 {
+                    if self.airborne() && c.param2 != FORCE_DISARM {
+                        return MavResult::MAV_RESULT_DENIED;
+                    }
+                    self.armed = false;
+                    self.event(now, "disarmed".into());
+                    MavResult::MAV_RESULT_ACCEPTED
+                } else {
+                    MavResult::MAV_RESULT_DENIED
+                }
+            }
+            MavCmd::MAV_CMD_NAV_TAKEOFF => match ap {
+                Autopilot::Px4 => MavResult::MAV_RESULT_UNSUPPORTED,
+                Autopilot::ArduPilot => {
+                    let alt = c.param7;
+                    if !self.armed
+                        || self.mode != copter::GUIDED
+                        || self.airborne()
+                        || !(alt.is_finite() && alt > 0.0)
+                    {
+                        return MavResult::MAV_RESULT_FAILED;
+                    }
+                    self.target = Some([self.pos[0], self.pos[1], -alt]);
+                    MavResult::MAV_RESULT_ACCEPTED
+                }
+            },
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH | MavCmd::MAV_CMD_NAV_LAND => {
+                if !self.airborne() || !self.armed {
+                    return MavResult::MAV_RESULT_DENIED;
+                }
+                let mode = if c.command == MavCmd::MAV_CMD_NAV_LAND {
+                    ap.land_mode()
+                } else {
+                    ap.rtl_mode()
+                };
+                self.set_mode(now, mode, "command");
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            _ => MavResult::MAV_RESULT_UNSUPPORTED,
+        }
+    }
+
+    /// The PX4 OFFBOARD watchdog and the scripted pilot.
+    fn watchdogs(&mut self, now: f64) {
+        let ap = self.cfg.flavour;
+        if ap == Autopilot::Px4
+            && self.mode == px4::OFFBOARD
+            && now - self.last_setpoint_t > OFFBOARD_TIMEOUT_S
+        {
+            self.report.offboard_losses += 1;
+            self.set_mode(now, px4::LOITER, "offboard setpoints lost");
+        }
+        if let (Some(t0), Some(after)) = (self.t0, self.cfg.pilot_takeover_s) {
+            if !self.takeover_done && now >= t0 + after {
+                self.takeover_done = true;
+                self.set_mode(now, ap.hold_mode(), "pilot takes over");
+            }
+        }
+    }
+
+    /// One physics step: the position controller for the current mode.
+    fn physics(&mut self, dt: f32, now: f64) {
+        let ap = self.cfg.flavour;
+        let land_target = |p: [f32; 3]| [p[0], p[1], 0.0];
+        let goal = if !self.armed {
+            None
+        } else if self.mode == ap.land_mode() {
+            Some(land_target(self.pos))
+        } else if self.mode == ap.rtl_mode() {
+            let h = (self.pos[0] * self.pos[0] + self.pos[1] * self.pos[1]).sqrt();
+            Some(if h > 1.0 {
+                [0.0, 0.0, self.pos[2]]
+            } else {
+                [0.0, 0.0, 0.0]
+            })
+        } else if self.mode == copter::STABILIZE && ap == Autopilot::ArduPilot {
+            None
+        } else {
+            self.target
+        };
+        let Some(goal) = goal else {
+            if !self.airborne() {
+                self.vel = [0.0; 3];
+            }
+            return;
+        };
+        let c = &self.cfg;
+        // horizontal
+        let (ex, ey) = (goal[0] - self.pos[0], goal[1] - self.pos[1]);
+        let d = (ex * ex + ey * ey).sqrt();
+        let speed = c
+            .max_speed_mps
+            .min((2.0 * c.max_accel_mps2 * d).sqrt())
+            .min(c.position_gain * d);
+        let want = if d > 1e-6 {
+            [ex / d * speed, ey / d * speed]
+        } else {
+            [0.0, 0.0]
+        };
+        let (dvx, dvy) = (want[0] - self.vel[0], want[1] - self.vel[1]);
+        let dv = (dvx * dvx + dvy * dvy).sqrt();
+        let k = if dv > c.max_accel_mps2 * dt {
+            c.max_accel_mps2 * dt / dv
+        } else {
+            1.0
+        };
+        self.vel[0] += dvx * k;
+        self.vel[1] += dvy * k;
+        // vertical (down positive)
+        let ez = goal[2] - self.pos[2];
+        let vz_lim = if ez < 0.0 { c.climb_mps } else { c.descent_mps };
+        let vz_want = (c.position_gain * ez).clamp(-vz_lim, vz_lim);
+        let az = 2.0 * c.max_accel_mps2.min(10.0) * dt;
+        self.vel[2] += (vz_want - self.vel[2]).clamp(-az, az);
+        let before = [self.pos[0], self.pos[1]];
+        for i in 0..3 {
+            self.pos[i] += self.vel[i] * dt;
+        }
+        if self.pos[2] >= 0.0 {
+            // on the ground
+            self.pos[2] = 0.0;
+            self.vel[2] = self.vel[2].min(0.0);
+            if goal[2] >= 0.0 && self.vel[2] >= 0.0 {
+                self.vel = [0.0; 3];
+                let landing = self.mode == ap.land_mode() || self.mode == ap.rtl_mode();
+                if landing && self.armed {
+                    self.armed = false;
+                    self.event(now, "landed, disarmed".into());
+                }
+            }
+        }
+        let step = ((self.pos[0] - before[0]).powi(2) + (self.pos[1] - before[1]).powi(2)).sqrt();
+        self.report.distance_m += f64::from(step);
+        let v = (self.vel[0] * self.vel[0] + self.vel[1] * self.vel[1]).sqrt();
+        self.report.max_speed_mps = self.report.max_speed_mps.max(v);
+    }
+
+    /// Closes every slot due by `now` (see the module docs).
+    fn score(&mut self, now: f64) {
+        let Some(t0) = self.t0 else { return };
+        let slot_s = f64::from(self.cfg.scenario.slot_s);
+        while self.report.slots_scored < self.cfg.scenario.slots
+            && now >= t0 + f64::from(self.report.slots_scored + 1) * slot_s
+        {
+            let k = self.report.slots_scored as usize + 1;
+            if let Some(&p) = self.power_by_slot.get(k) {
+                if p.is_finite() {
+                    self.last_power = p;
+                }
+            }
+            let area = self.frame.from_ned(self.pos[0], self.pos[1]);
+            if self.env.step_at(area, self.last_power).is_err() {
+                break;
+            }
+            let s = self.env.last_slot();
+            self.report.track.push(FlownSlot {
+                slot: s.t,
+                x_m: s.position_m[0],
+                y_m: s.position_m[1],
+                altitude_m: -self.pos[2],
+                p_u_w: s.p_u_w,
+                data_bits: s.data_total_bits,
+            });
+            self.report.slots_scored += 1;
+            if self.report.slots_scored == self.cfg.scenario.slots {
+                self.event(now, "episode scored".into());
+            }
+        }
+    }
+
+    fn telemetry(&mut self, now: f64) {
+        let ms = (now * 1000.0) as u32;
+        if self.intervals[0].is_some() && self.local_timer.due(now) {
+            let m = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                time_boot_ms: ms,
+                x: self.pos[0],
+                y: self.pos[1],
+                z: self.pos[2],
+                vx: self.vel[0],
+                vy: self.vel[1],
+                vz: self.vel[2],
+            });
+            self.emit(now, m);
+        }
+        if self.intervals[1].is_some() && self.global_timer.due(now) {
+            let lat = HOME_LAT_DEG
+                + f64::from(self.pos[0]) / EARTH_RADIUS_M * (180.0 / std::f64::consts::PI);
+            let lon = HOME_LON_DEG
+                + f64::from(self.pos[1]) / (EARTH_RADIUS_M * HOME_LAT_DEG.to_radians().cos())
+                    * (180.0 / std::f64::consts::PI);
+            let cm = |v: f32| (v * 100.0).clamp(-32768.0, 32767.0) as i16;
+            let m = MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: ms,
+                lat: (lat * 1e7).round() as i32,
+                lon: (lon * 1e7).round() as i32,
+                alt: ((HOME_ALT_M - f64::from(self.pos[2])) * 1000.0).round() as i32,
+                relative_alt: (-self.pos[2] * 1000.0).round() as i32,
+                vx: cm(self.vel[0]),
+                vy: cm(self.vel[1]),
+                vz: cm(self.vel[2]),
+                hdg: u16::MAX,
+            });
+            self.emit(now, m);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validation_names_the_field() {
+        let e = SitlConfig {
+            drop: 1.5,
+            ..SitlConfig::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "sitl setting `drop` = 1.5: allowed in [0, 1]"
+        );
+        let e = SitlConfig {
+            blackout: Some((5.0, 2.0)),
+            ..SitlConfig::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.to_string().contains("`blackout` = 5..2"), "{e}");
+        assert!(SitlConfig::default().validate().is_ok());
+    }
+
+    fn guided_airborne(alt: f32) -> Sitl {
+        let mut s = Sitl::new(SitlConfig::default()).unwrap();
+        s.armed = true;
+        s.mode = copter::GUIDED;
+        s.pos = [0.0, 0.0, -alt];
+        s.target = Some(s.pos);
+        s
+    }
+
+    #[test]
+    fn controller_respects_speed_and_acceleration_limits() {
+        let mut s = guided_airborne(50.0);
+        s.target = Some([200.0, 0.0, -50.0]);
+        let dt = 1.0 / 200.0;
+        let mut v_prev = 0.0f32;
+        let mut t = 0.0;
+        while t < 20.0 {
+            s.physics(dt, t);
+            let v = s.vel[0].hypot(s.vel[1]);
+            assert!(v <= 30.0 + 1e-3, "speed {v}");
+            assert!((v - v_prev).abs() <= 40.0 * dt + 1e-3, "accel");
+            v_prev = v;
+            t += f64::from(dt);
+        }
+        assert!((s.pos[0] - 200.0).abs() < 0.05, "arrived: {:?}", s.pos);
+        assert!(s.vel[0].abs() < 0.05);
+        // 200 m at 30 m/s with 40 m/s^2 takes at least 200/30 + 30/40 s
+        assert!(s.report.max_speed_mps > 29.9);
+    }
+
+    #[test]
+    fn takeoff_refused_unless_armed_in_guided() {
+        let mut s = Sitl::new(SitlConfig::default()).unwrap();
+        let cmd = |command, p1: f32, p2: f32, p7: f32| COMMAND_LONG_DATA {
+            param1: p1,
+            param2: p2,
+            param3: 0.0,
+            param4: 0.0,
+            param5: 0.0,
+            param6: 0.0,
+            param7: p7,
+            command,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        };
+        let takeoff = cmd(MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 50.0);
+        assert_eq!(s.command(3.0, &takeoff), MavResult::MAV_RESULT_FAILED);
+        let arm = cmd(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0, 0.0);
+        // pre-arm checks refuse during the first 2 s
+        assert_eq!(s.command(1.0, &arm), MavResult::MAV_RESULT_FAILED);
+        assert_eq!(s.command(3.0, &arm), MavResult::MAV_RESULT_ACCEPTED);
+        assert_eq!(
+            s.command(3.0, &takeoff),
+            MavResult::MAV_RESULT_FAILED,
+            "not GUIDED"
+        );
+        let guided = cmd(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 4.0, 0.0);
+        assert_eq!(s.command(3.0, &guided), MavResult::MAV_RESULT_ACCEPTED);
+        assert_eq!(s.command(3.0, &takeoff), MavResult::MAV_RESULT_ACCEPTED);
+        assert_eq!(s.target, Some([0.0, 0.0, -50.0]));
+        let bogus = cmd(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 77.0, 0.0);
+        assert_eq!(s.command(3.0, &bogus), MavResult::MAV_RESULT_DENIED);
+        let other = cmd(MavCmd::MAV_CMD_DO_FLIGHTTERMINATION, 1.0, 0.0, 0.0);
+        assert_eq!(s.command(3.0, &other), MavResult::MAV_RESULT_UNSUPPORTED);
+    }
+
+    #[test]
+    fn px4_refuses_offboard_without_setpoints_and_leaves_it_when_they_stop() {
+        let mut s = Sitl::new(SitlConfig {
+            flavour: Autopilot::Px4,
+            ..SitlConfig::default()
+        })
+        .unwrap();
+        let [p1, p2, p3] = Autopilot::Px4.set_mode_params(px4::OFFBOARD);
+        let offboard = COMMAND_LONG_DATA {
+            param1: p1,
+            param2: p2,
+            param3: p3,
+            param4: 0.0,
+            param5: 0.0,
+            param6: 0.0,
+            param7: 0.0,
+            command: MavCmd::MAV_CMD_DO_SET_MODE,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        };
+        assert_eq!(
+            s.command(5.0, &offboard),
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+        );
+        let MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) =
+            msg::position_target((1, 1), 0, [0.0, 0.0, -50.0])
+        else {
+            unreachable!()
+        };
+        for i in 0..12 {
+            s.setpoint(5.0 + 0.1 * f64::from(i), &sp);
+        }
+        assert_eq!(s.command(6.1, &offboard), MavResult::MAV_RESULT_ACCEPTED);
+        s.watchdogs(6.5);
+        assert_eq!(s.mode, px4::OFFBOARD);
+        s.watchdogs(6.7); // 0.6 s without a setpoint: below 2 Hz
+        assert_eq!(s.mode, px4::LOITER);
+        assert_eq!(s.report.offboard_losses, 1);
+    }
+
+    #[test]
+    fn refuses_offset_frames_and_ignored_positions() {
+        let mut s = guided_airborne(50.0);
+        let MavMessage::SET_POSITION_TARGET_LOCAL_NED(mut sp) =
+            msg::position_target((1, 1), 0, [10.0, 0.0, -50.0])
+        else {
+            unreachable!()
+        };
+        sp.coordinate_frame = MavFrame::MAV_FRAME_LOCAL_OFFSET_NED;
+        s.setpoint(1.0, &sp);
+        sp.coordinate_frame = MavFrame::MAV_FRAME_LOCAL_NED;
+        sp.type_mask |= PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE;
+        s.setpoint(1.0, &sp);
+        sp.type_mask = PositionTargetTypemask::from_bits_retain(msg::TYPE_MASK_POSITION);
+        sp.x = f32::NAN;
+        s.setpoint(1.0, &sp);
+        assert_eq!(s.report.setpoints_refused, 3);
+        assert_eq!(s.target, Some([0.0, 0.0, -50.0]));
+        sp.x = 500.0; // 400 m north of a 400 m area's start at y = 100
+        s.setpoint(1.0, &sp);
+        assert_eq!(s.report.setpoints_outside_area, 1);
+        assert_eq!(s.target, Some([500.0, 0.0, -50.0]));
+    }
+}
