@@ -134,7 +134,7 @@ impl Autopilot {
     /// non-negative integer.
     pub fn decode_set_mode(self, p1: f32, p2: f32, p3: f32) -> Option<u32> {
         let int = |p: f32| {
-            (p.is_finite() && p >= 0.0 && p <= 255.0 && p.fract() == 0.0).then_some(p as u32)
+            (p.is_finite() && (0.0..=255.0).contains(&p) && p.fract() == 0.0).then_some(p as u32)
         };
         if int(p1)? & 1 == 0 {
             return None;

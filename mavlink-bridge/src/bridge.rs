@@ -1,1 +1,1066 @@
+//! The companion computer: a trained policy flying an autopilot's position
+//! controller over MAVLink.
+//!
+//! **Identity.** System 255, component 190 (a companion / GCS), MAVLink 2
+//! unless MAVLink 1 is allowed, HEARTBEAT (`MAV_TYPE_GCS`) at 1 Hz from
+//! the first moment to the last, whatever else happens.
+//!
+//! **Handshake** ([`Bridge::run`]):
+//! 1. wait for the vehicle's HEARTBEAT (its system and component become the
+//!    command target);
+//! 2. `MAV_CMD_SET_MESSAGE_INTERVAL` for `LOCAL_POSITION_NED` (32) and
+//!    `GLOBAL_POSITION_INT` (33) at `telemetry_hz`;
+//! 3. mode: ArduPilot `MAV_CMD_DO_SET_MODE` GUIDED (custom mode 4); PX4
+//!    streams setpoints at the take-off point for `offboard_lead_s` (> 1 s)
+//!    first, then OFFBOARD (main mode 6);
+//! 4. arm with `MAV_CMD_COMPONENT_ARM_DISARM`, retrying while pre-arm checks
+//!    refuse, until `arm_deadline_s`;
+//! 5. take off to the scenario altitude: ArduPilot `MAV_CMD_NAV_TAKEOFF`,
+//!    PX4 the streamed `z = -altitude` setpoint;
+//! 6. wait until the altitude is held (within `altitude_tolerance_m`,
+//!    climbing slower than 0.5 m/s, for 1 s).
+//!
+//! Every command waits for its COMMAND_ACK for `ack_timeout_s` and is sent
+//! again up to `retries` times when none comes or the answer is
+//! `TEMPORARILY_REJECTED`; `DENIED`, `FAILED` and `UNSUPPORTED` end it with
+//! [`BridgeError::Refused`] (arming retries those until its deadline, since
+//! pre-arm checks answer so).
+//!
+//! **Mission**, one policy step per slot of `t_d` (`MODEL.md` "MDP"):
+//! drain the link and take the freshest `LOCAL_POSITION_NED` (a sample
+//! older than `stale_s` is never acted on); map NED to the area frame
+//! ([`AreaFrame`]); step the twin of the BLS field ([`Env::step_at`] with
+//! the reported position, so the observation's backlogs and slot count
+//! follow the flight); run core's kernel; refuse a non-finite action (the
+//! slot flies [`SAFE_ACTION`]: hold, minimum power); clamp to `[-1, 1]^3`;
+//! map to `(a_x, a_y, P_U)` ([`controls`]); form the absolute target
+//! `previous target + (a_x, a_y)` clamped to the area: a geofence that holds
+//! whatever the policy says. The target goes out at once as
+//! `SET_POSITION_TARGET_LOCAL_NED` (`MAV_FRAME_LOCAL_NED`, type_mask
+//! `0x0DF8`, `z = -altitude`) and `P_U` as `NAMED_VALUE_FLOAT "wpt_pwr"`
+//! stamped with the slot's start; a separate timer re-sends the current
+//! target at `setpoint_hz` (>= 10 Hz). After `T` slots and one slot more
+//! for the last move: RTL or land, as configured.
+//!
+//! **Failsafes.** No vehicle HEARTBEAT for `link_timeout_s` (3 s) declares
+//! the link lost: the policy stops stepping (the vehicle holds the last
+//! target), and the slot clock restarts when heartbeats return. A mode
+//! other than GUIDED / OFFBOARD (a pilot, an autopilot failsafe) pauses the
+//! mission; the bridge never switches back, and resumes only if someone
+//! else re-selects the mode. A pause longer than `pause_timeout_s` ends the
+//! mission as [`Outcome::Aborted`] without commands (the pilot or the
+//! autopilot has the vehicle). Undecodable packets are counted and skipped
+//! ([`Link`]); other I/O errors reopen the connection with exponential
+//! backoff.
+//!
+//! All times are mission seconds on a [`Clock`] at `time_scale`.
 
+use std::io::Write;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use aerocharge_core::env::controls;
+use aerocharge_core::kernel::{Kernel, KernelScratch};
+use aerocharge_core::policy::{KernelError, WeightError, SAFE_ACTION};
+use aerocharge_core::{Env, Scenario, ScenarioError, OBS_MAX};
+
+use crate::autopilot::Autopilot;
+use crate::clock::{Clock, Every};
+use crate::dialect::{MavCmd, MavMessage, MavModeFlag, MavResult, MavType};
+use crate::frame::AreaFrame;
+use crate::link::{Link, LinkStats};
+use crate::msg;
+
+/// What to do after the last slot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EndAction {
+    /// `MAV_CMD_NAV_RETURN_TO_LAUNCH`.
+    Rtl,
+    /// `MAV_CMD_NAV_LAND` where the mission ended.
+    Land,
+}
+
+impl std::str::FromStr for EndAction {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "rtl" => Ok(EndAction::Rtl),
+            "land" => Ok(EndAction::Land),
+            _ => Err(format!(
+                "unknown end action `{s}`: expected `rtl` or `land`"
+            )),
+        }
+    }
+}
+
+/// The bridge's settings. Defaults in brackets.
+#[derive(Clone, Debug)]
+pub struct BridgeConfig {
+    /// Autopilot conventions [ArduPilot].
+    pub autopilot: Autopilot,
+    /// Scenario (area, altitude, slots, the BLS field of the twin).
+    pub scenario: Scenario,
+    /// Episode seed of the twin (as `aerocharge evaluate --seed`) [0].
+    pub seed: u64,
+    /// Our system id [255].
+    pub system_id: u8,
+    /// Our component id [190, `MAV_COMP_ID_ONBOARD_COMPUTER`].
+    pub component_id: u8,
+    /// Mission seconds per wall second [1].
+    pub time_scale: f64,
+    /// Re-send rate of the current target, Hz [20; at least 10].
+    pub setpoint_hz: f64,
+    /// Requested telemetry rate, Hz [20].
+    pub telemetry_hz: f64,
+    /// Heartbeat silence that declares the link lost, s [3].
+    pub link_timeout_s: f64,
+    /// Wait for one COMMAND_ACK, s [1].
+    pub ack_timeout_s: f64,
+    /// Re-sends of an unanswered or temporarily rejected command [5].
+    pub retries: u32,
+    /// Give up the first vehicle heartbeat after, s [60].
+    pub connect_timeout_s: f64,
+    /// Give up arming after, s [30].
+    pub arm_deadline_s: f64,
+    /// Give up reaching the altitude after, s [60].
+    pub takeoff_timeout_s: f64,
+    /// Altitude held when within this, m [1].
+    pub altitude_tolerance_m: f32,
+    /// PX4: setpoints streamed before OFFBOARD is asked, s [1.5; > 1].
+    pub offboard_lead_s: f64,
+    /// A position sample older than this is stale, s [0.5].
+    pub stale_s: f64,
+    /// End the mission after a pause this long, s [120].
+    pub pause_timeout_s: f64,
+    /// After the last slot [RTL].
+    pub end: EndAction,
+    /// Wait for landing and disarm after the end command, s [120; 0: do
+    /// not wait].
+    pub landing_timeout_s: f64,
+    /// Accept (and send) MAVLink 1 [false].
+    pub allow_mavlink1: bool,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        BridgeConfig {
+            autopilot: Autopilot::ArduPilot,
+            scenario: Scenario::default(),
+            seed: 0,
+            system_id: 255,
+            component_id: 190,
+            time_scale: 1.0,
+            setpoint_hz: 20.0,
+            telemetry_hz: 20.0,
+            link_timeout_s: 3.0,
+            ack_timeout_s: 1.0,
+            retries: 5,
+            connect_timeout_s: 60.0,
+            arm_deadline_s: 30.0,
+            takeoff_timeout_s: 60.0,
+            altitude_tolerance_m: 1.0,
+            offboard_lead_s: 1.5,
+            stale_s: 0.5,
+            pause_timeout_s: 120.0,
+            end: EndAction::Rtl,
+            landing_timeout_s: 120.0,
+            allow_mavlink1: false,
+        }
+    }
+}
+
+impl BridgeConfig {
+    /// Checks every setting, naming the first bad one.
+    pub fn validate(&self) -> Result<(), BridgeError> {
+        let bad = |field, value: f64, allowed| {
+            Err(BridgeError::Config {
+                field,
+                value: value.to_string(),
+                allowed,
+            })
+        };
+        let finite_pos = |v: f64| v.is_finite() && v > 0.0;
+        if !finite_pos(self.time_scale) || self.time_scale > 1000.0 {
+            return bad("time_scale", self.time_scale, "in (0, 1000]");
+        }
+        if !(self.setpoint_hz.is_finite() && (10.0..=1000.0).contains(&self.setpoint_hz)) {
+            return bad("setpoint_hz", self.setpoint_hz, "in [10, 1000] Hz");
+        }
+        if !(self.telemetry_hz.is_finite() && (1.0..=1000.0).contains(&self.telemetry_hz)) {
+            return bad("telemetry_hz", self.telemetry_hz, "in [1, 1000] Hz");
+        }
+        if !(self.offboard_lead_s.is_finite() && self.offboard_lead_s > 1.0) {
+            return bad("offboard_lead_s", self.offboard_lead_s, "> 1 s");
+        }
+        for (field, v) in [
+            ("link_timeout_s", self.link_timeout_s),
+            ("ack_timeout_s", self.ack_timeout_s),
+            ("connect_timeout_s", self.connect_timeout_s),
+            ("arm_deadline_s", self.arm_deadline_s),
+            ("takeoff_timeout_s", self.takeoff_timeout_s),
+            ("stale_s", self.stale_s),
+            ("pause_timeout_s", self.pause_timeout_s),
+            ("altitude_tolerance_m", f64::from(self.altitude_tolerance_m)),
+        ] {
+            if !finite_pos(v) {
+                return bad(field, v, "> 0");
+            }
+        }
+        if !(self.landing_timeout_s.is_finite() && self.landing_timeout_s >= 0.0) {
+            return bad("landing_timeout_s", self.landing_timeout_s, ">= 0");
+        }
+        self.scenario.validate()?;
+        Ok(())
+    }
+}
+
+/// Why the bridge stopped short.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    /// A setting is out of range.
+    #[error("bridge setting `{field}` = {value}: allowed {allowed}")]
+    Config {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: String,
+        /// What it may be.
+        allowed: &'static str,
+    },
+    /// The scenario does not validate.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The policy blob is malformed.
+    #[error("policy: {0}")]
+    Weights(#[from] WeightError),
+    /// The policy was trained for another observation.
+    #[error("policy expects {policy} observation values, the scenario gives {scenario}")]
+    Observation {
+        /// The policy's input size.
+        policy: usize,
+        /// The scenario's observation length.
+        scenario: usize,
+    },
+    /// The connection could not be opened.
+    #[error("cannot open `{address}`: {source}")]
+    Open {
+        /// The address.
+        address: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// No vehicle heartbeat arrived in time.
+    #[error("no vehicle heartbeat within {0} s")]
+    NoVehicle(f64),
+    /// A command was refused.
+    #[error("{command:?} refused: {result:?}")]
+    Refused {
+        /// The command.
+        command: MavCmd,
+        /// The vehicle's answer.
+        result: MavResult,
+    },
+    /// A command got no answer after every retry.
+    #[error("{command:?}: no COMMAND_ACK after {attempts} attempts")]
+    NoAck {
+        /// The command.
+        command: MavCmd,
+        /// Sends.
+        attempts: u32,
+    },
+    /// A handshake step ran past its deadline.
+    #[error("{0}")]
+    Timeout(String),
+    /// The caller asked to stop.
+    #[error("stopped")]
+    Stopped,
+    /// Writing the CSV log failed.
+    #[error("log: {0}")]
+    Log(std::io::Error),
+}
+
+/// How the mission ended.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub enum Outcome {
+    /// All `T` slots flown and the end action accepted.
+    Completed,
+    /// Ended early (a pause too long, the vehicle disarmed); no command sent.
+    Aborted(String),
+}
+
+/// Kinds of [`BridgeEvent`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum EventKind {
+    /// Handshake progress.
+    Handshake,
+    /// No heartbeat for `link_timeout_s`.
+    LinkLost,
+    /// Heartbeats are back.
+    LinkRegained,
+    /// The vehicle's mode changed.
+    ModeChanged,
+    /// The mission paused (link, mode, stale telemetry).
+    Paused,
+    /// The mission resumed.
+    Resumed,
+    /// The connection failed and was reopened.
+    Reconnect,
+    /// A command result.
+    Command,
+    /// The mission ended.
+    End,
+}
+
+/// A timestamped event.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BridgeEvent {
+    /// Mission seconds since start.
+    pub t_s: f64,
+    /// What.
+    pub kind: EventKind,
+    /// Details.
+    pub detail: String,
+    /// Wall instant (tests compare it with the vehicle's).
+    #[serde(skip)]
+    pub wall: Instant,
+}
+
+/// One slot as the bridge flew it.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct SlotRecord {
+    /// Slot `k`, 1-based.
+    pub slot: u32,
+    /// Mission seconds at the slot's start.
+    pub t_s: f64,
+    /// The kernel's action (after the non-finite check, before clamping).
+    pub action: [f32; 3],
+    /// The action was refused and [`SAFE_ACTION`] flown.
+    pub refused: bool,
+    /// Commanded target, area frame, m.
+    pub target_m: [f32; 2],
+    /// The same target in NED (north, east, down), m.
+    pub target_ned: [f32; 3],
+    /// Reported position at the slot's start, area frame, m.
+    pub reported_m: [f32; 2],
+    /// Reported altitude, m.
+    pub reported_alt_m: f32,
+    /// Age of that sample, s.
+    pub sample_age_s: f64,
+    /// `P_U`, W.
+    pub p_u_w: f32,
+    /// Kernel time, wall microseconds.
+    pub inference_us: f32,
+}
+
+/// What the bridge did.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BridgeReport {
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Autopilot flown.
+    pub autopilot: Autopilot,
+    /// Slots flown.
+    pub slots: Vec<SlotRecord>,
+    /// Events in order.
+    pub events: Vec<BridgeEvent>,
+    /// Actions refused (non-finite or a kernel error).
+    pub refused_actions: u32,
+    /// Slots that started more than 10 % of `t_d` late.
+    pub late_slots: u32,
+    /// Reconnections after I/O errors.
+    pub reconnects: u32,
+    /// The vehicle was seen landed and disarmed after the end command.
+    pub landed: bool,
+    /// Link counters (of the last connection).
+    pub link: LinkStats,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Vehicle {
+    last_heartbeat: Option<f64>,
+    mode: Option<u32>,
+    armed: bool,
+    /// (receive time, north, east, down, vertical speed)
+    position: Option<(f64, [f32; 3], f32)>,
+}
+
+/// Why the mission is not stepping.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Hold {
+    Link,
+    Mode(u32),
+    Stale,
+    Disarmed,
+}
+
+/// The bridge: one connection, one policy, one mission.
+pub struct Bridge<'p> {
+    cfg: BridgeConfig,
+    address: String,
+    link: Link,
+    kernel: Kernel<'p>,
+    scratch: Box<KernelScratch>,
+    clock: Clock,
+    frame: AreaFrame,
+    target_ids: (u8, u8),
+    vehicle: Vehicle,
+    link_up: bool,
+    acks: Vec<(MavCmd, MavResult)>,
+    stream: Option<[f32; 3]>,
+    heartbeat: Every,
+    resend: Every,
+    log: Option<csv_log::CsvLog>,
+    report: BridgeReport,
+}
+
+mod csv_log {
+    //! The per-slot CSV log: one row per slot and one per event.
+    use std::io::Write;
+
+    pub const HEADER: &str = "t_s,kind,slot,target_x_m,target_y_m,target_north_m,target_east_m,target_down_m,reported_x_m,reported_y_m,reported_alt_m,sample_age_s,p_u_w,u_x,u_y,u_p,refused,detail";
+
+    pub struct CsvLog(pub Box<dyn Write + Send>);
+
+    impl CsvLog {
+        pub fn slot(&mut self, r: &super::SlotRecord) -> std::io::Result<()> {
+            writeln!(
+                self.0,
+                "{:.3},slot,{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.2},{:.3},{:.4},{:.5},{:.5},{:.5},{},",
+                r.t_s,
+                r.slot,
+                r.target_m[0],
+                r.target_m[1],
+                r.target_ned[0],
+                r.target_ned[1],
+                r.target_ned[2],
+                r.reported_m[0],
+                r.reported_m[1],
+                r.reported_alt_m,
+                r.sample_age_s,
+                r.p_u_w,
+                r.action[0],
+                r.action[1],
+                r.action[2],
+                r.refused as u8
+            )
+        }
+
+        pub fn event(&mut self, e: &super::BridgeEvent) -> std::io::Result<()> {
+            let detail = e.detail.replace([',', '\n'], ";");
+            writeln!(self.0, "{:.3},{:?},,,,,,,,,,,,,,,,{detail}", e.t_s, e.kind)
+        }
+    }
+}
+
+impl<'p> Bridge<'p> {
+    /// Checks the settings and the policy against the scenario, and opens
+    /// `address` (a rust-mavlink address: `udpout:127.0.0.1:14550`,
+    /// `udpin:0.0.0.0:14550`, `tcpout:host:5760`, `serial:/dev/ttyACM0:57600`).
+    pub fn connect(
+        cfg: BridgeConfig,
+        policy: &'p [u8],
+        address: &str,
+        log: Option<Box<dyn Write + Send>>,
+    ) -> Result<Bridge<'p>, BridgeError> {
+        cfg.validate()?;
+        let kernel = Kernel::from_bytes(policy)?;
+        let need = cfg.scenario.observation_len();
+        let got = kernel.header().obs_dim as usize;
+        if got != need || kernel.header().observation != cfg.scenario.observation {
+            return Err(BridgeError::Observation {
+                policy: got,
+                scenario: need,
+            });
+        }
+        let link = open(address, &cfg)?;
+        let mut log = log.map(csv_log::CsvLog);
+        if let Some(l) = log.as_mut() {
+            writeln!(l.0, "{}", csv_log::HEADER).map_err(BridgeError::Log)?;
+        }
+        let clock = Clock::new(cfg.time_scale);
+        Ok(Bridge {
+            frame: AreaFrame::of(&cfg.scenario),
+            address: address.to_string(),
+            link,
+            kernel,
+            scratch: Box::default(),
+            clock,
+            target_ids: (1, 1),
+            vehicle: Vehicle::default(),
+            link_up: false,
+            acks: Vec::new(),
+            stream: None,
+            heartbeat: Every::new(1.0, 0.0),
+            resend: Every::new(1.0 / cfg.setpoint_hz, 0.0),
+            log,
+            report: BridgeReport {
+                outcome: Outcome::Aborted("not started".into()),
+                autopilot: cfg.autopilot,
+                slots: Vec::new(),
+                events: Vec::new(),
+                refused_actions: 0,
+                late_slots: 0,
+                reconnects: 0,
+                landed: false,
+                link: LinkStats::default(),
+            },
+            cfg,
+        })
+    }
+
+    /// Handshake, mission, end action. Returns the report when the mission
+    /// completed or was aborted by a failsafe, an error when the handshake
+    /// or the end command failed (the report so far is lost only then).
+    pub fn run(mut self, stop: &AtomicBool) -> Result<BridgeReport, BridgeError> {
+        self.handshake(stop)?;
+        let outcome = self.mission(stop)?;
+        if outcome == Outcome::Completed {
+            self.finish(stop)?;
+        }
+        self.event(EventKind::End, format!("{outcome:?}"));
+        self.report.outcome = outcome;
+        self.report.link = self.link.stats;
+        if let Some(l) = self.log.as_mut() {
+            l.0.flush().map_err(BridgeError::Log)?;
+        }
+        Ok(self.report)
+    }
+
+    fn event(&mut self, kind: EventKind, detail: String) {
+        let e = BridgeEvent {
+            t_s: self.clock.now(),
+            kind,
+            detail,
+            wall: Instant::now(),
+        };
+        if let Some(l) = self.log.as_mut() {
+            // a failing log must not bring the vehicle down: the error
+            // surfaces at the end, when the log is flushed
+            let _ = l.event(&e);
+        }
+        self.report.events.push(e);
+    }
+
+    /// One pass: read everything waiting, run the failsafe timers, send
+    /// what is due.
+    fn pump(&mut self) {
+        let now = self.clock.now();
+        loop {
+            match self.link.poll() {
+                Ok(Some((h, m))) => self.receive(now, h.system_id, h.component_id, m),
+                Ok(None) => break,
+                Err(e) => {
+                    self.reconnect(e);
+                    break;
+                }
+            }
+        }
+        if self.link_up
+            && self
+                .vehicle
+                .last_heartbeat
+                .is_some_and(|t| now - t > self.cfg.link_timeout_s)
+        {
+            self.link_up = false;
+            self.event(
+                EventKind::LinkLost,
+                format!("no heartbeat for {} s", self.cfg.link_timeout_s),
+            );
+        }
+        if self.heartbeat.due(now) {
+            self.send(&msg::gcs_heartbeat());
+        }
+        if self.resend.due(now) {
+            if let Some(ned) = self.stream {
+                self.send(&msg::position_target(self.target_ids, ms(now), ned));
+            }
+        }
+    }
+
+    fn send(&mut self, m: &MavMessage) {
+        if let Err(e) = self.link.send(m) {
+            self.reconnect(e);
+        }
+    }
+
+    /// Reopens the connection after an I/O error, backing off 0.1 s, 0.2 s,
+    /// ... up to 5 s of wall time per attempt.
+    fn reconnect(&mut self, e: std::io::Error) {
+        let mut wait = std::time::Duration::from_millis(100);
+        self.event(EventKind::Reconnect, format!("I/O error: {e}"));
+        loop {
+            std::thread::sleep(wait);
+            match open(&self.address, &self.cfg) {
+                Ok(l) => {
+                    let stats = self.link.stats;
+                    self.link = l;
+                    self.link.stats.parse_errors += stats.parse_errors;
+                    self.report.reconnects += 1;
+                    self.event(EventKind::Reconnect, "reopened".into());
+                    return;
+                }
+                Err(e) => {
+                    self.event(EventKind::Reconnect, e.to_string());
+                    wait = (wait * 2).min(std::time::Duration::from_secs(5));
+                }
+            }
+        }
+    }
+
+    fn receive(&mut self, now: f64, sys: u32, comp: u8, m: MavMessage) {
+        match m {
+            MavMessage::HEARTBEAT(h) => {
+                if h.mavtype == MavType::MAV_TYPE_GCS
+                    || h.autopilot == crate::dialect::MavAutopilot::MAV_AUTOPILOT_INVALID
+                {
+                    return; // another ground station
+                }
+                if self.vehicle.last_heartbeat.is_none() {
+                    self.target_ids = (sys as u8, comp);
+                }
+                if sys as u8 != self.target_ids.0 {
+                    return;
+                }
+                self.vehicle.last_heartbeat = Some(now);
+                self.vehicle.armed = h
+                    .base_mode
+                    .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                if !self.link_up {
+                    self.link_up = true;
+                    self.event(
+                        EventKind::LinkRegained,
+                        format!("heartbeat from {sys}/{comp}"),
+                    );
+                }
+                if self.vehicle.mode != Some(h.custom_mode) {
+                    let name = self.cfg.autopilot.mode_name(h.custom_mode);
+                    self.event(EventKind::ModeChanged, name);
+                    self.vehicle.mode = Some(h.custom_mode);
+                }
+            }
+            // a non-finite sample is dropped: the last good one ages instead
+            MavMessage::LOCAL_POSITION_NED(p)
+                if sys as u8 == self.target_ids.0
+                    && p.x.is_finite()
+                    && p.y.is_finite()
+                    && p.z.is_finite() =>
+            {
+                self.vehicle.position = Some((now, [p.x, p.y, p.z], p.vz));
+            }
+            MavMessage::COMMAND_ACK(a) => self.acks.push((a.command, a.result)),
+            _ => {}
+        }
+    }
+
+    /// Pumps until `done` holds (true) or mission time `deadline` (false).
+    fn wait_until(
+        &mut self,
+        deadline: f64,
+        stop: &AtomicBool,
+        mut done: impl FnMut(&Self) -> bool,
+    ) -> Result<bool, BridgeError> {
+        loop {
+            self.pump();
+            if done(self) {
+                return Ok(true);
+            }
+            let now = self.clock.now();
+            if now >= deadline {
+                return Ok(false);
+            }
+            if stop.load(Ordering::Relaxed) {
+                return Err(BridgeError::Stopped);
+            }
+            let next = self.resend.next().min(self.heartbeat.next()).min(deadline);
+            self.clock.sleep_towards(next);
+        }
+    }
+
+    /// Sends a command and waits for its COMMAND_ACK (see the module docs).
+    fn command(&mut self, cmd: MavCmd, p: [f32; 7], stop: &AtomicBool) -> Result<(), BridgeError> {
+        let attempts = self.cfg.retries + 1;
+        for attempt in 0..attempts {
+            self.acks.retain(|(c, _)| *c != cmd);
+            self.send(&msg::command(
+                self.target_ids,
+                cmd,
+                p,
+                attempt.min(255) as u8,
+            ));
+            let mut deadline = self.clock.now() + self.cfg.ack_timeout_s;
+            loop {
+                self.wait_until(deadline, stop, |b| b.acks.iter().any(|(c, _)| *c == cmd))?;
+                let Some(i) = self.acks.iter().position(|(c, _)| *c == cmd) else {
+                    break; // timed out: send again
+                };
+                let (_, result) = self.acks.remove(i);
+                match result {
+                    MavResult::MAV_RESULT_ACCEPTED => {
+                        self.event(EventKind::Command, format!("{cmd:?} accepted"));
+                        return Ok(());
+                    }
+                    MavResult::MAV_RESULT_IN_PROGRESS => {
+                        deadline = self.clock.now() + self.cfg.ack_timeout_s;
+                    }
+                    MavResult::MAV_RESULT_TEMPORARILY_REJECTED => {
+                        self.event(EventKind::Command, format!("{cmd:?} temporarily rejected"));
+                        let pause = self.clock.now() + self.cfg.ack_timeout_s.min(0.5);
+                        self.wait_until(pause, stop, |_| false)?;
+                        break;
+                    }
+                    other => {
+                        self.event(EventKind::Command, format!("{cmd:?} refused: {other:?}"));
+                        return Err(BridgeError::Refused {
+                            command: cmd,
+                            result: other,
+                        });
+                    }
+                }
+            }
+        }
+        Err(BridgeError::NoAck {
+            command: cmd,
+            attempts,
+        })
+    }
+
+    fn set_mode(&mut self, mode: u32, stop: &AtomicBool) -> Result<(), BridgeError> {
+        let [a, b, c] = self.cfg.autopilot.set_mode_params(mode);
+        self.command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [a, b, c, 0.0, 0.0, 0.0, 0.0],
+            stop,
+        )
+    }
+
+    fn altitude_ned(&self) -> f32 {
+        -self.cfg.scenario.altitude_m
+    }
+
+    fn handshake(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
+        let ap = self.cfg.autopilot;
+        let t = self.clock.now();
+        if !self.wait_until(t + self.cfg.connect_timeout_s, stop, |b| b.link_up)? {
+            return Err(BridgeError::NoVehicle(self.cfg.connect_timeout_s));
+        }
+        let interval_us = (1e6 / self.cfg.telemetry_hz) as f32;
+        for id in [msg::ID_LOCAL_POSITION_NED, msg::ID_GLOBAL_POSITION_INT] {
+            self.command(
+                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                [id as f32, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0],
+                stop,
+            )?;
+        }
+        let t = self.clock.now();
+        if !self.wait_until(t + 5.0, stop, |b| b.vehicle.position.is_some())? {
+            return Err(BridgeError::Timeout(
+                "no LOCAL_POSITION_NED within 5 s".into(),
+            ));
+        }
+        let home = self.vehicle.position.map_or([0.0; 3], |p| p.1);
+        if ap == Autopilot::Px4 {
+            // OFFBOARD needs the stream first
+            self.stream = Some([home[0], home[1], self.altitude_ned()]);
+            let t = self.clock.now() + self.cfg.offboard_lead_s;
+            self.wait_until(t, stop, |_| false)?;
+        }
+        self.set_mode(ap.mission_mode(), stop)?;
+        self.arm(stop)?;
+        if ap == Autopilot::ArduPilot {
+            let alt = self.cfg.scenario.altitude_m;
+            self.command(
+                MavCmd::MAV_CMD_NAV_TAKEOFF,
+                [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, alt],
+                stop,
+            )?;
+        }
+        self.event(EventKind::Handshake, "taking off".into());
+        let want = self.altitude_ned();
+        let tol = self.cfg.altitude_tolerance_m;
+        let deadline = self.clock.now() + self.cfg.takeoff_timeout_s;
+        let mut held_since: Option<f64> = None;
+        let held = self.wait_until(deadline, stop, |b| {
+            let ok = b
+                .vehicle
+                .position
+                .is_some_and(|(_, p, vz)| (p[2] - want).abs() <= tol && vz.abs() < 0.5);
+            let now = b.clock.now();
+            match (ok, held_since) {
+                (false, _) => {
+                    held_since = None;
+                    false
+                }
+                (true, None) => {
+                    held_since = Some(now);
+                    false
+                }
+                (true, Some(s)) => now - s >= 1.0,
+            }
+        })?;
+        if !held {
+            return Err(BridgeError::Timeout(format!(
+                "altitude {} m not held within {} s",
+                self.cfg.scenario.altitude_m, self.cfg.takeoff_timeout_s
+            )));
+        }
+        self.event(EventKind::Handshake, "altitude held".into());
+        Ok(())
+    }
+
+    fn arm(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
+        let deadline = self.clock.now() + self.cfg.arm_deadline_s;
+        loop {
+            match self.command(
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                stop,
+            ) {
+                Ok(()) => return Ok(()),
+                Err(BridgeError::Refused { result, .. })
+                    if matches!(
+                        result,
+                        MavResult::MAV_RESULT_FAILED | MavResult::MAV_RESULT_DENIED
+                    ) && self.clock.now() + 1.0 < deadline =>
+                {
+                    // pre-arm checks: try again in a second
+                    let t = self.clock.now() + 1.0;
+                    self.wait_until(t, stop, |_| false)?;
+                }
+                Err(BridgeError::NoAck { .. }) if self.clock.now() < deadline => {}
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// Why the mission cannot step now, if it cannot.
+    fn hold(&self) -> Option<Hold> {
+        self.hold_hard()
+            .or_else(|| (!self.fresh()).then_some(Hold::Stale))
+    }
+
+    /// The freshest position sample is at most `stale_s` old.
+    fn fresh(&self) -> bool {
+        let now = self.clock.now();
+        self.vehicle
+            .position
+            .is_some_and(|(t, _, _)| now - t <= self.cfg.stale_s)
+    }
+
+    /// Link, mode and arming: the holds that pause at once.
+    fn hold_hard(&self) -> Option<Hold> {
+        if !self.link_up {
+            return Some(Hold::Link);
+        }
+        match self.vehicle.mode {
+            Some(m) if !self.cfg.autopilot.is_mission_mode(m) => return Some(Hold::Mode(m)),
+            _ => {}
+        }
+        if !self.vehicle.armed {
+            return Some(Hold::Disarmed);
+        }
+        None
+    }
+
+    /// Waits out a pause. `Ok(None)`: resumed; `Ok(Some(why))`: give up.
+    fn wait_pause(&mut self, why: Hold, stop: &AtomicBool) -> Result<Option<String>, BridgeError> {
+        let detail = match why {
+            Hold::Link => "link lost".to_string(),
+            Hold::Mode(m) => format!(
+                "mode {} (not ours: never overridden)",
+                self.cfg.autopilot.mode_name(m)
+            ),
+            Hold::Stale => "no fresh LOCAL_POSITION_NED".to_string(),
+            Hold::Disarmed => "vehicle disarmed".to_string(),
+        };
+        self.event(EventKind::Paused, detail.clone());
+        if why == Hold::Disarmed {
+            return Ok(Some(detail));
+        }
+        let deadline = self.clock.now() + self.cfg.pause_timeout_s;
+        if self.wait_until(deadline, stop, |b| b.hold().is_none())? {
+            self.event(EventKind::Resumed, String::new());
+            return Ok(None);
+        }
+        let still = self.hold();
+        Ok(Some(format!(
+            "paused {} s: {still:?}",
+            self.cfg.pause_timeout_s
+        )))
+    }
+
+    fn mission(&mut self, stop: &AtomicBool) -> Result<Outcome, BridgeError> {
+        let sc = self.cfg.scenario.clone();
+        let mut twin = Env::new(sc.clone())?;
+        twin.reset(self.cfg.seed);
+        let t_d = f64::from(sc.slot_s);
+        let mut target = sc.uav_start_m;
+        let down = self.altitude_ned();
+        {
+            let [n, e] = self.frame.to_ned(target);
+            self.stream = Some([n, e, down]);
+        }
+        let mut obs = [0.0f32; OBS_MAX];
+        let mut p_u_prev: Option<f32> = None;
+        let mut anchor = self.clock.now();
+        let mut since_anchor = 0u32;
+        let mut k = 0u32;
+        // T slots, then one more boundary to close the last one
+        while k <= sc.slots {
+            let start = anchor + f64::from(since_anchor) * t_d;
+            let mut paused = None;
+            self.wait_until(start, stop, |b| {
+                paused = b.hold_hard();
+                paused.is_some()
+            })?;
+            if paused.is_none() {
+                paused = self.hold_hard();
+            }
+            if paused.is_none() && !self.fresh() {
+                // a late sample: wait for a fresh one, keeping the slot clock
+                let t = self.clock.now() + self.cfg.stale_s;
+                if !self.wait_until(t, stop, |b| b.fresh())? {
+                    paused = Some(Hold::Stale);
+                }
+            }
+            if let Some(why) = paused {
+                if let Some(give_up) = self.wait_pause(why, stop)? {
+                    return Ok(Outcome::Aborted(give_up));
+                }
+                anchor = self.clock.now();
+                since_anchor = 0;
+                continue;
+            }
+            let now = self.clock.now();
+            if now - start > 0.1 * t_d {
+                self.report.late_slots += 1;
+            }
+            let Some((t_rx, ned, _)) = self.vehicle.position else {
+                continue;
+            };
+            let reported = self.frame.from_ned(ned[0], ned[1]);
+            if let Some(p) = p_u_prev {
+                // close the previous slot in the twin at the flown position
+                let _ = twin.step_at(reported, p);
+            }
+            if k == sc.slots {
+                break;
+            }
+            let n = twin.observe(&mut obs).unwrap_or(0);
+            let t0 = Instant::now();
+            let result = self.kernel.act(&obs[..n], &mut self.scratch);
+            let inference_us = t0.elapsed().as_secs_f32() * 1e6;
+            let (u, refused) = match result {
+                Ok(u) if u.iter().all(|v| v.is_finite()) => (u, false),
+                Ok(_) | Err(KernelError::ObservationLength { .. }) | Err(_) => (SAFE_ACTION, true),
+            };
+            self.report.refused_actions += refused as u32;
+            let (ax, ay, p_u) = controls(&sc, u.map(|v| v.clamp(-1.0, 1.0)));
+            target = self.frame.fence([target[0] + ax, target[1] + ay]);
+            let [tn, te] = self.frame.to_ned(target);
+            let ned_target = [tn, te, down];
+            self.stream = Some(ned_target);
+            let stamp = ms(now);
+            self.send(&msg::position_target(self.target_ids, stamp, ned_target));
+            self.send(&msg::wpt_power(stamp, p_u));
+            p_u_prev = Some(p_u);
+            k += 1;
+            since_anchor += 1;
+            let rec = SlotRecord {
+                slot: k,
+                t_s: now,
+                action: u,
+                refused,
+                target_m: target,
+                target_ned: ned_target,
+                reported_m: reported,
+                reported_alt_m: -ned[2],
+                sample_age_s: now - t_rx,
+                p_u_w: p_u,
+                inference_us,
+            };
+            if let Some(l) = self.log.as_mut() {
+                let _ = l.slot(&rec);
+            }
+            self.report.slots.push(rec);
+        }
+        Ok(Outcome::Completed)
+    }
+
+    fn finish(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
+        let cmd = match self.cfg.end {
+            EndAction::Rtl => MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+            EndAction::Land => MavCmd::MAV_CMD_NAV_LAND,
+        };
+        self.command(
+            cmd,
+            [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, 0.0],
+            stop,
+        )?;
+        self.stream = None;
+        if self.cfg.landing_timeout_s > 0.0 {
+            let deadline = self.clock.now() + self.cfg.landing_timeout_s;
+            self.report.landed = self.wait_until(deadline, stop, |b| {
+                !b.vehicle.armed && b.vehicle.position.is_some_and(|(_, p, _)| p[2] > -0.5)
+            })?;
+        }
+        Ok(())
+    }
+}
+
+fn open(address: &str, cfg: &BridgeConfig) -> Result<Link, BridgeError> {
+    let mut link = Link::open(
+        address,
+        (cfg.system_id, cfg.component_id),
+        cfg.allow_mavlink1,
+    )
+    .map_err(|source| BridgeError::Open {
+        address: address.to_string(),
+        source,
+    })?;
+    if cfg.allow_mavlink1 {
+        link.send_v1();
+    }
+    Ok(link)
+}
+
+/// Mission seconds to a `time_boot_ms` stamp.
+fn ms(t: f64) -> u32 {
+    (t * 1000.0) as u32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validation_names_the_field() {
+        let e = BridgeConfig {
+            setpoint_hz: 5.0,
+            ..BridgeConfig::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "bridge setting `setpoint_hz` = 5: allowed in [10, 1000] Hz"
+        );
+        let e = BridgeConfig {
+            offboard_lead_s: 1.0,
+            ..BridgeConfig::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.to_string().contains("offboard_lead_s"));
+        assert!(BridgeConfig::default().validate().is_ok());
+    }
+
+    #[test]
+    fn bad_policy_is_an_error_not_a_panic() {
+        let cfg = BridgeConfig::default();
+        for blob in [&b""[..], b"ACPW", &[0xFFu8; 64][..]] {
+            let r = Bridge::connect(cfg.clone(), blob, "udpout:127.0.0.1:9", None);
+            assert!(matches!(r, Err(BridgeError::Weights(_))), "{:?}", r.err());
+        }
+    }
+}

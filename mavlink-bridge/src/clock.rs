@@ -113,7 +113,7 @@ mod tests {
         let c = Clock::new(50.0);
         std::thread::sleep(Duration::from_millis(20));
         let t = c.now();
-        assert!(t >= 1.0 && t < 5.0, "{t}");
+        assert!((1.0..5.0).contains(&t), "{t}");
         assert_eq!(Clock::new(f64::NAN).scale(), 1.0);
     }
 }

@@ -31,6 +31,7 @@ pub mod link;
 pub mod msg;
 pub mod sitl;
 
+pub use bridge::{Bridge, BridgeConfig, BridgeError, BridgeReport, EndAction, Outcome};
 pub use sitl::{Sitl, SitlConfig, SitlReport};
 
 pub use autopilot::Autopilot;

@@ -24,8 +24,9 @@
 //! Position targets (`SET_POSITION_TARGET_LOCAL_NED`, `MAV_FRAME_LOCAL_NED`,
 //! position bits used) are obeyed in GUIDED / OFFBOARD only, and by
 //! ArduPilot only once airborne (take-off is `NAV_TAKEOFF`'s job); PX4 takes
-//! off on a z setpoint. PX4 leaves OFFBOARD for AUTO.LOITER when setpoints
-//! stop for more than 0.5 s (below 2 Hz). ArduPilot GUIDED holds the last
+//! off on a z setpoint. PX4 enters OFFBOARD only while setpoints stream at
+//! 2 Hz or more (at least 2 in the last second) and leaves it for
+//! AUTO.LOITER as soon as they fall below that. ArduPilot GUIDED holds the last
 //! target indefinitely.
 //!
 //! **Dynamics.** A kinematic point with a speed- and acceleration-limited
@@ -253,6 +254,9 @@ pub struct SitlReport {
     pub setpoints_refused: u64,
     /// Position targets outside the area (0.5 m slack).
     pub setpoints_outside_area: u64,
+    /// Longest gap between two position targets while in the mission
+    /// mode after the episode started, s (the re-send stream's health).
+    pub max_setpoint_gap_s: f64,
     /// `wpt_pwr` values received.
     pub wpt_power_msgs: u64,
     /// `DO_SET_MODE` commands received after the pilot took over.
@@ -277,6 +281,9 @@ pub struct SitlReport {
     pub link: LinkStats,
     /// Mode changes, commands and faults, in order.
     pub events: Vec<VehicleEvent>,
+    /// Longest wall time between two passes of the vehicle loop, ms (how
+    /// far the host let the simulation fall behind real time).
+    pub max_loop_gap_ms: f64,
     /// Wall instants of the blackout (tests compare them with the bridge's).
     #[serde(skip)]
     pub blackout_wall: Option<(Instant, Instant)>,
@@ -287,8 +294,9 @@ const HOME_LAT_DEG: f64 = -35.363_262;
 const HOME_LON_DEG: f64 = 149.165_237;
 const HOME_ALT_M: f64 = 584.0;
 const EARTH_RADIUS_M: f64 = 6_378_137.0;
-/// PX4's OFFBOARD watchdog: setpoints older than this (below 2 Hz) end it.
-const OFFBOARD_TIMEOUT_S: f64 = 0.5;
+/// PX4's OFFBOARD watchdog window: fewer than 2 setpoints in it (below
+/// 2 Hz) end OFFBOARD.
+const OFFBOARD_WINDOW_S: f64 = 1.0;
 /// ArduPilot's force-disarm magic number.
 const FORCE_DISARM: f32 = 21196.0;
 
@@ -316,6 +324,7 @@ pub struct Sitl {
     power_by_slot: Vec<f32>,
     last_power: f32,
     takeover_done: bool,
+    landed_at: Option<f64>,
     // queues for latency: (release time, message)
     inbound: VecDeque<(f64, MavMessage)>,
     outbound: VecDeque<(f64, MavMessage)>,
@@ -343,6 +352,7 @@ impl Sitl {
             setpoints: 0,
             setpoints_refused: 0,
             setpoints_outside_area: 0,
+            max_setpoint_gap_s: 0.0,
             wpt_power_msgs: 0,
             set_mode_after_takeover: 0,
             offboard_losses: 0,
@@ -355,6 +365,7 @@ impl Sitl {
             landed: true,
             link: LinkStats::default(),
             events: Vec::new(),
+            max_loop_gap_ms: 0.0,
             blackout_wall: None,
         };
         Ok(Sitl {
@@ -377,6 +388,7 @@ impl Sitl {
             power_by_slot: vec![f32::NAN; cfg.scenario.slots as usize + 2],
             last_power: cfg.scenario.p_u_min_w,
             takeover_done: false,
+            landed_at: None,
             inbound: VecDeque::new(),
             outbound: VecDeque::new(),
             report,
@@ -391,7 +403,11 @@ impl Sitl {
         let dt = 1.0 / self.cfg.physics_hz;
         let mut heartbeat = Every::new(1.0, 0.0);
         let mut physics_t = 0.0;
+        let mut last_pass = Instant::now();
         loop {
+            let gap = last_pass.elapsed().as_secs_f64() * 1e3;
+            self.report.max_loop_gap_ms = self.report.max_loop_gap_ms.max(gap);
+            last_pass = Instant::now();
             let now = self.clock.now();
             if stop.load(Ordering::Relaxed) || now > self.cfg.max_time_s {
                 break;
@@ -432,7 +448,7 @@ impl Sitl {
                     }
                 }
             }
-            if self.finished() {
+            if self.finished(now) {
                 break;
             }
             self.clock.sleep_towards(now + dt);
@@ -440,8 +456,22 @@ impl Sitl {
         self.finish(link.stats)
     }
 
-    fn finished(&self) -> bool {
-        self.report.slots_scored >= self.cfg.scenario.slots && !self.armed && !self.airborne()
+    /// Scored, landed and disarmed for 3 s (so the last heartbeats and
+    /// positions tell the bridge).
+    fn finished(&mut self, now: f64) -> bool {
+        let down =
+            self.report.slots_scored >= self.cfg.scenario.slots && !self.armed && !self.airborne();
+        match (down, self.landed_at) {
+            (false, _) => {
+                self.landed_at = None;
+                false
+            }
+            (true, None) => {
+                self.landed_at = Some(now);
+                false
+            }
+            (true, Some(t)) => now - t >= 3.0,
+        }
     }
 
     fn finish(mut self, link: LinkStats) -> SitlReport {
@@ -548,15 +578,14 @@ impl Sitl {
         }
     }
 
+    /// PX4's offboard-signal check: at least 2 setpoints in the last
+    /// second (2 Hz).
     fn setpoint_stream_alive(&self, now: f64) -> bool {
-        // at least 2 Hz over the last second
-        now - self.last_setpoint_t <= OFFBOARD_TIMEOUT_S
-            && self
-                .setpoint_times
-                .iter()
-                .filter(|&&t| now - t <= 1.0)
-                .count()
-                >= 2
+        self.setpoint_times
+            .iter()
+            .filter(|&&t| now - t <= OFFBOARD_WINDOW_S)
+            .count()
+            >= 2
     }
 
     fn setpoint(&mut self, now: f64, s: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
@@ -575,9 +604,17 @@ impl Sitl {
         if !self.frame.contains(self.frame.from_ned(s.x, s.y), 0.5) {
             self.report.setpoints_outside_area += 1;
         }
+        if self.t0.is_some() && self.cfg.flavour.is_mission_mode(self.mode) {
+            let gap = now - self.last_setpoint_t;
+            self.report.max_setpoint_gap_s = self.report.max_setpoint_gap_s.max(gap);
+        }
         self.last_setpoint_t = now;
         self.setpoint_times.push_back(now);
-        while self.setpoint_times.front().is_some_and(|&t| now - t > 1.0) {
+        while self
+            .setpoint_times
+            .front()
+            .is_some_and(|&t| now - t > OFFBOARD_WINDOW_S)
+        {
             self.setpoint_times.pop_front();
         }
         let obey = self.cfg.flavour.is_mission_mode(self.mode)
@@ -744,10 +781,7 @@ impl Sitl {
     /// The PX4 OFFBOARD watchdog and the scripted pilot.
     fn watchdogs(&mut self, now: f64) {
         let ap = self.cfg.flavour;
-        if ap == Autopilot::Px4
-            && self.mode == px4::OFFBOARD
-            && now - self.last_setpoint_t > OFFBOARD_TIMEOUT_S
-        {
+        if ap == Autopilot::Px4 && self.mode == px4::OFFBOARD && !self.setpoint_stream_alive(now) {
             self.report.offboard_losses += 1;
             self.set_mode(now, px4::LOITER, "offboard setpoints lost");
         }
@@ -810,7 +844,12 @@ impl Sitl {
         // vertical (down positive)
         let ez = goal[2] - self.pos[2];
         let vz_lim = if ez < 0.0 { c.climb_mps } else { c.descent_mps };
-        let vz_want = (c.position_gain * ez).clamp(-vz_lim, vz_lim);
+        let vz_want = if goal[2] >= 0.0 {
+            // landing: descend at the landing speed until touchdown
+            c.descent_mps.min(1.0 + ez.max(0.0))
+        } else {
+            (c.position_gain * ez).clamp(-vz_lim, vz_lim)
+        };
         let az = 2.0 * c.max_accel_mps2.min(10.0) * dt;
         self.vel[2] += (vz_want - self.vel[2]).clamp(-az, az);
         let before = [self.pos[0], self.pos[1]];
@@ -963,6 +1002,23 @@ mod tests {
     }
 
     #[test]
+    fn rtl_flies_home_lands_and_disarms() {
+        let mut s = guided_airborne(50.0);
+        s.pos = [120.0, -80.0, -50.0];
+        s.set_mode(0.0, copter::RTL, "test");
+        let dt = 1.0 / 200.0;
+        let mut t = 0.0;
+        while s.armed && t < 60.0 {
+            s.physics(dt, t);
+            t += f64::from(dt);
+        }
+        assert!(!s.armed, "landed and disarmed after {t} s at {:?}", s.pos);
+        assert!(s.pos[0].hypot(s.pos[1]) < 1.0 && s.pos[2] == 0.0);
+        // 144 m at up to 30 m/s, then 50 m down at 3 m/s
+        assert!(t > 50.0 / 3.0 && t < 30.0, "{t}");
+    }
+
+    #[test]
     fn takeoff_refused_unless_armed_in_guided() {
         let mut s = Sitl::new(SitlConfig::default()).unwrap();
         let cmd = |command, p1: f32, p2: f32, p7: f32| COMMAND_LONG_DATA {
@@ -1033,9 +1089,9 @@ mod tests {
             s.setpoint(5.0 + 0.1 * f64::from(i), &sp);
         }
         assert_eq!(s.command(6.1, &offboard), MavResult::MAV_RESULT_ACCEPTED);
-        s.watchdogs(6.5);
+        s.watchdogs(6.95); // 6.0 and 6.1 in the last second: 2 Hz
         assert_eq!(s.mode, px4::OFFBOARD);
-        s.watchdogs(6.7); // 0.6 s without a setpoint: below 2 Hz
+        s.watchdogs(7.2); // one setpoint in the last second: below 2 Hz
         assert_eq!(s.mode, px4::LOITER);
         assert_eq!(s.report.offboard_losses, 1);
     }

@@ -1,0 +1,282 @@
+//! The closed SITL loop: the bridge flying a trained policy against the
+//! simulated vehicle over loopback UDP (ephemeral ports), both flavours,
+//! with packet loss, a blackout and a pilot taking over.
+//!
+//! Every flight runs at 10x simulated time and under a wall-clock watchdog;
+//! flights take turns (one mutex) so that two of them never fight for this
+//! machine's cores and distort each other's timing.
+
+use std::net::UdpSocket;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::{Duration, Instant};
+
+use aerocharge_core::Scenario;
+use aerocharge_mavlink_bridge::bridge::{BridgeEvent, EventKind, Outcome};
+use aerocharge_mavlink_bridge::{
+    Autopilot, Bridge, BridgeConfig, BridgeError, BridgeReport, Link, Sitl, SitlConfig, SitlReport,
+};
+use aerocharge_train::evaluate::evaluate;
+use aerocharge_train::export::KernelPolicy;
+use aerocharge_train::train::{TrainConfig, Trainer};
+
+const SPEEDUP: f64 = 10.0;
+const SEED: u64 = 7;
+
+static TURN: Mutex<()> = Mutex::new(());
+
+/// A PPO policy trained for a few hundred episodes (seconds), shared by
+/// every test of this file.
+fn policy() -> &'static [u8] {
+    static BLOB: OnceLock<Vec<u8>> = OnceLock::new();
+    BLOB.get_or_init(|| {
+        let mut cfg = TrainConfig::preset("ppo").unwrap();
+        cfg.episodes = 300;
+        cfg.seed = 3;
+        cfg.eval_every = 1000;
+        cfg.checkpoint_every = 1000;
+        cfg.set_hidden(vec![64, 64]);
+        let dir = scratch_dir("policy");
+        let mut t = Trainer::new(cfg, Scenario::default(), &dir).unwrap();
+        while !t.finished() {
+            t.episode().unwrap();
+        }
+        let blob = t.policy_blob().unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        blob
+    })
+}
+
+fn scratch_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("aerocharge-sitl-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// `aerocharge evaluate --policy` for one episode of `seed`.
+fn evaluate_f1(blob: &[u8], sc: &Scenario, seed: u64) -> f32 {
+    let mut p = KernelPolicy::new(blob, sc).unwrap();
+    let e = evaluate(sc, "policy", &mut p, 1, seed, || {}).unwrap();
+    e.episodes[0].f1 as f32
+}
+
+struct Flight {
+    bridge: Result<BridgeReport, BridgeError>,
+    sitl: SitlReport,
+    wall: Duration,
+}
+
+/// Flies one mission: the vehicle on an ephemeral port, the bridge
+/// connecting to it, both stopped by a watchdog after `limit`.
+fn fly(sitl: SitlConfig, bridge: BridgeConfig, limit: Duration, linger: Duration) -> Flight {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let blob = policy();
+    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = sock.local_addr().unwrap().port();
+    let mut link = Link::udpin_socket(sock, (1, 1), false).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let vehicle = Sitl::new(sitl).unwrap();
+    let s2 = stop.clone();
+    let sitl_thread = std::thread::spawn(move || vehicle.run(&mut link, &s2));
+    let s3 = stop.clone();
+    let started = Instant::now();
+    let watchdog = std::thread::spawn(move || {
+        while started.elapsed() < limit && !s3.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        s3.store(true, Ordering::Relaxed);
+    });
+    let address = format!("udpout:127.0.0.1:{port}");
+    let bridge = Bridge::connect(bridge, blob, &address, None).and_then(|b| b.run(&stop));
+    // let the vehicle land and finish scoring, then stop everything
+    let deadline = Instant::now() + linger;
+    while !sitl_thread.is_finished() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    stop.store(true, Ordering::Relaxed);
+    let sitl = sitl_thread.join().unwrap();
+    watchdog.join().unwrap();
+    Flight {
+        bridge,
+        sitl,
+        wall: started.elapsed(),
+    }
+}
+
+/// Both sides' events, for the test log.
+fn dump(f: &Flight) {
+    if let Ok(r) = &f.bridge {
+        for e in &r.events {
+            eprintln!("bridge {:8.2} {:?} {}", e.t_s, e.kind, e.detail);
+        }
+    }
+    for e in &f.sitl.events {
+        eprintln!("sitl   {:8.2} {}", e.t_s, e.what);
+    }
+}
+
+fn configs(ap: Autopilot) -> (SitlConfig, BridgeConfig) {
+    (
+        SitlConfig {
+            flavour: ap,
+            seed: SEED,
+            speedup: SPEEDUP,
+            ..SitlConfig::default()
+        },
+        BridgeConfig {
+            autopilot: ap,
+            seed: SEED,
+            time_scale: SPEEDUP,
+            ..BridgeConfig::default()
+        },
+    )
+}
+
+fn full_episode(ap: Autopilot) {
+    let (s, b) = configs(ap);
+    let f = fly(s, b, Duration::from_secs(60), Duration::from_secs(10));
+    dump(&f);
+    let report = f.bridge.expect("the bridge completes");
+    let sc = Scenario::default();
+    assert_eq!(report.outcome, Outcome::Completed);
+    assert_eq!(report.slots.len(), sc.slots as usize);
+    assert!(report.landed, "RTL ended landed and disarmed");
+    for r in &report.slots {
+        let [x, y] = r.target_m;
+        assert!(
+            x.is_finite()
+                && y.is_finite()
+                && (0.0..=400.0).contains(&x)
+                && (0.0..=400.0).contains(&y)
+        );
+        assert_eq!(r.target_ned[2], -50.0);
+    }
+    assert_eq!(f.sitl.slots_scored, sc.slots);
+    assert_eq!(f.sitl.setpoints_outside_area, 0);
+    assert_eq!(f.sitl.setpoints_refused, 0);
+    assert!(f.sitl.landed && !f.sitl.armed);
+    let flown = f.sitl.metrics.f1;
+    let model = evaluate_f1(policy(), &sc, SEED);
+    eprintln!(
+        "{ap}: flown f1 {flown:.1} (f2 {:.0}), evaluate f1 {model:.1} ({:+.3} %), {:.1} s wall, \
+         max setpoint gap {:.2} s, late slots {}",
+        f.sitl.metrics.f2,
+        100.0 * (flown - model) / model,
+        f.wall.as_secs_f64(),
+        f.sitl.max_setpoint_gap_s,
+        report.late_slots
+    );
+    // the re-send stream kept >= 10 Hz apart from host stalls (< 1 s)
+    assert!(f.sitl.max_setpoint_gap_s < 1.0);
+    assert!(model > 1000.0, "the policy collects data: {model}");
+    assert!(
+        (flown - model).abs() <= 0.05 * model,
+        "flown f1 {flown} vs evaluate {model}"
+    );
+}
+
+#[test]
+fn full_episode_ardupilot() {
+    full_episode(Autopilot::ArduPilot);
+}
+
+#[test]
+fn full_episode_px4() {
+    full_episode(Autopilot::Px4);
+}
+
+fn short(ap: Autopilot, slots: u32) -> (SitlConfig, BridgeConfig) {
+    let (mut s, mut b) = configs(ap);
+    s.scenario.slots = slots;
+    b.scenario.slots = slots;
+    (s, b)
+}
+
+fn events(r: &BridgeReport, kind: EventKind) -> Vec<&BridgeEvent> {
+    r.events.iter().filter(|e| e.kind == kind).collect()
+}
+
+#[test]
+fn twenty_percent_loss_completes() {
+    let (mut s, b) = short(Autopilot::Px4, 60);
+    s.drop = 0.2;
+    let f = fly(s, b, Duration::from_secs(60), Duration::from_secs(10));
+    dump(&f);
+    let r = f.bridge.expect("completes under loss");
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!(r.slots.len(), 60);
+    assert!(
+        f.sitl.dropped > 100,
+        "loss was injected: {}",
+        f.sitl.dropped
+    );
+    assert_eq!(f.sitl.slots_scored, 60);
+    assert_eq!(f.sitl.setpoints_outside_area, 0);
+    assert_eq!(
+        f.sitl.offboard_losses, 0,
+        "20 Hz at 20 % loss stays above 2 Hz"
+    );
+}
+
+#[test]
+fn blackout_pauses_holds_the_fence_and_resumes() {
+    let (mut s, b) = short(Autopilot::ArduPilot, 50);
+    s.blackout = Some((20.0, 25.0));
+    let f = fly(s, b, Duration::from_secs(60), Duration::from_secs(10));
+    dump(&f);
+    let r = f.bridge.expect("completes after the blackout");
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!(r.slots.len(), 50);
+    let lost = events(&r, EventKind::LinkLost);
+    assert_eq!(lost.len(), 1, "one link loss");
+    let (b0, b1) = f.sitl.blackout_wall.expect("the blackout happened");
+    let after = lost[0].wall.saturating_duration_since(b0).as_secs_f64() * SPEEDUP;
+    eprintln!("link loss declared {after:.2} s after the blackout began");
+    assert!(
+        lost[0].wall > b0 && after <= 3.5,
+        "declared {after} s after the blackout began"
+    );
+    // no policy step while the link was down, and it came back after
+    let regained = events(&r, EventKind::LinkRegained);
+    let back = regained.last().unwrap();
+    assert!(back.wall >= b1);
+    assert!(!r
+        .slots
+        .iter()
+        .any(|x| x.t_s > lost[0].t_s && x.t_s < back.t_s));
+    assert!(
+        r.slots.iter().any(|x| x.t_s > back.t_s),
+        "the mission resumed"
+    );
+    assert!(!events(&r, EventKind::Resumed).is_empty());
+    assert_eq!(f.sitl.setpoints_outside_area, 0);
+    for x in &r.slots {
+        assert!((0.0..=400.0).contains(&x.target_m[0]) && (0.0..=400.0).contains(&x.target_m[1]));
+    }
+}
+
+#[test]
+fn pilot_takeover_pauses_and_is_never_overridden() {
+    let (mut s, mut b) = short(Autopilot::Px4, 60);
+    s.pilot_takeover_s = Some(15.0);
+    b.pause_timeout_s = 10.0;
+    let f = fly(s, b, Duration::from_secs(60), Duration::ZERO);
+    dump(&f);
+    let r = f.bridge.expect("the bridge gives up cleanly");
+    assert!(matches!(r.outcome, Outcome::Aborted(_)), "{:?}", r.outcome);
+    let flown = r.slots.len();
+    assert!(
+        (14..=17).contains(&flown),
+        "stepped until the take-over: {flown} slots"
+    );
+    assert!(events(&r, EventKind::Paused)
+        .iter()
+        .any(|e| e.detail.contains("AUTO.LOITER")));
+    assert_eq!(
+        f.sitl.set_mode_after_takeover, 0,
+        "the bridge never switched back"
+    );
+    assert_eq!(f.sitl.final_mode, "AUTO.LOITER");
+    assert!(f.sitl.armed, "the pilot still flies it");
+}
