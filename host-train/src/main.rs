@@ -4,7 +4,9 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
 
+use aerocharge_mavlink_bridge::{Bridge, BridgeConfig, EndAction, Link, Sitl, SitlConfig};
 use aerocharge_train::{bench, evaluate, policy, scenario_file, trace, train};
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
@@ -126,6 +128,75 @@ enum Command {
         /// Episodes for the f1 comparison.
         #[arg(long, default_value_t = 100)]
         episodes: usize,
+    },
+    /// Fly a policy over MAVLink: ArduPilot Copter (GUIDED) or PX4 (OFFBOARD).
+    Bridge {
+        /// Weight file (policy.bin, float or int8).
+        #[arg(long)]
+        policy: PathBuf,
+        /// rust-mavlink address: udpout:HOST:PORT, udpin:HOST:PORT, tcpout:HOST:PORT, serial:DEV:BAUD.
+        #[arg(long)]
+        connect: String,
+        /// ardupilot or px4.
+        #[arg(long, default_value = "ardupilot")]
+        autopilot: String,
+        /// Scenario TOML (area, altitude, slots, the BLS field).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Episode seed of the bridge's BLS-field twin.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Mission seconds per wall second (match the simulator's --speedup).
+        #[arg(long, default_value_t = 1.0)]
+        time_scale: f64,
+        /// Per-slot CSV log (targets, reported positions, P_U, link and mode events).
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// After the last slot: rtl or land.
+        #[arg(long, default_value = "rtl")]
+        end: String,
+        /// Also accept and send MAVLink 1.
+        #[arg(long)]
+        mavlink1: bool,
+        /// Write the bridge's report (slots, events, counters) as JSON.
+        #[arg(long)]
+        report: Option<PathBuf>,
+    },
+    /// A SITL-style simulated vehicle that scores the flown trajectory.
+    Sitl {
+        /// Address to listen on (udpin:HOST:PORT; a bare HOST:PORT means udpin).
+        #[arg(long)]
+        listen: String,
+        /// ardupilot or px4.
+        #[arg(long, default_value = "ardupilot")]
+        flavour: String,
+        /// Scenario TOML (the BLS field and slot timing).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Episode seed of the BLS field (as `evaluate --seed`).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Simulated seconds per wall second.
+        #[arg(long, default_value_t = 1.0)]
+        speedup: f64,
+        /// Probability that a message, either direction, is lost.
+        #[arg(long, default_value_t = 0.0)]
+        drop: f32,
+        /// Added one-way latency, ms (simulated).
+        #[arg(long, default_value_t = 0.0)]
+        latency: f64,
+        /// Link blackout T0..T1, seconds after the episode starts.
+        #[arg(long)]
+        blackout: Option<String>,
+        /// A pilot switches to the hold mode this many seconds after the episode starts.
+        #[arg(long)]
+        pilot_takeover: Option<f64>,
+        /// Give up after this many simulated seconds.
+        #[arg(long, default_value_t = 1200.0)]
+        max_time: f64,
+        /// Write the flown episode's metrics, track and events as JSON.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Throughput benchmarks.
     Bench {
@@ -329,6 +400,117 @@ fn run(cli: Cli) -> Result<()> {
             )?;
             emit(&evaluate::side_by_side(&learned, &base))?;
         }
+        Command::Bridge {
+            policy,
+            connect,
+            autopilot,
+            scenario,
+            seed,
+            time_scale,
+            log,
+            end,
+            mavlink1,
+            report,
+        } => {
+            let s = scenario_file::load(scenario.as_deref())?;
+            let blob = std::fs::read(&policy)
+                .with_context(|| format!("{}: cannot read", policy.display()))?;
+            let cfg = BridgeConfig {
+                autopilot: autopilot.parse()?,
+                scenario: s,
+                seed,
+                time_scale,
+                end: end.parse::<EndAction>().map_err(anyhow::Error::msg)?,
+                allow_mavlink1: mavlink1,
+                ..BridgeConfig::default()
+            };
+            let log: Option<Box<dyn std::io::Write + Send>> = match &log {
+                Some(p) => Some(Box::new(std::io::BufWriter::new(
+                    std::fs::File::create(p)
+                        .with_context(|| format!("{}: cannot create", p.display()))?,
+                ))),
+                None => None,
+            };
+            let stop = AtomicBool::new(false);
+            let r = Bridge::connect(cfg, &blob, &connect, log)?.run(&stop)?;
+            emitln(&format!(
+                "{:?}: {} slots flown, {} refused actions, {} late slots, {} reconnects, landed {}",
+                r.outcome,
+                r.slots.len(),
+                r.refused_actions,
+                r.late_slots,
+                r.reconnects,
+                r.landed
+            ))?;
+            for e in &r.events {
+                emitln(&format!("{:9.2} s  {:?}  {}", e.t_s, e.kind, e.detail))?;
+            }
+            if let Some(p) = report {
+                write_json(&p, &r)?;
+            }
+        }
+        Command::Sitl {
+            listen,
+            flavour,
+            scenario,
+            seed,
+            speedup,
+            drop,
+            latency,
+            blackout,
+            pilot_takeover,
+            max_time,
+            out,
+        } => {
+            let s = scenario_file::load(scenario.as_deref())?;
+            let blackout = match blackout {
+                Some(b) => Some(parse_interval(&b)?),
+                None => None,
+            };
+            let cfg = SitlConfig {
+                flavour: flavour.parse()?,
+                scenario: s,
+                seed,
+                speedup,
+                drop,
+                latency_s: latency / 1000.0,
+                blackout,
+                pilot_takeover_s: pilot_takeover,
+                max_time_s: max_time,
+                ..SitlConfig::default()
+            };
+            let vehicle = Sitl::new(cfg)?;
+            let address =
+                if listen.contains(':') && !listen.starts_with("udp") && !listen.starts_with("tcp")
+                {
+                    format!("udpin:{listen}")
+                } else {
+                    listen.clone()
+                };
+            let mut link = Link::open(&address, (1, 1), false)
+                .with_context(|| format!("cannot listen on `{address}`"))?;
+            let stop = AtomicBool::new(false);
+            let r = vehicle.run(&mut link, &stop);
+            let m = &r.metrics;
+            emitln(&format!(
+                "{} slots scored: f1 {:.1} bit, f2 {:.1} J, f1/f2 {:.4} bit/J, final Jain {:.4}; \
+                 {} setpoints ({} outside the area), {} dropped, {} blacked out; final mode {}, landed {}",
+                r.slots_scored,
+                m.f1,
+                m.f2,
+                m.f1_over_f2,
+                m.final_jain,
+                r.setpoints,
+                r.setpoints_outside_area,
+                r.dropped,
+                r.blacked_out,
+                r.final_mode,
+                r.landed
+            ))?;
+            if let Some(p) = out {
+                write_json(&p, &r)?;
+            }
+        }
         Command::Quantize {
             policy: path,
             out,
@@ -509,4 +691,22 @@ fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
         .expect("a valid template"),
     );
     bar
+}
+
+/// `T0..T1` in seconds.
+fn parse_interval(s: &str) -> Result<(f64, f64)> {
+    let (a, b) = s
+        .split_once("..")
+        .with_context(|| format!("--blackout `{s}`: expected T0..T1 in seconds"))?;
+    let p = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .with_context(|| format!("--blackout `{s}`: `{v}` is not a number"))
+    };
+    Ok((p(a)?, p(b)?))
+}
+
+fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))
 }

@@ -316,3 +316,125 @@ fn train_then_evaluate_through_the_kernel() {
         .count();
     assert_eq!(rows, 5);
 }
+
+#[test]
+fn sitl_and_bridge_reject_bad_settings() {
+    fails_with(
+        &aerocharge(&["sitl", "--listen", "127.0.0.1:0", "--drop", "2"]),
+        "sitl setting `drop` = 2: allowed in [0, 1]",
+    );
+    fails_with(
+        &aerocharge(&["sitl", "--listen", "127.0.0.1:0", "--blackout", "5"]),
+        "expected T0..T1",
+    );
+    fails_with(
+        &aerocharge(&["sitl", "--listen", "127.0.0.1:0", "--flavour", "inav"]),
+        "unknown autopilot `inav`",
+    );
+    let bogus = tmp("bogus.bin", "not a policy");
+    let b = bogus.to_str().unwrap();
+    fails_with(
+        &aerocharge(&["bridge", "--policy", b, "--connect", "udpout:127.0.0.1:9"]),
+        "policy",
+    );
+    fails_with(
+        &aerocharge(&[
+            "bridge",
+            "--policy",
+            "/nonexistent.bin",
+            "--connect",
+            "udpout:127.0.0.1:9",
+        ]),
+        "cannot read",
+    );
+}
+
+#[test]
+fn bridge_flies_the_sitl_vehicle_through_the_cli() {
+    let dir = std::env::temp_dir().join(format!("aerocharge-cli-sitl-{}", std::process::id()));
+    let run = dir.join("run");
+    let out = aerocharge(&[
+        "train",
+        "--algo",
+        "ppo",
+        "--episodes",
+        "20",
+        "--hidden",
+        "16,16",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let scenario = tmp("short.toml", "slots = 10\n");
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let listen = format!("127.0.0.1:{port}");
+    let sitl_json = dir.join("sitl.json");
+    let mut sitl = Command::new(env!("CARGO_BIN_EXE_aerocharge"))
+        .args([
+            "sitl",
+            "--listen",
+            &listen,
+            "--flavour",
+            "ardupilot",
+            "--speedup",
+            "10",
+        ])
+        .args([
+            "--max-time",
+            "300",
+            "--scenario",
+            scenario.to_str().unwrap(),
+        ])
+        .args(["--out", sitl_json.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let log = dir.join("bridge.csv");
+    let policy = run.join("policy.bin");
+    let out = aerocharge(&[
+        "bridge",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--connect",
+        &format!("udpout:{listen}"),
+        "--time-scale",
+        "10",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    let status = sitl.wait().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(status.success());
+    assert!(stdout.starts_with("Completed: 10 slots flown"), "{stdout}");
+    let csv = std::fs::read_to_string(&log).unwrap();
+    let kind = |l: &str| l.split(',').nth(1).map(str::to_owned);
+    assert_eq!(
+        csv.lines()
+            .filter(|l| kind(l).as_deref() == Some("slot"))
+            .count(),
+        10
+    );
+    assert!(csv
+        .lines()
+        .any(|l| l.contains("MAV_CMD_NAV_TAKEOFF accepted")));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&sitl_json).unwrap()).unwrap();
+    assert_eq!(report["slots_scored"], 10);
+    assert_eq!(report["landed"], true);
+    assert!(report["metrics"]["f2"].as_f64().unwrap() > 0.0);
+}
