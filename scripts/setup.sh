@@ -27,3 +27,10 @@ if ! command -v qemu-system-arm >/dev/null 2>&1; then
     $sudo apt-get update -qq
     $sudo apt-get install -y -qq qemu-system-arm >/dev/null
 fi
+
+# pymavlink, MAVLink's reference implementation, in a virtual environment of
+# the repository's own (.venv) for the interoperability tests.
+if ! .venv/bin/python -c "import pymavlink" >/dev/null 2>&1; then
+    python3 -m venv .venv
+    .venv/bin/pip install -q pymavlink==2.4.50
+fi

@@ -41,3 +41,5 @@ pub use link::Link;
 
 /// The dialect both sides speak (ArduPilot's, which includes `common`).
 pub use mavlink::dialects::ardupilotmega as dialect;
+/// The rust-mavlink crate this one speaks through.
+pub use mavlink;
