@@ -182,6 +182,9 @@ enum Command {
         /// Probability that a message, either direction, is lost.
         #[arg(long, default_value_t = 0.0)]
         drop: f32,
+        /// Probability that line noise (garbage, unknown ids, undecodable frames) follows a message.
+        #[arg(long, default_value_t = 0.0)]
+        noise: f32,
         /// Added one-way latency, ms (simulated).
         #[arg(long, default_value_t = 0.0)]
         latency: f64,
@@ -456,6 +459,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             speedup,
             drop,
+            noise,
             latency,
             blackout,
             pilot_takeover,
@@ -473,6 +477,7 @@ fn run(cli: Cli) -> Result<()> {
                 seed,
                 speedup,
                 drop,
+                noise,
                 latency_s: latency / 1000.0,
                 blackout,
                 pilot_takeover_s: pilot_takeover,

@@ -39,7 +39,7 @@ pub use autopilot::Autopilot;
 pub use frame::AreaFrame;
 pub use link::Link;
 
-/// The dialect both sides speak (ArduPilot's, which includes `common`).
-pub use mavlink::dialects::ardupilotmega as dialect;
 /// The rust-mavlink crate this one speaks through.
 pub use mavlink;
+/// The dialect both sides speak (ArduPilot's, which includes `common`).
+pub use mavlink::dialects::ardupilotmega as dialect;

@@ -96,6 +96,29 @@ impl Link {
         }
     }
 
+    /// Sends `bytes` as they are, for line-noise injection: 12 to 267
+    /// bytes, of which byte 1 is overwritten with `len - 12` and the
+    /// "signed" flag of byte 2 is cleared (the transport frames raw data by
+    /// those two bytes). Anything else is refused with `InvalidInput`.
+    pub fn send_noise(&mut self, bytes: &[u8]) -> io::Result<()> {
+        let n = bytes.len();
+        if !(12..=267).contains(&n) {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "noise is 12 to 267 bytes",
+            ));
+        }
+        let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+        let buf = raw.as_mut_slice();
+        buf[..n].copy_from_slice(bytes);
+        buf[1] = (n - 12) as u8;
+        buf[2] &= !0x01;
+        self.conn
+            .send_raw(&mavlink::MAVLinkMessageRaw::V2(raw))
+            .map(|_| ())
+            .map_err(|e| io::Error::other(e.to_string()))
+    }
+
     /// Sends one message (sequence numbers advance per message). A send
     /// that the OS would block is counted and dropped, as a radio drops it.
     pub fn send(&mut self, msg: &MavMessage) -> io::Result<()> {
@@ -174,6 +197,19 @@ mod tests {
         client.send(&msg::gcs_heartbeat()).unwrap();
         unknown.truncate(7);
         raw.send(&unknown).unwrap(); // truncated frame: STX + length 4, nothing after
+                                     // a frame with a valid CRC whose HEARTBEAT type (byte 14) is no MAV_TYPE
+        let mut bad = Vec::new();
+        let hdr = MavHeader {
+            system_id: 9,
+            component_id: 9,
+            sequence: 0,
+        };
+        mavlink::write_v2_msg(&mut bad, hdr, &msg::gcs_heartbeat()).unwrap();
+        bad[14] = 200;
+        let n = bad.len();
+        let crc = mavlink::calculate_crc(&bad[1..n - 2], 50);
+        bad[n - 2..].copy_from_slice(&crc.to_le_bytes());
+        raw.send(&bad).unwrap();
         for i in 0..5 {
             client.send(&msg::wpt_power(i, i as f32)).unwrap();
         }

@@ -82,6 +82,10 @@ pub struct SitlConfig {
     pub speedup: f64,
     /// Probability that a message (either direction) is lost [0].
     pub drop: f32,
+    /// Probability that line noise follows an outbound message [0]: random
+    /// bytes, frames with unknown message ids, and CRC-valid frames that do
+    /// not decode (an invalid enum), all of which the peer must skip.
+    pub noise: f32,
     /// Added one-way latency, s [0].
     pub latency_s: f64,
     /// Link blackout `[start, end)`, s after the episode start `t0`.
@@ -117,6 +121,7 @@ impl Default for SitlConfig {
             seed: 0,
             speedup: 1.0,
             drop: 0.0,
+            noise: 0.0,
             latency_s: 0.0,
             blackout: None,
             pilot_takeover_s: None,
@@ -167,6 +172,9 @@ impl SitlConfig {
         }
         if !(0.0..=1.0).contains(&self.drop) {
             return bad("drop", self.drop.to_string(), "in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.noise) {
+            return bad("noise", self.noise.to_string(), "in [0, 1]");
         }
         if !(self.latency_s.is_finite() && (0.0..=10.0).contains(&self.latency_s)) {
             return bad("latency_s", self.latency_s.to_string(), "in [0, 10] s");
@@ -267,6 +275,8 @@ pub struct SitlReport {
     pub dropped: u64,
     /// Messages lost to the blackout.
     pub blacked_out: u64,
+    /// Bursts of line noise sent.
+    pub noise_sent: u64,
     /// Horizontal distance flown, m.
     pub distance_m: f64,
     /// Highest horizontal speed, m/s.
@@ -358,6 +368,7 @@ impl Sitl {
             offboard_losses: 0,
             dropped: 0,
             blacked_out: 0,
+            noise_sent: 0,
             distance_m: 0.0,
             max_speed_mps: 0.0,
             final_mode: String::new(),
@@ -446,6 +457,12 @@ impl Sitl {
                     if let Err(e) = link.send(&m) {
                         self.event(now, format!("link write error: {e}"));
                     }
+                    if self.cfg.noise > 0.0 && rng::bernoulli(&mut self.fault_rng, self.cfg.noise) {
+                        let junk = self.noise();
+                        if link.send_noise(&junk).is_ok() {
+                            self.report.noise_sent += 1;
+                        }
+                    }
                 }
             }
             if self.finished(now) {
@@ -503,6 +520,45 @@ impl Sitl {
             self.event(now, format!("blackout {a}..{b} s after t0 begins"));
         }
         on
+    }
+
+    /// One burst of line noise (see [`SitlConfig::noise`]).
+    fn noise(&mut self) -> Vec<u8> {
+        let r = &mut self.fault_rng;
+        let kind = (rng::uniform(r) * 3.0) as u32;
+        let n = 12 + (rng::uniform(r) * 100.0) as usize;
+        let mut junk: Vec<u8> = (0..n).map(|_| (rng::uniform(r) * 256.0) as u8).collect();
+        match kind {
+            0 => {
+                // random bytes with stray STX markers
+                junk[n / 3] = 0xFD;
+                junk[n / 2] = 0xFE;
+            }
+            1 => {
+                // a well-formed frame of an unknown message id, 0xABCDEF
+                junk[0] = 0xFD;
+                junk[2] = 0;
+                junk[7..10].copy_from_slice(&[0xEF, 0xCD, 0xAB]);
+            }
+            _ => {
+                // a CRC-valid HEARTBEAT whose MAV_TYPE (200) does not exist
+                let mut f = Vec::new();
+                let h = mavlink::MavHeader {
+                    system_id: 1,
+                    component_id: 1,
+                    sequence: 0,
+                };
+                let hb = msg::vehicle_heartbeat(self.cfg.flavour, self.mode, self.armed, true);
+                if mavlink::write_v2_msg(&mut f, h, &hb).is_ok() && f.len() >= 16 {
+                    f[14] = 200;
+                    let m = f.len();
+                    let crc = mavlink::calculate_crc(&f[1..m - 2], 50);
+                    f[m - 2..].copy_from_slice(&crc.to_le_bytes());
+                    junk = f;
+                }
+            }
+        }
+        junk
     }
 
     /// The fault injector: true when this message is lost.

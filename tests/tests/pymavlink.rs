@@ -25,7 +25,10 @@ use aerocharge_train::export::actor_blob;
 use serde_json::Value;
 
 fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_owned()
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_owned()
 }
 
 /// The venv's Python; a missing venv is a failure with the fix in it.
@@ -35,7 +38,11 @@ fn python() -> PathBuf {
         .args(["-c", "import pymavlink"])
         .status()
         .is_ok_and(|s| s.success());
-    assert!(ok, "{} with pymavlink is missing: run scripts/setup.sh", p.display());
+    assert!(
+        ok,
+        "{} with pymavlink is missing: run scripts/setup.sh",
+        p.display()
+    );
     p
 }
 
@@ -60,7 +67,12 @@ fn pymavlink_decodes_the_bridge_frames_identically() {
     let messages = [
         msg::gcs_heartbeat(),
         msg::position_target(target, 123_456, [12.345_678, -98.765_43, -50.0]),
-        msg::command(target, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 50.0], 2),
+        msg::command(
+            target,
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 50.0],
+            2,
+        ),
         msg::wpt_power(7_000, 6.125_125),
     ];
     let mut bytes = Vec::new();
@@ -74,7 +86,11 @@ fn pymavlink_decodes_the_bridge_frames_identically() {
         .arg(&path)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let decoded: Vec<Value> = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(decoded.len(), 4, "every frame decodes");
     for d in &decoded {
@@ -100,7 +116,10 @@ fn pymavlink_decodes_the_bridge_frames_identically() {
     assert_eq!(sp["target_component"], 1);
     assert_eq!(sp["coordinate_frame"], 1); // MAV_FRAME_LOCAL_NED
     assert_eq!(sp["type_mask"], 0x0DF8);
-    assert_eq!((f(&sp["x"]), f(&sp["y"]), f(&sp["z"])), (ours.x, ours.y, ours.z));
+    assert_eq!(
+        (f(&sp["x"]), f(&sp["y"]), f(&sp["z"])),
+        (ours.x, ours.y, ours.z)
+    );
     for k in ["vx", "vy", "vz", "afx", "afy", "afz", "yaw", "yaw_rate"] {
         assert_eq!(f(&sp[k]), 0.0, "{k}");
     }
@@ -170,20 +189,36 @@ fn pymavlink_vehicle_takes_the_bridge_through_the_ardupilot_handshake() {
         .as_array()
         .unwrap()
         .iter()
-        .map(|c| (c["command"].as_i64().unwrap(), f(&c["param1"]), f(&c["param2"])))
+        .map(|c| {
+            (
+                c["command"].as_i64().unwrap(),
+                f(&c["param1"]),
+                f(&c["param2"]),
+            )
+        })
         .collect();
     let ids: Vec<i64> = cmds.iter().map(|c| c.0).collect();
     assert_eq!(ids, [511, 511, 176, 400, 400, 22, 20], "{cmds:?}");
     assert_eq!((cmds[0].1, cmds[0].2), (32.0, 50_000.0));
     assert_eq!((cmds[1].1, cmds[1].2), (33.0, 50_000.0));
-    assert_eq!((cmds[2].1, cmds[2].2), (1.0, 4.0), "DO_SET_MODE custom GUIDED");
+    assert_eq!(
+        (cmds[2].1, cmds[2].2),
+        (1.0, 4.0),
+        "DO_SET_MODE custom GUIDED"
+    );
     assert_eq!(f(&rec["commands"][5]["param7"]), 50.0, "take-off altitude");
 
     let hbs = rec["heartbeats"].as_array().unwrap();
     assert!(hbs.len() >= 3);
     for h in hbs {
-        assert_eq!((h["type"].as_i64(), h["autopilot"].as_i64()), (Some(6), Some(8)));
-        assert_eq!((h["_srcSystem"].as_i64(), h["_srcComponent"].as_i64()), (Some(255), Some(190)));
+        assert_eq!(
+            (h["type"].as_i64(), h["autopilot"].as_i64()),
+            (Some(6), Some(8))
+        );
+        assert_eq!(
+            (h["_srcSystem"].as_i64(), h["_srcComponent"].as_i64()),
+            (Some(255), Some(190))
+        );
         assert_eq!(h["_v2"], true);
     }
     // every slot's target reached pymavlink with the same f32 values
@@ -196,7 +231,8 @@ fn pymavlink_vehicle_takes_the_bridge_through_the_ardupilot_handshake() {
     for s in &report.slots {
         let [n, e, d] = s.target_ned;
         assert!(
-            sps.iter().any(|sp| (f(&sp["x"]), f(&sp["y"]), f(&sp["z"])) == (n, e, d)),
+            sps.iter()
+                .any(|sp| (f(&sp["x"]), f(&sp["y"]), f(&sp["z"])) == (n, e, d)),
             "slot {} target {:?} not decoded",
             s.slot,
             s.target_ned

@@ -198,9 +198,11 @@ fn events(r: &BridgeReport, kind: EventKind) -> Vec<&BridgeEvent> {
 }
 
 #[test]
-fn twenty_percent_loss_completes() {
+fn twenty_percent_loss_latency_and_line_noise_complete() {
     let (mut s, b) = short(Autopilot::Px4, 60);
     s.drop = 0.2;
+    s.latency_s = 0.03;
+    s.noise = 0.05;
     let f = fly(s, b, Duration::from_secs(60), Duration::from_secs(10));
     dump(&f);
     let r = f.bridge.expect("completes under loss");
