@@ -374,6 +374,8 @@ pub struct BridgeReport {
     pub landed: bool,
     /// Link counters (of the last connection).
     pub link: LinkStats,
+    /// Wall time the simulated clock froze through host stalls, s.
+    pub frozen_s: f64,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -504,6 +506,7 @@ impl<'p> Bridge<'p> {
                 reconnects: 0,
                 landed: false,
                 link: LinkStats::default(),
+                frozen_s: 0.0,
             },
             cfg,
         })
@@ -521,6 +524,7 @@ impl<'p> Bridge<'p> {
         self.event(EventKind::End, format!("{outcome:?}"));
         self.report.outcome = outcome;
         self.report.link = self.link.stats;
+        self.report.frozen_s = self.clock.frozen().as_secs_f64();
         if let Some(l) = self.log.as_mut() {
             l.0.flush().map_err(BridgeError::Log)?;
         }

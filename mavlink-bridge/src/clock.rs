@@ -5,17 +5,32 @@
 //! heartbeat, 3 s link loss, 10 Hz setpoints, 2 Hz OFFBOARD watchdog) kept
 //! in proportion, as in ArduPilot's SITL `--speedup`.
 
+use std::cell::Cell;
 use std::time::{Duration, Instant};
 
 /// A monotonic clock running `scale` times faster than the wall.
-#[derive(Clone, Copy, Debug)]
+///
+/// In simulated time (`scale > 1`) the clock also freezes through host
+/// stalls, as lockstep SITL does: when more than [`STALL`] of wall time
+/// passes between two readings, only [`STALL`] of it counts. A virtual
+/// machine that stops this process for 100 ms would otherwise hand both
+/// sides a second of simulated time in which neither could send anything,
+/// and the vehicle would see a dead link that never was. In real time
+/// (`scale <= 1`) the clock follows the wall exactly.
+#[derive(Clone, Debug)]
 pub struct Clock {
-    start: Instant,
     scale: f64,
+    /// Wall instant and scaled time of the last reading.
+    last: Cell<(Instant, f64)>,
+    /// Wall time frozen so far.
+    frozen: Cell<Duration>,
 }
 
 /// Longest single sleep, wall time: keeps loops responsive to stop flags.
 const MAX_SLEEP: Duration = Duration::from_millis(20);
+
+/// Wall time between two readings beyond which simulated time freezes.
+pub const STALL: Duration = Duration::from_millis(25);
 
 impl Clock {
     /// A clock starting now. `scale` must be finite and positive (callers
@@ -27,14 +42,24 @@ impl Clock {
             1.0
         };
         Clock {
-            start: Instant::now(),
             scale,
+            last: Cell::new((Instant::now(), 0.0)),
+            frozen: Cell::new(Duration::ZERO),
         }
     }
 
     /// Scaled seconds since the start.
     pub fn now(&self) -> f64 {
-        self.start.elapsed().as_secs_f64() * self.scale
+        let (then, t) = self.last.get();
+        let wall = Instant::now();
+        let mut dw = wall.duration_since(then);
+        if self.scale > 1.0 && dw > STALL {
+            self.frozen.set(self.frozen.get() + (dw - STALL));
+            dw = STALL;
+        }
+        let t = t + dw.as_secs_f64() * self.scale;
+        self.last.set((wall, t));
+        t
     }
 
     /// The speed-up factor.
@@ -42,9 +67,9 @@ impl Clock {
         self.scale
     }
 
-    /// The wall instant of scaled time `t`.
-    pub fn instant(&self, t: f64) -> Instant {
-        self.start + Duration::from_secs_f64((t / self.scale).max(0.0))
+    /// Wall time lost to host stalls so far (always zero in real time).
+    pub fn frozen(&self) -> Duration {
+        self.frozen.get()
     }
 
     /// Sleeps towards scaled time `t`, at most [`MAX_SLEEP`] of wall time
@@ -115,5 +140,17 @@ mod tests {
         let t = c.now();
         assert!((1.0..5.0).contains(&t), "{t}");
         assert_eq!(Clock::new(f64::NAN).scale(), 1.0);
+    }
+
+    #[test]
+    fn simulated_time_freezes_through_a_stall_real_time_does_not() {
+        let sim = Clock::new(10.0);
+        let real = Clock::new(1.0);
+        std::thread::sleep(Duration::from_millis(200));
+        let (ts, tr) = (sim.now(), real.now());
+        // at most STALL of the 200 ms counts: 0.25 s simulated, not 2 s
+        assert!(ts <= 0.26, "{ts}");
+        assert!(sim.frozen() >= Duration::from_millis(170));
+        assert!(tr >= 0.2 && real.frozen().is_zero(), "{tr}");
     }
 }

@@ -292,9 +292,12 @@ pub struct SitlReport {
     /// Mode changes, commands and faults, in order.
     pub events: Vec<VehicleEvent>,
     /// Longest wall time between two passes of the vehicle loop, ms (how
-    /// far the host let the simulation fall behind real time).
+    /// long the host stalled the simulation).
     pub max_loop_gap_ms: f64,
-    /// Wall instants of the blackout (tests compare them with the bridge's).
+    /// Wall time the simulated clock froze through host stalls, s.
+    pub frozen_s: f64,
+    /// Wall instants of the first and the last message the blackout ate
+    /// (tests compare them with the bridge's events).
     #[serde(skip)]
     pub blackout_wall: Option<(Instant, Instant)>,
 }
@@ -377,6 +380,7 @@ impl Sitl {
             link: LinkStats::default(),
             events: Vec::new(),
             max_loop_gap_ms: 0.0,
+            frozen_s: 0.0,
             blackout_wall: None,
         };
         Ok(Sitl {
@@ -497,6 +501,7 @@ impl Sitl {
         self.report.armed = self.armed;
         self.report.landed = !self.airborne();
         self.report.link = link;
+        self.report.frozen_s = self.clock.frozen().as_secs_f64();
         self.report
     }
 
@@ -514,10 +519,14 @@ impl Sitl {
             return false;
         };
         let on = now >= t0 + a && now < t0 + b;
-        if on && self.report.blackout_wall.is_none() {
-            self.report.blackout_wall =
-                Some((self.clock.instant(t0 + a), self.clock.instant(t0 + b)));
-            self.event(now, format!("blackout {a}..{b} s after t0 begins"));
+        match (on, &mut self.report.blackout_wall) {
+            (true, None) => {
+                let w = Instant::now();
+                self.report.blackout_wall = Some((w, w));
+                self.event(now, format!("blackout {a}..{b} s after t0 begins"));
+            }
+            (true, Some((_, end))) => *end = Instant::now(),
+            _ => {}
         }
         on
     }

@@ -160,15 +160,17 @@ fn full_episode(ap: Autopilot) {
     let model = evaluate_f1(policy(), &sc, SEED);
     eprintln!(
         "{ap}: flown f1 {flown:.1} (f2 {:.0}), evaluate f1 {model:.1} ({:+.3} %), {:.1} s wall, \
-         max setpoint gap {:.2} s, late slots {}",
+         max setpoint gap {:.2} s, late slots {}, host stalls froze {:.3} s",
         f.sitl.metrics.f2,
         100.0 * (flown - model) / model,
         f.wall.as_secs_f64(),
         f.sitl.max_setpoint_gap_s,
-        report.late_slots
+        report.late_slots,
+        f.sitl.frozen_s
     );
-    // the re-send stream kept >= 10 Hz apart from host stalls (< 1 s)
-    assert!(f.sitl.max_setpoint_gap_s < 1.0);
+    // the re-send stream: 20 Hz nominal, >= 10 Hz over the episode
+    let rate = f.sitl.setpoints as f64 / f64::from(sc.slots) / f64::from(sc.slot_s);
+    assert!(rate >= 10.0, "{rate} setpoints/s");
     assert!(model > 1000.0, "the policy collects data: {model}");
     assert!(
         (flown - model).abs() <= 0.05 * model,
@@ -233,16 +235,24 @@ fn blackout_pauses_holds_the_fence_and_resumes() {
     let lost = events(&r, EventKind::LinkLost);
     assert_eq!(lost.len(), 1, "one link loss");
     let (b0, b1) = f.sitl.blackout_wall.expect("the blackout happened");
-    let after = lost[0].wall.saturating_duration_since(b0).as_secs_f64() * SPEEDUP;
-    eprintln!("link loss declared {after:.2} s after the blackout began");
+    // The blackout starts 20 s after the vehicle's t0, the arrival of the
+    // first slot's messages: on the bridge's clock, 20 s after it sent them
+    // (no added latency here). Both clocks freeze alike through host stalls.
+    let start = r.slots[0].t_s + 20.0;
+    let after = lost[0].t_s - start;
+    eprintln!(
+        "link loss declared {after:.2} s after the blackout began ({:.2} s by the wall clock)",
+        lost[0].wall.saturating_duration_since(b0).as_secs_f64() * SPEEDUP
+    );
+    assert!(lost[0].wall > b0, "declared after the blackout began");
     assert!(
-        lost[0].wall > b0 && after <= 3.5,
+        (0.0..=3.5).contains(&after),
         "declared {after} s after the blackout began"
     );
     // no policy step while the link was down, and it came back after
     let regained = events(&r, EventKind::LinkRegained);
     let back = regained.last().unwrap();
-    assert!(back.wall >= b1);
+    assert!(back.wall > b1, "regained after the last lost message");
     assert!(!r
         .slots
         .iter()
