@@ -57,7 +57,7 @@
 
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use aerocharge_core::env::controls;
 use aerocharge_core::kernel::{Kernel, KernelScratch};
@@ -413,8 +413,14 @@ pub struct Bridge<'p> {
     heartbeat: Every,
     resend: Every,
     log: Option<csv_log::CsvLog>,
+    /// After an I/O error: when to try reopening, and the backoff.
+    broken: Option<(Instant, Duration)>,
     report: BridgeReport,
 }
+
+/// First and longest wait before reopening a broken connection.
+const RECONNECT_FIRST: Duration = Duration::from_millis(100);
+const RECONNECT_MAX: Duration = Duration::from_secs(5);
 
 mod csv_log {
     //! The per-slot CSV log: one row per slot and one per event.
@@ -496,6 +502,7 @@ impl<'p> Bridge<'p> {
             heartbeat: Every::new(1.0, 0.0),
             resend: Every::new(1.0 / cfg.setpoint_hz, 0.0),
             log,
+            broken: None,
             report: BridgeReport {
                 outcome: Outcome::Aborted("not started".into()),
                 autopilot: cfg.autopilot,
@@ -550,14 +557,12 @@ impl<'p> Bridge<'p> {
     /// what is due.
     fn pump(&mut self) {
         let now = self.clock.now();
-        loop {
+        self.try_reconnect();
+        while self.broken.is_none() {
             match self.link.poll() {
                 Ok(Some((h, m))) => self.receive(now, h.system_id, h.component_id, m),
                 Ok(None) => break,
-                Err(e) => {
-                    self.reconnect(e);
-                    break;
-                }
+                Err(e) => self.broke(e),
             }
         }
         if self.link_up
@@ -583,31 +588,46 @@ impl<'p> Bridge<'p> {
     }
 
     fn send(&mut self, m: &MavMessage) {
+        if self.broken.is_some() {
+            return; // lost, as a radio out of range loses it
+        }
         if let Err(e) = self.link.send(m) {
-            self.reconnect(e);
+            self.broke(e);
         }
     }
 
-    /// Reopens the connection after an I/O error, backing off 0.1 s, 0.2 s,
-    /// ... up to 5 s of wall time per attempt.
-    fn reconnect(&mut self, e: std::io::Error) {
-        let mut wait = std::time::Duration::from_millis(100);
-        self.event(EventKind::Reconnect, format!("I/O error: {e}"));
-        loop {
-            std::thread::sleep(wait);
-            match open(&self.address, &self.cfg) {
-                Ok(l) => {
-                    let stats = self.link.stats;
-                    self.link = l;
-                    self.link.stats.parse_errors += stats.parse_errors;
-                    self.report.reconnects += 1;
-                    self.event(EventKind::Reconnect, "reopened".into());
-                    return;
-                }
-                Err(e) => {
-                    self.event(EventKind::Reconnect, e.to_string());
-                    wait = (wait * 2).min(std::time::Duration::from_secs(5));
-                }
+    /// Marks the connection broken after an I/O error; [`Bridge::pump`]
+    /// reopens it.
+    fn broke(&mut self, e: std::io::Error) {
+        if self.broken.is_none() {
+            self.event(EventKind::Reconnect, format!("I/O error: {e}"));
+            self.broken = Some((Instant::now() + RECONNECT_FIRST, RECONNECT_FIRST));
+        }
+    }
+
+    /// One reopening attempt when one is due: 0.1 s, 0.2 s, ... up to 5 s
+    /// of wall time apart. The loops around keep running meanwhile (stop
+    /// flags, pause timeouts), and the silence declares the link lost.
+    fn try_reconnect(&mut self) {
+        let Some((at, wait)) = self.broken else {
+            return;
+        };
+        if Instant::now() < at {
+            return;
+        }
+        match open(&self.address, &self.cfg) {
+            Ok(l) => {
+                let stats = self.link.stats;
+                self.link = l;
+                self.link.stats.parse_errors += stats.parse_errors;
+                self.broken = None;
+                self.report.reconnects += 1;
+                self.event(EventKind::Reconnect, "reopened".into());
+            }
+            Err(e) => {
+                self.event(EventKind::Reconnect, e.to_string());
+                let wait = (wait * 2).min(RECONNECT_MAX);
+                self.broken = Some((Instant::now() + wait, wait));
             }
         }
     }

@@ -6,7 +6,8 @@
 //! flights take turns (one mutex) so that two of them never fight for this
 //! machine's cores and distort each other's timing.
 
-use std::net::UdpSocket;
+use std::io::{ErrorKind, Read, Write};
+use std::net::{TcpListener, UdpSocket};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -70,6 +71,20 @@ struct Flight {
 /// Flies one mission: the vehicle on an ephemeral port, the bridge
 /// connecting to it, both stopped by a watchdog after `limit`.
 fn fly(sitl: SitlConfig, bridge: BridgeConfig, limit: Duration, linger: Duration) -> Flight {
+    fly_via(sitl, bridge, limit, linger, |port, _| {
+        format!("udpout:127.0.0.1:{port}")
+    })
+}
+
+/// [`fly`] with the bridge's address made by `via` from the vehicle's UDP
+/// port (a proxy may sit between them; it stops with the flight).
+fn fly_via(
+    sitl: SitlConfig,
+    bridge: BridgeConfig,
+    limit: Duration,
+    linger: Duration,
+    via: impl FnOnce(u16, Arc<AtomicBool>) -> String,
+) -> Flight {
     let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     let blob = policy();
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -87,7 +102,7 @@ fn fly(sitl: SitlConfig, bridge: BridgeConfig, limit: Duration, linger: Duration
         }
         s3.store(true, Ordering::Relaxed);
     });
-    let address = format!("udpout:127.0.0.1:{port}");
+    let address = via(port, stop.clone());
     let bridge = Bridge::connect(bridge, blob, &address, None).and_then(|b| b.run(&stop));
     // let the vehicle land and finish scoring, then stop everything
     let deadline = Instant::now() + linger;
@@ -291,4 +306,72 @@ fn pilot_takeover_pauses_and_is_never_overridden() {
     );
     assert_eq!(f.sitl.final_mode, "AUTO.LOITER");
     assert!(f.sitl.armed, "the pilot still flies it");
+}
+
+/// A TCP-to-UDP relay in front of the vehicle that cuts its first TCP
+/// connection after `cut` of wall time and accepts the next. Returns the
+/// TCP port.
+fn cutting_tcp_relay(udp_port: u16, cut: Duration, stop: Arc<AtomicBool>) -> u16 {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    listener.set_nonblocking(true).unwrap();
+    let udp = UdpSocket::bind("127.0.0.1:0").unwrap();
+    udp.connect(("127.0.0.1", udp_port)).unwrap();
+    udp.set_nonblocking(true).unwrap();
+    std::thread::spawn(move || {
+        let mut accepted = 0;
+        let mut buf = [0u8; 2048];
+        while !stop.load(Ordering::Relaxed) {
+            let Ok((mut tcp, _)) = listener.accept() else {
+                std::thread::sleep(Duration::from_millis(1));
+                continue;
+            };
+            accepted += 1;
+            tcp.set_nonblocking(true).unwrap();
+            let since = Instant::now();
+            while !stop.load(Ordering::Relaxed) && !(accepted == 1 && since.elapsed() > cut) {
+                match tcp.read(&mut buf) {
+                    Ok(0) => break,
+                    Ok(n) => drop(udp.send(&buf[..n])),
+                    Err(e) if e.kind() == ErrorKind::WouldBlock => {}
+                    Err(_) => break,
+                }
+                while let Ok(n) = udp.recv(&mut buf) {
+                    if tcp.write_all(&buf[..n]).is_err() {
+                        break;
+                    }
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            // dropping `tcp` closes the first connection mid-mission
+        }
+    });
+    port
+}
+
+#[test]
+fn tcp_connection_cut_mid_mission_reconnects_and_completes() {
+    let (s, b) = short(Autopilot::ArduPilot, 30);
+    // handshake about 1.5 s of wall time at 10x: cut 3 s in, mid-mission
+    let f = fly_via(
+        s,
+        b,
+        Duration::from_secs(60),
+        Duration::from_secs(10),
+        |port, stop| {
+            let tcp = cutting_tcp_relay(port, Duration::from_secs(3), stop);
+            format!("tcpout:127.0.0.1:{tcp}")
+        },
+    );
+    dump(&f);
+    let r = f.bridge.expect("completes after reconnecting");
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!(r.slots.len(), 30);
+    assert!(r.reconnects >= 1, "reconnected: {}", r.reconnects);
+    let first_reconnect = events(&r, EventKind::Reconnect)[0].t_s;
+    assert!(
+        r.slots.iter().any(|x| x.t_s < first_reconnect),
+        "the cut came mid-mission"
+    );
+    assert_eq!(f.sitl.slots_scored, 30);
 }
