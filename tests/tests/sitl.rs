@@ -329,7 +329,8 @@ fn cutting_tcp_relay(udp_port: u16, cut: Duration, stop: Arc<AtomicBool>) -> u16
             accepted += 1;
             tcp.set_nonblocking(true).unwrap();
             let since = Instant::now();
-            while !stop.load(Ordering::Relaxed) && !(accepted == 1 && since.elapsed() > cut) {
+            let cut_now = || accepted == 1 && since.elapsed() > cut;
+            while !(stop.load(Ordering::Relaxed) || cut_now()) {
                 match tcp.read(&mut buf) {
                     Ok(0) => break,
                     Ok(n) => drop(udp.send(&buf[..n])),
