@@ -230,6 +230,29 @@ mod tests {
     }
 
     #[test]
+    fn mavlink1_is_ignored_unless_allowed() {
+        let (mut server, _, raw) = pair();
+        let hdr = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+        let mut v1 = Vec::new();
+        mavlink::write_v1_msg(&mut v1, hdr, &msg::gcs_heartbeat()).unwrap();
+        raw.send(&v1).unwrap();
+        assert!(recv_within(&mut server, Duration::from_millis(100)).is_empty());
+
+        let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let port = sock.local_addr().unwrap().port();
+        let mut lenient = Link::udpin_socket(sock, (1, 1), true).unwrap();
+        raw.send_to(&v1, ("127.0.0.1", port)).unwrap();
+        assert_eq!(
+            recv_within(&mut lenient, Duration::from_millis(100)).len(),
+            1
+        );
+    }
+
+    #[test]
     fn udpin_replies_to_the_last_sender() {
         let (mut server, mut client, _) = pair();
         client.send(&msg::gcs_heartbeat()).unwrap();

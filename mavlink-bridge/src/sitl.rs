@@ -1084,6 +1084,63 @@ mod tests {
     }
 
     #[test]
+    fn telemetry_streams_only_at_the_requested_rates() {
+        let mut s = Sitl::new(SitlConfig::default()).unwrap();
+        let count = |s: &Sitl, id: u32| {
+            s.outbound
+                .iter()
+                .filter(|(_, m)| mavlink::Message::message_id(m) == id)
+                .count()
+        };
+        let interval = |id: u32, us: f32| COMMAND_LONG_DATA {
+            param1: id as f32,
+            param2: us,
+            param3: 0.0,
+            param4: 0.0,
+            param5: 0.0,
+            param6: 0.0,
+            param7: 0.0,
+            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        };
+        // nothing streams until asked
+        for i in 0..1000 {
+            s.telemetry(f64::from(i) * 0.001);
+        }
+        assert_eq!(s.outbound.len(), 0);
+        assert_eq!(
+            s.command(1.0, &interval(32, 50_000.0)),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(
+            s.command(1.0, &interval(33, 200_000.0)),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        for i in 0..1000 {
+            s.telemetry(1.0 + f64::from(i) * 0.001);
+        }
+        assert_eq!(count(&s, msg::ID_LOCAL_POSITION_NED), 20); // 20 Hz for 1 s
+        assert_eq!(count(&s, msg::ID_GLOBAL_POSITION_INT), 5); // 5 Hz
+                                                               // -1 disables; an unknown id is unsupported
+        assert_eq!(
+            s.command(2.0, &interval(32, -1.0)),
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(
+            s.command(2.0, &interval(77, 1000.0)),
+            MavResult::MAV_RESULT_UNSUPPORTED
+        );
+        s.outbound.clear();
+        for i in 0..1000 {
+            s.telemetry(2.0 + f64::from(i) * 0.001);
+        }
+        assert_eq!(count(&s, msg::ID_LOCAL_POSITION_NED), 0);
+        assert_eq!(count(&s, msg::ID_GLOBAL_POSITION_INT), 5);
+    }
+
+    #[test]
     fn takeoff_refused_unless_armed_in_guided() {
         let mut s = Sitl::new(SitlConfig::default()).unwrap();
         let cmd = |command, p1: f32, p2: f32, p7: f32| COMMAND_LONG_DATA {

@@ -13,13 +13,18 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-use aerocharge_core::Scenario;
+use aerocharge_core::policy::Head;
+use aerocharge_core::{ObservationMode, Scenario};
 use aerocharge_mavlink_bridge::bridge::{BridgeEvent, EventKind, Outcome};
 use aerocharge_mavlink_bridge::{
-    Autopilot, Bridge, BridgeConfig, BridgeError, BridgeReport, Link, Sitl, SitlConfig, SitlReport,
+    Autopilot, Bridge, BridgeConfig, BridgeError, BridgeReport, EndAction, Link, Sitl, SitlConfig,
+    SitlReport,
 };
+use aerocharge_train::algo::sac::{Sac, SacConfig};
 use aerocharge_train::evaluate::evaluate;
+use aerocharge_train::export::actor_blob;
 use aerocharge_train::export::KernelPolicy;
+
 use aerocharge_train::train::{TrainConfig, Trainer};
 
 const SPEEDUP: f64 = 10.0;
@@ -85,8 +90,31 @@ fn fly_via(
     linger: Duration,
     via: impl FnOnce(u16, Arc<AtomicBool>) -> String,
 ) -> Flight {
+    fly_full(sitl, bridge, policy(), limit, linger, via)
+}
+
+/// [`fly`] with another policy.
+fn fly_with(
+    sitl: SitlConfig,
+    bridge: BridgeConfig,
+    blob: &[u8],
+    limit: Duration,
+    linger: Duration,
+) -> Flight {
+    fly_full(sitl, bridge, blob, limit, linger, |port, _| {
+        format!("udpout:127.0.0.1:{port}")
+    })
+}
+
+fn fly_full(
+    sitl: SitlConfig,
+    bridge: BridgeConfig,
+    blob: &[u8],
+    limit: Duration,
+    linger: Duration,
+    via: impl FnOnce(u16, Arc<AtomicBool>) -> String,
+) -> Flight {
     let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
-    let blob = policy();
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = sock.local_addr().unwrap().port();
     let mut link = Link::udpin_socket(sock, (1, 1), false).unwrap();
@@ -171,6 +199,12 @@ fn full_episode(ap: Autopilot) {
     assert_eq!(f.sitl.setpoints_outside_area, 0);
     assert_eq!(f.sitl.setpoints_refused, 0);
     assert!(f.sitl.landed && !f.sitl.armed);
+    // the mode switch came after enough setpoints (PX4) and was never refused
+    assert!(!f
+        .sitl
+        .events
+        .iter()
+        .any(|e| e.what.contains("DO_SET_MODE -> MAV_RESULT_TEMP")));
     let flown = f.sitl.metrics.f1;
     let model = evaluate_f1(policy(), &sc, SEED);
     eprintln!(
@@ -375,4 +409,56 @@ fn tcp_connection_cut_mid_mission_reconnects_and_completes() {
         "the cut came mid-mission"
     );
     assert_eq!(f.sitl.slots_scored, 30);
+}
+
+#[test]
+fn a_policy_gone_non_finite_holds_and_lands() {
+    // weights scaled by 1e15: the outputs overflow, the kernel refuses them,
+    // and every slot flies SAFE_ACTION (hold, minimum power)
+    let mut r = aerocharge_core::rng::seeded(9);
+    let mut sac = Sac::<f32>::new(SacConfig::default(), 42, 3, &mut r);
+    sac.st.actor.params.iter_mut().for_each(|p| *p *= 1e15);
+    let blob = actor_blob(&sac.st.actor, ObservationMode::Paper, Head::Gaussian).unwrap();
+    let (s, mut b) = short(Autopilot::ArduPilot, 8);
+    b.end = EndAction::Land;
+    let f = fly_with(
+        s,
+        b,
+        &blob,
+        Duration::from_secs(60),
+        Duration::from_secs(10),
+    );
+    let r = f.bridge.expect("completes");
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!(r.refused_actions, 8);
+    let start = Scenario::default().uav_start_m;
+    for x in &r.slots {
+        assert!(x.refused);
+        assert_eq!(x.target_m, start, "held the start");
+        assert_eq!(x.p_u_w, 1.0, "minimum power");
+    }
+    assert!(f
+        .sitl
+        .events
+        .iter()
+        .any(|e| e.what.contains("-> LAND (command)")));
+    assert!(f.sitl.landed && !f.sitl.armed);
+}
+
+#[test]
+fn a_mismatched_autopilot_is_refused_with_a_clear_error() {
+    // ArduPilot's GUIDED (DO_SET_MODE 1, 4, 0) asks PX4 for main mode 4,
+    // sub 0, which PX4 does not have
+    let (mut s, b) = short(Autopilot::ArduPilot, 5);
+    s.flavour = Autopilot::Px4;
+    let f = fly(s, b, Duration::from_secs(30), Duration::ZERO);
+    match f.bridge {
+        Err(e @ BridgeError::Refused { .. }) => {
+            assert_eq!(
+                e.to_string(),
+                "MAV_CMD_DO_SET_MODE refused: MAV_RESULT_DENIED"
+            );
+        }
+        other => panic!("expected a refusal, got {:?}", other.map(|r| r.outcome)),
+    }
 }
