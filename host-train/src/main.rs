@@ -435,7 +435,14 @@ fn run(cli: Cli) -> Result<()> {
                 None => None,
             };
             let stop = AtomicBool::new(false);
-            let r = Bridge::connect(cfg, &blob, &connect, log)?.run(&stop)?;
+            let mut bridge = Bridge::connect(cfg, &blob, &connect, log)?;
+            let flown = bridge.fly(&stop);
+            let r = bridge.report();
+            if let Some(p) = &report {
+                // written whatever happened: nothing the flight learnt is lost
+                write_json(p, r)?;
+            }
+            flown?;
             emitln(&format!(
                 "{:?}: {} slots flown, {} refused actions, {} late slots, {} reconnects, landed {}",
                 r.outcome,
@@ -447,9 +454,6 @@ fn run(cli: Cli) -> Result<()> {
             ))?;
             for e in &r.events {
                 emitln(&format!("{:9.2} s  {:?}  {}", e.t_s, e.kind, e.detail))?;
-            }
-            if let Some(p) = report {
-                write_json(&p, &r)?;
             }
         }
         Command::Sitl {

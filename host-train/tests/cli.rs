@@ -438,3 +438,74 @@ fn bridge_flies_the_sitl_vehicle_through_the_cli() {
     assert_eq!(report["landed"], true);
     assert!(report["metrics"]["f2"].as_f64().unwrap() > 0.0);
 }
+
+#[test]
+fn a_refused_handshake_fails_cleanly_and_keeps_the_report() {
+    let dir = std::env::temp_dir().join(format!("aerocharge-cli-refused-{}", std::process::id()));
+    let run = dir.join("run");
+    let out = aerocharge(&[
+        "train",
+        "--algo",
+        "ppo",
+        "--episodes",
+        "10",
+        "--hidden",
+        "8,8",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let listen = format!("127.0.0.1:{port}");
+    let mut sitl = Command::new(env!("CARGO_BIN_EXE_aerocharge"))
+        .args([
+            "sitl",
+            "--listen",
+            &listen,
+            "--flavour",
+            "px4",
+            "--speedup",
+            "10",
+        ])
+        .args(["--max-time", "60"])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let report = dir.join("report.json");
+    let policy = run.join("policy.bin");
+    let out = aerocharge(&[
+        "bridge",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--connect",
+        &format!("udpout:{listen}"),
+        "--autopilot",
+        "ardupilot",
+        "--time-scale",
+        "10",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    let _ = sitl.kill();
+    let _ = sitl.wait();
+    fails_with(&out, "MAV_CMD_DO_SET_MODE refused: MAV_RESULT_DENIED");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(
+        r["outcome"]["Aborted"].as_str().unwrap().contains("DENIED"),
+        "{}",
+        r["outcome"]
+    );
+    assert!(
+        r["events"].as_array().unwrap().len() >= 4,
+        "the handshake so far is kept"
+    );
+}

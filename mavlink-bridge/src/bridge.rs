@@ -521,8 +521,35 @@ impl<'p> Bridge<'p> {
 
     /// Handshake, mission, end action. Returns the report when the mission
     /// completed or was aborted by a failsafe, an error when the handshake
-    /// or the end command failed (the report so far is lost only then).
+    /// or the end command failed; [`Bridge::fly`] keeps the report then.
     pub fn run(mut self, stop: &AtomicBool) -> Result<BridgeReport, BridgeError> {
+        self.fly(stop)?;
+        Ok(self.report)
+    }
+
+    /// [`Bridge::run`], keeping the report (and the CSV log, flushed) in
+    /// either case: read it with [`Bridge::report`].
+    pub fn fly(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
+        let result = self.fly_inner(stop);
+        if let Err(e) = &result {
+            self.event(EventKind::End, format!("error: {e}"));
+            self.report.outcome = Outcome::Aborted(e.to_string());
+        }
+        self.report.link = self.link.stats;
+        self.report.frozen_s = self.clock.frozen().as_secs_f64();
+        let flushed = match self.log.as_mut() {
+            Some(l) => l.0.flush().map_err(BridgeError::Log),
+            None => Ok(()),
+        };
+        result.and(flushed)
+    }
+
+    /// What the bridge did so far.
+    pub fn report(&self) -> &BridgeReport {
+        &self.report
+    }
+
+    fn fly_inner(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
         self.handshake(stop)?;
         let outcome = self.mission(stop)?;
         if outcome == Outcome::Completed {
@@ -530,12 +557,7 @@ impl<'p> Bridge<'p> {
         }
         self.event(EventKind::End, format!("{outcome:?}"));
         self.report.outcome = outcome;
-        self.report.link = self.link.stats;
-        self.report.frozen_s = self.clock.frozen().as_secs_f64();
-        if let Some(l) = self.log.as_mut() {
-            l.0.flush().map_err(BridgeError::Log)?;
-        }
-        Ok(self.report)
+        Ok(())
     }
 
     fn event(&mut self, kind: EventKind, detail: String) {
