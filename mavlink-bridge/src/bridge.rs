@@ -61,7 +61,7 @@ use std::time::{Duration, Instant};
 
 use aerocharge_core::env::controls;
 use aerocharge_core::kernel::{Kernel, KernelScratch};
-use aerocharge_core::policy::{KernelError, WeightError, SAFE_ACTION};
+use aerocharge_core::policy::{WeightError, SAFE_ACTION};
 use aerocharge_core::{Env, Scenario, ScenarioError, OBS_MAX};
 
 use crate::autopilot::Autopilot;
@@ -996,9 +996,11 @@ impl<'p> Bridge<'p> {
             let t0 = Instant::now();
             let result = self.kernel.act(&obs[..n], &mut self.scratch);
             let inference_us = t0.elapsed().as_secs_f32() * 1e6;
+            // a kernel error (non-finite output, say) or a non-finite action
+            // flies SAFE_ACTION: hold the last target at minimum power
             let (u, refused) = match result {
                 Ok(u) if u.iter().all(|v| v.is_finite()) => (u, false),
-                Ok(_) | Err(KernelError::ObservationLength { .. }) | Err(_) => (SAFE_ACTION, true),
+                _ => (SAFE_ACTION, true),
             };
             self.report.refused_actions += refused as u32;
             let (ax, ay, p_u) = controls(&sc, u.map(|v| v.clamp(-1.0, 1.0)));

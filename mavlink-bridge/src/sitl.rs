@@ -1066,6 +1066,36 @@ mod tests {
         assert!(s.report.max_speed_mps > 29.9);
     }
 
+    /// Time for a step of `d` m from rest to within 0.1 m.
+    fn settle_time(d: f32) -> f64 {
+        let mut s = guided_airborne(50.0);
+        s.target = Some([d, 0.0, -50.0]);
+        let dt = 1.0 / 200.0;
+        let mut t = 0.0;
+        while (s.pos[0] - d).abs() > 0.1 && t < 10.0 {
+            s.physics(dt, t);
+            t += f64::from(dt);
+        }
+        t
+    }
+
+    #[test]
+    fn slot_sized_steps_settle_in_a_slot_or_about() {
+        // 10 m (the trained policies' largest typical move) within a 1 s
+        // slot; the 20 m and 28.3 m extremes of one slot take longer
+        let (t5, t10, t20, t28) = (
+            settle_time(5.0),
+            settle_time(10.0),
+            settle_time(20.0),
+            settle_time(28.3),
+        );
+        eprintln!("settle: 5 m {t5:.2} s, 10 m {t10:.2} s, 20 m {t20:.2} s, 28.3 m {t28:.2} s");
+        assert!(t5 < 0.8 && t10 < 1.05, "{t5} {t10}");
+        // 20 m needs more than a slot at 40 m/s^2 (at least 2 sqrt(d / a)
+        // = 1.41 s rest to rest; arriving within 0.1 m is a little sooner)
+        assert!(t20 > 1.2 && t28 > t20, "{t20} {t28}");
+    }
+
     #[test]
     fn rtl_flies_home_lands_and_disarms() {
         let mut s = guided_airborne(50.0);
