@@ -149,6 +149,9 @@ enum Command {
         /// Mission seconds per wall second (match the simulator's --speedup).
         #[arg(long, default_value_t = 1.0)]
         time_scale: f64,
+        /// Area coordinates X,Y of the vehicle's home (the NED origin); default the scenario's UAV start.
+        #[arg(long)]
+        origin: Option<String>,
         /// Per-slot CSV log (targets, reported positions, P_U, link and mode events).
         #[arg(long)]
         log: Option<PathBuf>,
@@ -176,6 +179,9 @@ enum Command {
         /// Episode seed of the BLS field (as `evaluate --seed`).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Area coordinates X,Y of home (the NED origin); default the scenario's UAV start.
+        #[arg(long)]
+        origin: Option<String>,
         /// Simulated seconds per wall second.
         #[arg(long, default_value_t = 1.0)]
         speedup: f64,
@@ -410,6 +416,7 @@ fn run(cli: Cli) -> Result<()> {
             scenario,
             seed,
             time_scale,
+            origin,
             log,
             end,
             mavlink1,
@@ -422,6 +429,7 @@ fn run(cli: Cli) -> Result<()> {
                 autopilot: autopilot.parse()?,
                 scenario: s,
                 seed,
+                origin_m: origin.as_deref().map(parse_point).transpose()?,
                 time_scale,
                 end: end.parse::<EndAction>().map_err(anyhow::Error::msg)?,
                 allow_mavlink1: mavlink1,
@@ -461,6 +469,7 @@ fn run(cli: Cli) -> Result<()> {
             flavour,
             scenario,
             seed,
+            origin,
             speedup,
             drop,
             noise,
@@ -479,6 +488,7 @@ fn run(cli: Cli) -> Result<()> {
                 flavour: flavour.parse()?,
                 scenario: s,
                 seed,
+                origin_m: origin.as_deref().map(parse_point).transpose()?,
                 speedup,
                 drop,
                 noise,
@@ -718,4 +728,17 @@ fn parse_interval(s: &str) -> Result<(f64, f64)> {
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(value)?;
     std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+/// `X,Y` in metres.
+fn parse_point(s: &str) -> Result<[f32; 2]> {
+    let (a, b) = s
+        .split_once(',')
+        .with_context(|| format!("--origin `{s}`: expected X,Y in metres"))?;
+    let p = |v: &str| {
+        v.trim()
+            .parse::<f32>()
+            .with_context(|| format!("--origin `{s}`: `{v}` is not a number"))
+    };
+    Ok([p(a)?, p(b)?])
 }

@@ -103,6 +103,9 @@ pub struct BridgeConfig {
     pub scenario: Scenario,
     /// Episode seed of the twin (as `aerocharge evaluate --seed`) [0].
     pub seed: u64,
+    /// Area coordinates of the vehicle's home, the NED origin, m [the
+    /// scenario's `uav_start_m`].
+    pub origin_m: Option<[f32; 2]>,
     /// Our system id [255].
     pub system_id: u8,
     /// Our component id [190, `MAV_COMP_ID_ONBOARD_COMPUTER`].
@@ -148,6 +151,7 @@ impl Default for BridgeConfig {
             autopilot: Autopilot::ArduPilot,
             scenario: Scenario::default(),
             seed: 0,
+            origin_m: None,
             system_id: 255,
             component_id: 190,
             time_scale: 1.0,
@@ -209,6 +213,16 @@ impl BridgeConfig {
         }
         if !(self.landing_timeout_s.is_finite() && self.landing_timeout_s >= 0.0) {
             return bad("landing_timeout_s", self.landing_timeout_s, ">= 0");
+        }
+        if let Some(o) = self.origin_m {
+            let sc = &self.scenario;
+            if !AreaFrame::of(sc).contains(o, 0.0) || !(o[0].is_finite() && o[1].is_finite()) {
+                return Err(BridgeError::Config {
+                    field: "origin_m",
+                    value: format!("{o:?}"),
+                    allowed: "inside the area",
+                });
+            }
         }
         self.scenario.validate()?;
         Ok(())
@@ -488,7 +502,10 @@ impl<'p> Bridge<'p> {
         }
         let clock = Clock::new(cfg.time_scale);
         Ok(Bridge {
-            frame: AreaFrame::of(&cfg.scenario),
+            frame: AreaFrame::with_origin(
+                &cfg.scenario,
+                cfg.origin_m.unwrap_or(cfg.scenario.uav_start_m),
+            ),
             address: address.to_string(),
             link,
             kernel,
@@ -851,6 +868,35 @@ impl<'p> Bridge<'p> {
             )));
         }
         self.event(EventKind::Handshake, "altitude held".into());
+        self.to_start(stop)
+    }
+
+    /// Flies from home to the episode's start when they differ (another
+    /// origin than the UAV start), so that slot 1 begins where the model's
+    /// episode does.
+    fn to_start(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
+        let start = self.cfg.scenario.uav_start_m;
+        let [n, e] = self.frame.to_ned(start);
+        let near = |b: &Self| {
+            b.vehicle
+                .position
+                .is_some_and(|(_, p, _)| (p[0] - n).hypot(p[1] - e) <= b.cfg.altitude_tolerance_m)
+        };
+        if near(self) {
+            return Ok(());
+        }
+        self.event(EventKind::Handshake, format!("to the start {start:?}"));
+        self.stream = Some([n, e, self.altitude_ned()]);
+        let deadline = self.clock.now() + self.cfg.takeoff_timeout_s;
+        if !self.wait_until(deadline, stop, near)? {
+            return Err(BridgeError::Timeout(format!(
+                "start {start:?} not reached within {} s",
+                self.cfg.takeoff_timeout_s
+            )));
+        }
+        // settle before the first slot
+        let t = self.clock.now() + 1.0;
+        self.wait_until(t, stop, |_| false)?;
         Ok(())
     }
 
@@ -1100,6 +1146,16 @@ mod tests {
         .validate()
         .unwrap_err();
         assert!(e.to_string().contains("offboard_lead_s"));
+        let e = BridgeConfig {
+            origin_m: Some([500.0, 10.0]),
+            ..BridgeConfig::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "bridge setting `origin_m` = [500.0, 10.0]: allowed inside the area"
+        );
         assert!(BridgeConfig::default().validate().is_ok());
     }
 

@@ -8,7 +8,9 @@
 //! `north = y - origin_y`, `east = x - origin_x`, `down = -altitude`.
 //!
 //! The default origin is the scenario's UAV start `(100, 100)`: the UAV
-//! takes off where the episode starts.
+//! takes off where the episode starts. Another origin (`--origin X,Y`, the
+//! home's area coordinates) makes the bridge fly from home to the start
+//! before the first slot.
 
 use aerocharge_core::Scenario;
 
@@ -24,8 +26,14 @@ pub struct AreaFrame {
 impl AreaFrame {
     /// The scenario's area with the NED origin at its UAV start.
     pub fn of(sc: &Scenario) -> AreaFrame {
+        AreaFrame::with_origin(sc, sc.uav_start_m)
+    }
+
+    /// The scenario's area with the NED origin (the vehicle's home) at area
+    /// point `origin_m`.
+    pub fn with_origin(sc: &Scenario, origin_m: [f32; 2]) -> AreaFrame {
         AreaFrame {
-            origin_m: sc.uav_start_m,
+            origin_m,
             size_m: [sc.area_width_m, sc.area_height_m],
         }
     }

@@ -78,6 +78,9 @@ pub struct SitlConfig {
     pub scenario: Scenario,
     /// Episode seed of the BLS field (as `aerocharge evaluate --seed`) [0].
     pub seed: u64,
+    /// Area coordinates of home, the NED origin, m [the scenario's
+    /// `uav_start_m`].
+    pub origin_m: Option<[f32; 2]>,
     /// Simulated seconds per wall second [1].
     pub speedup: f64,
     /// Probability that a message (either direction) is lost [0].
@@ -119,6 +122,7 @@ impl Default for SitlConfig {
             flavour: Autopilot::ArduPilot,
             scenario: Scenario::default(),
             seed: 0,
+            origin_m: None,
             speedup: 1.0,
             drop: 0.0,
             noise: 0.0,
@@ -208,6 +212,13 @@ impl SitlConfig {
         }
         if !pos(self.max_time_s) {
             return bad("max_time_s", self.max_time_s.to_string(), "> 0");
+        }
+        if let Some(o) = self.origin_m {
+            if !(o[0].is_finite() && o[1].is_finite())
+                || !AreaFrame::of(&self.scenario).contains(o, 0.0)
+            {
+                return bad("origin_m", format!("{o:?}"), "inside the area");
+            }
         }
         self.scenario.validate()?;
         Ok(())
@@ -384,7 +395,10 @@ impl Sitl {
             blackout_wall: None,
         };
         Ok(Sitl {
-            frame: AreaFrame::of(&cfg.scenario),
+            frame: AreaFrame::with_origin(
+                &cfg.scenario,
+                cfg.origin_m.unwrap_or(cfg.scenario.uav_start_m),
+            ),
             clock: Clock::new(cfg.speedup),
             fault_rng: rng::seeded(cfg.fault_seed),
             env,

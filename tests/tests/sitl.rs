@@ -462,3 +462,34 @@ fn a_mismatched_autopilot_is_refused_with_a_clear_error() {
         other => panic!("expected a refusal, got {:?}", other.map(|r| r.outcome)),
     }
 }
+
+#[test]
+fn home_away_from_the_start_flies_there_first() {
+    // home at area (60, 80): the vehicle takes off there, the bridge flies
+    // it to the episode's start (100, 100) before slot 1
+    let (mut s, mut b) = short(Autopilot::ArduPilot, 40);
+    s.origin_m = Some([60.0, 80.0]);
+    b.origin_m = Some([60.0, 80.0]);
+    let sc = s.scenario.clone();
+    let f = fly(s, b, Duration::from_secs(60), Duration::from_secs(10));
+    let r = f.bridge.expect("completes");
+    assert!(r
+        .events
+        .iter()
+        .any(|e| e.detail.starts_with("to the start")));
+    let first = r.slots[0];
+    assert!((first.reported_m[0] - 100.0).abs() < 1.0 && (first.reported_m[1] - 100.0).abs() < 1.0);
+    // home is NED (0, 0): the start is 20 m north and 40 m east of it
+    let [n, e, _] = first.target_ned;
+    assert!(
+        (n - (first.target_m[1] - 80.0)).abs() < 1e-4
+            && (e - (first.target_m[0] - 60.0)).abs() < 1e-4
+    );
+    let flown = f.sitl.metrics.f1;
+    let model = evaluate_f1(policy(), &sc, SEED);
+    assert!(
+        (flown - model).abs() <= 0.05 * model.max(1.0),
+        "{flown} vs {model}"
+    );
+    assert_eq!(f.sitl.setpoints_outside_area, 0);
+}
