@@ -216,7 +216,7 @@ impl BridgeConfig {
         }
         if let Some(o) = self.origin_m {
             let sc = &self.scenario;
-            if !AreaFrame::of(sc).contains(o, 0.0) || !(o[0].is_finite() && o[1].is_finite()) {
+            if !(o[0].is_finite() && o[1].is_finite() && AreaFrame::of(sc).contains(o, 0.0)) {
                 return Err(BridgeError::Config {
                     field: "origin_m",
                     value: format!("{o:?}"),
@@ -868,13 +868,13 @@ impl<'p> Bridge<'p> {
             )));
         }
         self.event(EventKind::Handshake, "altitude held".into());
-        self.to_start(stop)
+        self.fly_to_start(stop)
     }
 
     /// Flies from home to the episode's start when they differ (another
     /// origin than the UAV start), so that slot 1 begins where the model's
     /// episode does.
-    fn to_start(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
+    fn fly_to_start(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
         let start = self.cfg.scenario.uav_start_m;
         let [n, e] = self.frame.to_ned(start);
         let near = |b: &Self| {

@@ -214,8 +214,9 @@ impl SitlConfig {
             return bad("max_time_s", self.max_time_s.to_string(), "> 0");
         }
         if let Some(o) = self.origin_m {
-            if !(o[0].is_finite() && o[1].is_finite())
-                || !AreaFrame::of(&self.scenario).contains(o, 0.0)
+            if !(o[0].is_finite()
+                && o[1].is_finite()
+                && AreaFrame::of(&self.scenario).contains(o, 0.0))
             {
                 return bad("origin_m", format!("{o:?}"), "inside the area");
             }
