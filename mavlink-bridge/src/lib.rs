@@ -20,8 +20,31 @@
 //!
 //! Data flows one way: this crate uses core's models and kernel; core knows
 //! nothing of MAVLink.
+//!
+//! # Examples
+//!
+//! A vehicle on one thread, the bridge flying `policy.bin` against it at
+//! ten times real time (`docs/mavlink.md` has the whole story):
+//!
+//! ```no_run
+//! use std::sync::atomic::AtomicBool;
+//! use aerocharge_mavlink_bridge::{Autopilot, Bridge, BridgeConfig, Link, Sitl, SitlConfig};
+//!
+//! let stop = AtomicBool::new(false);
+//! let vehicle = Sitl::new(SitlConfig { flavour: Autopilot::Px4, speedup: 10.0, ..SitlConfig::default() })?;
+//! let mut link = Link::open("udpin:127.0.0.1:14550", (1, 1), false)?;
+//! let sim = std::thread::spawn(move || vehicle.run(&mut link, &AtomicBool::new(false)));
+//!
+//! let policy = std::fs::read("runs/sac-ppv/policy.bin")?;
+//! let cfg = BridgeConfig { autopilot: Autopilot::Px4, time_scale: 10.0, ..BridgeConfig::default() };
+//! let report = Bridge::connect(cfg, &policy, "udpout:127.0.0.1:14550", None)?.run(&stop)?;
+//! let flown = sim.join().expect("the vehicle thread");
+//! println!("{:?}: f1 {} bit over {} slots", report.outcome, flown.metrics.f1, flown.slots_scored);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 #![forbid(unsafe_code)]
+#![deny(missing_docs)]
 
 pub mod autopilot;
 pub mod bridge;
