@@ -301,6 +301,8 @@ pub struct SitlReport {
     pub landed: bool,
     /// Link counters.
     pub link: LinkStats,
+    /// Link read and write errors (the vehicle goes on).
+    pub io_errors: u64,
     /// Mode changes, commands and faults, in order.
     pub events: Vec<VehicleEvent>,
     /// Longest wall time between two passes of the vehicle loop, ms (how
@@ -390,6 +392,7 @@ impl Sitl {
             armed: false,
             landed: true,
             link: LinkStats::default(),
+            io_errors: 0,
             events: Vec::new(),
             max_loop_gap_ms: 0.0,
             frozen_s: 0.0,
@@ -452,7 +455,7 @@ impl Sitl {
                     Ok(Some((h, m))) => self.receive(now, h.system_id, m),
                     Ok(None) => break,
                     Err(e) => {
-                        self.event(now, format!("link read error: {e}"));
+                        self.io_error(now, format!("link read error: {e}"));
                         break;
                     }
                 }
@@ -474,7 +477,7 @@ impl Sitl {
             while self.outbound.front().is_some_and(|(t, _)| *t <= now) {
                 if let Some((_, m)) = self.outbound.pop_front() {
                     if let Err(e) = link.send(&m) {
-                        self.event(now, format!("link write error: {e}"));
+                        self.io_error(now, format!("link write error: {e}"));
                     }
                     if self.cfg.noise > 0.0 && rng::bernoulli(&mut self.fault_rng, self.cfg.noise) {
                         let junk = self.noise();
@@ -526,6 +529,22 @@ impl Sitl {
 
     fn event(&mut self, t: f64, what: String) {
         self.report.events.push(VehicleEvent { t_s: t, what });
+    }
+
+    /// An I/O error, logged once per second at most (a closed TCP peer
+    /// fails every pass).
+    fn io_error(&mut self, t: f64, what: String) {
+        self.report.io_errors += 1;
+        let quiet = self
+            .report
+            .events
+            .iter()
+            .rev()
+            .find(|e| e.what.starts_with("link "))
+            .is_some_and(|e| t - e.t_s < 1.0);
+        if !quiet {
+            self.event(t, what);
+        }
     }
 
     /// True while the blackout cuts the link.
