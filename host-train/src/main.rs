@@ -499,13 +499,12 @@ fn run(cli: Cli) -> Result<()> {
                 ..SitlConfig::default()
             };
             let vehicle = Sitl::new(cfg)?;
-            let address =
-                if listen.contains(':') && !listen.starts_with("udp") && !listen.starts_with("tcp")
-                {
-                    format!("udpin:{listen}")
-                } else {
-                    listen.clone()
-                };
+            // a bare HOST:PORT listens on UDP; anything else is a rust-mavlink address
+            let scheme = listen.split(':').next().unwrap_or("");
+            let address = match scheme {
+                "udpin" | "udpout" | "udpbcast" | "tcpin" | "tcpout" | "serial" => listen.clone(),
+                _ => format!("udpin:{listen}"),
+            };
             let mut link = Link::open(&address, (1, 1), false)
                 .with_context(|| format!("cannot listen on `{address}`"))?;
             let stop = AtomicBool::new(false);
