@@ -215,8 +215,7 @@ impl BridgeConfig {
             return bad("landing_timeout_s", self.landing_timeout_s, ">= 0");
         }
         if let Some(o) = self.origin_m {
-            let sc = &self.scenario;
-            if !(o[0].is_finite() && o[1].is_finite() && AreaFrame::of(sc).contains(o, 0.0)) {
+            if !AreaFrame::valid_origin(&self.scenario, o) {
                 return Err(BridgeError::Config {
                     field: "origin_m",
                     value: format!("{o:?}"),
@@ -502,10 +501,7 @@ impl<'p> Bridge<'p> {
         }
         let clock = Clock::new(cfg.time_scale);
         Ok(Bridge {
-            frame: AreaFrame::with_origin(
-                &cfg.scenario,
-                cfg.origin_m.unwrap_or(cfg.scenario.uav_start_m),
-            ),
+            frame: AreaFrame::with_origin(&cfg.scenario, cfg.origin_m),
             address: address.to_string(),
             link,
             kernel,

@@ -26,16 +26,22 @@ pub struct AreaFrame {
 impl AreaFrame {
     /// The scenario's area with the NED origin at its UAV start.
     pub fn of(sc: &Scenario) -> AreaFrame {
-        AreaFrame::with_origin(sc, sc.uav_start_m)
+        AreaFrame::with_origin(sc, None)
     }
 
     /// The scenario's area with the NED origin (the vehicle's home) at area
-    /// point `origin_m`.
-    pub fn with_origin(sc: &Scenario, origin_m: [f32; 2]) -> AreaFrame {
+    /// point `origin_m`, or at the UAV start when `None`.
+    pub fn with_origin(sc: &Scenario, origin_m: Option<[f32; 2]>) -> AreaFrame {
         AreaFrame {
-            origin_m,
+            origin_m: origin_m.unwrap_or(sc.uav_start_m),
             size_m: [sc.area_width_m, sc.area_height_m],
         }
+    }
+
+    /// True when `origin_m` may be the NED origin: inside the area (a
+    /// non-finite point is not).
+    pub fn valid_origin(sc: &Scenario, origin_m: [f32; 2]) -> bool {
+        AreaFrame::of(sc).contains(origin_m, 0.0)
     }
 
     /// Area `(x, y)` to NED `(north, east)`.
@@ -87,6 +93,14 @@ mod tests {
         assert_eq!(f.from_ned(10.0, 30.0), [130.0, 110.0]);
         assert_eq!(f.fence([-5.0, 900.0]), [0.0, 400.0]);
         assert_eq!(f.fence([f32::NAN, 3.0]), [100.0, 3.0]);
+        let sc = Scenario::default();
+        assert!(AreaFrame::valid_origin(&sc, [60.0, 80.0]));
+        assert!(!AreaFrame::valid_origin(&sc, [500.0, 10.0]));
+        assert!(!AreaFrame::valid_origin(&sc, [f32::NAN, 10.0]));
+        assert_eq!(
+            AreaFrame::with_origin(&sc, Some([60.0, 80.0])).to_ned([100.0, 100.0]),
+            [20.0, 40.0]
+        );
     }
 
     proptest! {

@@ -214,10 +214,7 @@ impl SitlConfig {
             return bad("max_time_s", self.max_time_s.to_string(), "> 0");
         }
         if let Some(o) = self.origin_m {
-            if !(o[0].is_finite()
-                && o[1].is_finite()
-                && AreaFrame::of(&self.scenario).contains(o, 0.0))
-            {
+            if !AreaFrame::valid_origin(&self.scenario, o) {
                 return bad("origin_m", format!("{o:?}"), "inside the area");
             }
         }
@@ -399,10 +396,7 @@ impl Sitl {
             blackout_wall: None,
         };
         Ok(Sitl {
-            frame: AreaFrame::with_origin(
-                &cfg.scenario,
-                cfg.origin_m.unwrap_or(cfg.scenario.uav_start_m),
-            ),
+            frame: AreaFrame::with_origin(&cfg.scenario, cfg.origin_m),
             clock: Clock::new(cfg.speedup),
             fault_rng: rng::seeded(cfg.fault_seed),
             env,
