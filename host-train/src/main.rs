@@ -312,9 +312,7 @@ fn run(cli: Cli) -> Result<()> {
             bar.finish_and_clear();
             emit(&e.table())?;
             if let Some(path) = out {
-                let json = serde_json::to_string_pretty(&e)?;
-                std::fs::write(&path, json)
-                    .with_context(|| format!("{}: cannot write", path.display()))?;
+                write_json(&path, &e)?;
             }
         }
         Command::Train {
@@ -711,33 +709,36 @@ fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
     bar
 }
 
-/// `T0..T1` in seconds.
-fn parse_interval(s: &str) -> Result<(f64, f64)> {
+/// `A<sep>B` as two numbers, for `--flag`; errors name the flag and the
+/// expected form.
+fn parse_pair<T>(flag: &str, s: &str, sep: &str, form: &str) -> Result<(T, T)>
+where
+    T: std::str::FromStr,
+    T::Err: std::error::Error + Send + Sync + 'static,
+{
     let (a, b) = s
-        .split_once("..")
-        .with_context(|| format!("--blackout `{s}`: expected T0..T1 in seconds"))?;
+        .split_once(sep)
+        .with_context(|| format!("{flag} `{s}`: expected {form}"))?;
     let p = |v: &str| {
         v.trim()
-            .parse::<f64>()
-            .with_context(|| format!("--blackout `{s}`: `{v}` is not a number"))
+            .parse::<T>()
+            .with_context(|| format!("{flag} `{s}`: `{v}` is not a number"))
     };
     Ok((p(a)?, p(b)?))
+}
+
+/// `T0..T1` in seconds.
+fn parse_interval(s: &str) -> Result<(f64, f64)> {
+    parse_pair("--blackout", s, "..", "T0..T1 in seconds")
+}
+
+/// `X,Y` in metres.
+fn parse_point(s: &str) -> Result<[f32; 2]> {
+    let (x, y) = parse_pair("--origin", s, ",", "X,Y in metres")?;
+    Ok([x, y])
 }
 
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(value)?;
     std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))
-}
-
-/// `X,Y` in metres.
-fn parse_point(s: &str) -> Result<[f32; 2]> {
-    let (a, b) = s
-        .split_once(',')
-        .with_context(|| format!("--origin `{s}`: expected X,Y in metres"))?;
-    let p = |v: &str| {
-        v.trim()
-            .parse::<f32>()
-            .with_context(|| format!("--origin `{s}`: `{v}` is not a number"))
-    };
-    Ok([p(a)?, p(b)?])
 }

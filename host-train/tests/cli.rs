@@ -328,6 +328,14 @@ fn sitl_and_bridge_reject_bad_settings() {
         "expected T0..T1",
     );
     fails_with(
+        &aerocharge(&["sitl", "--listen", "127.0.0.1:0", "--origin", "60;80"]),
+        "--origin `60;80`: expected X,Y in metres",
+    );
+    fails_with(
+        &aerocharge(&["sitl", "--listen", "127.0.0.1:0", "--origin", "60,north"]),
+        "`north` is not a number",
+    );
+    fails_with(
         &aerocharge(&["sitl", "--listen", "127.0.0.1:0", "--flavour", "inav"]),
         "unknown autopilot `inav`",
     );
@@ -349,18 +357,17 @@ fn sitl_and_bridge_reject_bad_settings() {
     );
 }
 
-#[test]
-fn bridge_flies_the_sitl_vehicle_through_the_cli() {
-    let dir = std::env::temp_dir().join(format!("aerocharge-cli-sitl-{}", std::process::id()));
+/// A tiny PPO policy trained through the binary into `dir/run`; its path.
+fn tiny_policy(dir: &std::path::Path, episodes: &str, hidden: &str) -> PathBuf {
     let run = dir.join("run");
     let out = aerocharge(&[
         "train",
         "--algo",
         "ppo",
         "--episodes",
-        "20",
+        episodes,
         "--hidden",
-        "16,16",
+        hidden,
         "--out",
         run.to_str().unwrap(),
     ]);
@@ -369,36 +376,53 @@ fn bridge_flies_the_sitl_vehicle_through_the_cli() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let scenario = tmp("short.toml", "slots = 10\n");
+    run.join("policy.bin")
+}
+
+/// `aerocharge sitl` at 10x on a free loopback UDP port with `extra`
+/// arguments; the process and its `HOST:PORT`.
+fn spawn_sitl(flavour: &str, extra: &[&str]) -> (std::process::Child, String) {
     let port = std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
         .unwrap()
         .port();
     let listen = format!("127.0.0.1:{port}");
-    let sitl_json = dir.join("sitl.json");
-    let mut sitl = Command::new(env!("CARGO_BIN_EXE_aerocharge"))
+    let child = Command::new(env!("CARGO_BIN_EXE_aerocharge"))
         .args([
             "sitl",
             "--listen",
             &listen,
             "--flavour",
-            "ardupilot",
+            flavour,
             "--speedup",
             "10",
         ])
-        .args([
+        .args(extra)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    (child, listen)
+}
+
+#[test]
+fn bridge_flies_the_sitl_vehicle_through_the_cli() {
+    let dir = std::env::temp_dir().join(format!("aerocharge-cli-sitl-{}", std::process::id()));
+    let policy = tiny_policy(&dir, "20", "16,16");
+    let scenario = tmp("short.toml", "slots = 10\n");
+    let sitl_json = dir.join("sitl.json");
+    let (mut sitl, listen) = spawn_sitl(
+        "ardupilot",
+        &[
             "--max-time",
             "300",
             "--scenario",
             scenario.to_str().unwrap(),
-        ])
-        .args(["--out", sitl_json.to_str().unwrap()])
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+            "--out",
+            sitl_json.to_str().unwrap(),
+        ],
+    );
     let log = dir.join("bridge.csv");
-    let policy = run.join("policy.bin");
     let out = aerocharge(&[
         "bridge",
         "--policy",
@@ -442,45 +466,9 @@ fn bridge_flies_the_sitl_vehicle_through_the_cli() {
 #[test]
 fn a_refused_handshake_fails_cleanly_and_keeps_the_report() {
     let dir = std::env::temp_dir().join(format!("aerocharge-cli-refused-{}", std::process::id()));
-    let run = dir.join("run");
-    let out = aerocharge(&[
-        "train",
-        "--algo",
-        "ppo",
-        "--episodes",
-        "10",
-        "--hidden",
-        "8,8",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let listen = format!("127.0.0.1:{port}");
-    let mut sitl = Command::new(env!("CARGO_BIN_EXE_aerocharge"))
-        .args([
-            "sitl",
-            "--listen",
-            &listen,
-            "--flavour",
-            "px4",
-            "--speedup",
-            "10",
-        ])
-        .args(["--max-time", "60"])
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let policy = tiny_policy(&dir, "10", "8,8");
+    let (mut sitl, listen) = spawn_sitl("px4", &["--max-time", "60"]);
     let report = dir.join("report.json");
-    let policy = run.join("policy.bin");
     let out = aerocharge(&[
         "bridge",
         "--policy",
