@@ -73,39 +73,21 @@ struct Flight {
     wall: Duration,
 }
 
-/// Flies one mission: the vehicle on an ephemeral port, the bridge
-/// connecting to it, both stopped by a watchdog after `limit`.
+/// Flies one mission with the shared policy: the vehicle on an ephemeral
+/// port, the bridge connecting to it, both stopped by a watchdog after
+/// `limit`.
 fn fly(sitl: SitlConfig, bridge: BridgeConfig, limit: Duration, linger: Duration) -> Flight {
-    fly_via(sitl, bridge, limit, linger, |port, _| {
-        format!("udpout:127.0.0.1:{port}")
-    })
+    fly_full(sitl, bridge, policy(), limit, linger, udpout)
 }
 
-/// [`fly`] with the bridge's address made by `via` from the vehicle's UDP
-/// port (a proxy may sit between them; it stops with the flight).
-fn fly_via(
-    sitl: SitlConfig,
-    bridge: BridgeConfig,
-    limit: Duration,
-    linger: Duration,
-    via: impl FnOnce(u16, Arc<AtomicBool>) -> String,
-) -> Flight {
-    fly_full(sitl, bridge, policy(), limit, linger, via)
+/// The bridge's plain address for the vehicle's UDP port.
+fn udpout(port: u16, _: Arc<AtomicBool>) -> String {
+    format!("udpout:127.0.0.1:{port}")
 }
 
-/// [`fly`] with another policy.
-fn fly_with(
-    sitl: SitlConfig,
-    bridge: BridgeConfig,
-    blob: &[u8],
-    limit: Duration,
-    linger: Duration,
-) -> Flight {
-    fly_full(sitl, bridge, blob, limit, linger, |port, _| {
-        format!("udpout:127.0.0.1:{port}")
-    })
-}
-
+/// [`fly`] with another policy `blob`, and the bridge's address made by
+/// `via` from the vehicle's UDP port (a proxy may sit between them; it
+/// stops with the flight).
 fn fly_full(
     sitl: SitlConfig,
     bridge: BridgeConfig,
@@ -388,9 +370,10 @@ fn cutting_tcp_relay(udp_port: u16, cut: Duration, stop: Arc<AtomicBool>) -> u16
 fn tcp_connection_cut_mid_mission_reconnects_and_completes() {
     let (s, b) = short(Autopilot::ArduPilot, 30);
     // handshake about 1.5 s of wall time at 10x: cut 3 s in, mid-mission
-    let f = fly_via(
+    let f = fly_full(
         s,
         b,
+        policy(),
         Duration::from_secs(60),
         Duration::from_secs(10),
         |port, stop| {
@@ -421,12 +404,13 @@ fn a_policy_gone_non_finite_holds_and_lands() {
     let blob = actor_blob(&sac.st.actor, ObservationMode::Paper, Head::Gaussian).unwrap();
     let (s, mut b) = short(Autopilot::ArduPilot, 8);
     b.end = EndAction::Land;
-    let f = fly_with(
+    let f = fly_full(
         s,
         b,
         &blob,
         Duration::from_secs(60),
         Duration::from_secs(10),
+        udpout,
     );
     let r = f.bridge.expect("completes");
     assert_eq!(r.outcome, Outcome::Completed);
