@@ -38,7 +38,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::checksum::crc32;
-use crate::scenario::ObservationMode;
+use crate::scenario::{ObservationMode, Scenario};
 use crate::ACTION_DIM;
 
 /// The blob's first four bytes.
@@ -95,6 +95,15 @@ pub struct Header {
     pub pfam_lambda: f32,
     /// CRC-32 of the parameter bytes.
     pub checksum: u32,
+}
+
+impl Header {
+    /// True when a policy with this header reads `scenario`'s observation:
+    /// the same layout and length.
+    pub fn fits(&self, scenario: &Scenario) -> bool {
+        self.observation == scenario.observation
+            && usize::from(self.obs_dim) == scenario.observation_len()
+    }
 }
 
 /// The whole blob: the header, padding, and the borrowed parameter bytes.
@@ -689,6 +698,23 @@ mod tests {
             x = y;
         }
         x
+    }
+
+    #[test]
+    fn header_fits_only_its_observation() {
+        let (h, _) = small(); // 4 inputs, paper layout: 2 + 2 N with N = 1
+        let one = Scenario {
+            n_sensors: 1,
+            sensors: heapless::Vec::new(),
+            ..Scenario::default()
+        };
+        assert!(h.fits(&one));
+        assert!(!h.fits(&Scenario::default())); // 42 values
+        let extended = Scenario {
+            observation: ObservationMode::Extended,
+            ..one
+        };
+        assert!(!h.fits(&extended));
     }
 
     #[test]

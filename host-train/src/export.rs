@@ -88,9 +88,9 @@ pub struct KernelPolicy<'a> {
 }
 
 /// Checks that a policy's observation layout is the scenario's.
-pub fn check_fits(h: &Header, scenario: &Scenario) -> Result<(), ExportError> {
+fn check_fits(h: &Header, scenario: &Scenario) -> Result<(), ExportError> {
     let dim = scenario.observation_len();
-    if h.observation != scenario.observation || h.obs_dim as usize != dim {
+    if !h.fits(scenario) {
         return Err(ExportError::Observation {
             policy_mode: h.observation,
             policy_dim: h.obs_dim as usize,

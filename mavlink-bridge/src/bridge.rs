@@ -486,12 +486,10 @@ impl<'p> Bridge<'p> {
     ) -> Result<Bridge<'p>, BridgeError> {
         cfg.validate()?;
         let kernel = Kernel::from_bytes(policy)?;
-        let need = cfg.scenario.observation_len();
-        let got = kernel.header().obs_dim as usize;
-        if got != need || kernel.header().observation != cfg.scenario.observation {
+        if !kernel.header().fits(&cfg.scenario) {
             return Err(BridgeError::Observation {
-                policy: got,
-                scenario: need,
+                policy: kernel.header().obs_dim as usize,
+                scenario: cfg.scenario.observation_len(),
             });
         }
         let link = open(address, &cfg)?;
@@ -736,6 +734,13 @@ impl<'p> Bridge<'p> {
         }
     }
 
+    /// Keeps the link serviced (heartbeat, setpoint stream, failsafe
+    /// timers) for `secs` mission seconds.
+    fn pump_for(&mut self, secs: f64, stop: &AtomicBool) -> Result<(), BridgeError> {
+        let until = self.clock.now() + secs;
+        self.wait_until(until, stop, |_| false).map(|_| ())
+    }
+
     /// Sends a command and waits for its COMMAND_ACK (see the module docs).
     fn command(&mut self, cmd: MavCmd, p: [f32; 7], stop: &AtomicBool) -> Result<(), BridgeError> {
         let attempts = self.cfg.retries + 1;
@@ -764,8 +769,7 @@ impl<'p> Bridge<'p> {
                     }
                     MavResult::MAV_RESULT_TEMPORARILY_REJECTED => {
                         self.event(EventKind::Command, format!("{cmd:?} temporarily rejected"));
-                        let pause = self.clock.now() + self.cfg.ack_timeout_s.min(0.5);
-                        self.wait_until(pause, stop, |_| false)?;
+                        self.pump_for(self.cfg.ack_timeout_s.min(0.5), stop)?;
                         break;
                     }
                     other => {
@@ -821,8 +825,7 @@ impl<'p> Bridge<'p> {
         if ap == Autopilot::Px4 {
             // OFFBOARD needs the stream first
             self.stream = Some([home[0], home[1], self.altitude_ned()]);
-            let t = self.clock.now() + self.cfg.offboard_lead_s;
-            self.wait_until(t, stop, |_| false)?;
+            self.pump_for(self.cfg.offboard_lead_s, stop)?;
         }
         self.set_mode(ap.mission_mode(), stop)?;
         self.arm(stop)?;
@@ -891,8 +894,7 @@ impl<'p> Bridge<'p> {
             )));
         }
         // settle before the first slot
-        let t = self.clock.now() + 1.0;
-        self.wait_until(t, stop, |_| false)?;
+        self.pump_for(1.0, stop)?;
         Ok(())
     }
 
@@ -912,8 +914,7 @@ impl<'p> Bridge<'p> {
                     ) && self.clock.now() + 1.0 < deadline =>
                 {
                     // pre-arm checks: try again in a second
-                    let t = self.clock.now() + 1.0;
-                    self.wait_until(t, stop, |_| false)?;
+                    self.pump_for(1.0, stop)?;
                 }
                 Err(BridgeError::NoAck { .. }) if self.clock.now() < deadline => {}
                 Err(e) => return Err(e),

@@ -337,7 +337,7 @@ pub struct Sitl {
     armed: bool,
     mode: u32,
     target: Option<[f32; 3]>,
-    last_setpoint_t: f64,
+    /// Arrival times of the setpoints of the last second (and the newest).
     setpoint_times: VecDeque<f64>,
     intervals: [Option<f64>; 2],
     local_timer: Every,
@@ -405,7 +405,6 @@ impl Sitl {
             armed: false,
             mode,
             target: None,
-            last_setpoint_t: f64::NEG_INFINITY,
             setpoint_times: VecDeque::new(),
             intervals: [None, None],
             local_timer: Every::new(1.0, 0.0),
@@ -697,11 +696,13 @@ impl Sitl {
         if !self.frame.contains(self.frame.from_ned(s.x, s.y), 0.5) {
             self.report.setpoints_outside_area += 1;
         }
-        if self.t0.is_some() && self.cfg.flavour.is_mission_mode(self.mode) {
-            let gap = now - self.last_setpoint_t;
-            self.report.max_setpoint_gap_s = self.report.max_setpoint_gap_s.max(gap);
+        // the newest entry is never pruned: it is the previous setpoint
+        if let (Some(_), Some(&last)) = (self.t0, self.setpoint_times.back()) {
+            if self.cfg.flavour.is_mission_mode(self.mode) {
+                let gap = now - last;
+                self.report.max_setpoint_gap_s = self.report.max_setpoint_gap_s.max(gap);
+            }
         }
-        self.last_setpoint_t = now;
         self.setpoint_times.push_back(now);
         while self
             .setpoint_times

@@ -477,3 +477,22 @@ fn home_away_from_the_start_flies_there_first() {
     );
     assert_eq!(f.sitl.setpoints_outside_area, 0);
 }
+
+#[test]
+fn a_policy_for_another_observation_is_refused_before_connecting() {
+    let cfg = BridgeConfig {
+        scenario: Scenario {
+            n_sensors: 10,
+            ..Scenario::default()
+        },
+        ..BridgeConfig::default()
+    };
+    match Bridge::connect(cfg, policy(), "udpout:127.0.0.1:9", None) {
+        Err(e @ BridgeError::Observation { .. }) => assert_eq!(
+            e.to_string(),
+            "policy expects 42 observation values, the scenario gives 22"
+        ),
+        Err(e) => panic!("wrong error: {e}"),
+        Ok(_) => panic!("a 42-input policy accepted for 10 BLSs"),
+    }
+}
