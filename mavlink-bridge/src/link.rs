@@ -196,19 +196,11 @@ mod tests {
         raw.send(&junk).unwrap();
         client.send(&msg::gcs_heartbeat()).unwrap();
         unknown.truncate(7);
-        raw.send(&unknown).unwrap(); // truncated frame: STX + length 4, nothing after
-                                     // a frame with a valid CRC whose HEARTBEAT type (byte 14) is no MAV_TYPE
-        let mut bad = Vec::new();
-        let hdr = MavHeader {
-            system_id: 9,
-            component_id: 9,
-            sequence: 0,
-        };
-        mavlink::write_v2_msg(&mut bad, hdr, &msg::gcs_heartbeat()).unwrap();
-        bad[14] = 200;
-        let n = bad.len();
-        let crc = mavlink::calculate_crc(&bad[1..n - 2], 50);
-        bad[n - 2..].copy_from_slice(&crc.to_le_bytes());
+        // truncated frame: STX + length 4, nothing after
+        raw.send(&unknown).unwrap();
+        // a frame with a valid CRC whose HEARTBEAT type is no MAV_TYPE
+        let bad = msg::undecodable_frame((9, 9), &msg::gcs_heartbeat());
+        assert!(!bad.is_empty());
         raw.send(&bad).unwrap();
         for i in 0..5 {
             client.send(&msg::wpt_power(i, i as f32)).unwrap();

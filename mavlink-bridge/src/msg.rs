@@ -116,6 +116,34 @@ pub fn wpt_power(time_boot_ms: u32, p_u_w: f32) -> MavMessage {
     })
 }
 
+/// `heartbeat` framed as MAVLink 2 from `ids` with its MAV_TYPE byte set to
+/// 200, which names no type, and the CRC made valid again: a frame that
+/// passes framing and fails decoding (line-noise injection and its tests).
+/// Empty if `heartbeat` is not a HEARTBEAT.
+pub fn undecodable_frame(ids: (u8, u8), heartbeat: &MavMessage) -> Vec<u8> {
+    /// MAV_TYPE's offset: STX, 9 header bytes, then `custom_mode` (4).
+    const TYPE_AT: usize = 14;
+    /// HEARTBEAT's CRC_EXTRA.
+    const EXTRA: u8 = 50;
+    let MavMessage::HEARTBEAT(_) = heartbeat else {
+        return Vec::new();
+    };
+    let h = mavlink::MavHeader {
+        system_id: ids.0.into(),
+        component_id: ids.1,
+        sequence: 0,
+    };
+    let mut f = Vec::new();
+    if mavlink::write_v2_msg(&mut f, h, heartbeat).is_err() || f.len() < TYPE_AT + 3 {
+        return Vec::new();
+    }
+    f[TYPE_AT] = 200;
+    let n = f.len();
+    let crc = mavlink::calculate_crc(&f[1..n - 2], EXTRA);
+    f[n - 2..].copy_from_slice(&crc.to_le_bytes());
+    f
+}
+
 /// The name of a NAMED_VALUE_FLOAT, up to its first NUL.
 pub fn value_name(d: &NAMED_VALUE_FLOAT_DATA) -> &str {
     let bytes: &[u8] = &d.name[..];

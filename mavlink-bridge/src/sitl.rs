@@ -578,18 +578,9 @@ impl Sitl {
             }
             _ => {
                 // a CRC-valid HEARTBEAT whose MAV_TYPE (200) does not exist
-                let mut f = Vec::new();
-                let h = mavlink::MavHeader {
-                    system_id: 1,
-                    component_id: 1,
-                    sequence: 0,
-                };
                 let hb = msg::vehicle_heartbeat(self.cfg.flavour, self.mode, self.armed, true);
-                if mavlink::write_v2_msg(&mut f, h, &hb).is_ok() && f.len() >= 16 {
-                    f[14] = 200;
-                    let m = f.len();
-                    let crc = mavlink::calculate_crc(&f[1..m - 2], 50);
-                    f[m - 2..].copy_from_slice(&crc.to_le_bytes());
+                let f = msg::undecodable_frame((1, 1), &hb);
+                if !f.is_empty() {
                     junk = f;
                 }
             }
