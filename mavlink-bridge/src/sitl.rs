@@ -445,7 +445,7 @@ impl Sitl {
             }
             loop {
                 match link.poll() {
-                    Ok(Some((h, m))) => self.receive(now, h.system_id, m),
+                    Ok(Some((_, m))) => self.receive(now, m),
                     Ok(None) => break,
                     Err(e) => {
                         self.io_error(now, format!("link read error: {e}"));
@@ -601,7 +601,7 @@ impl Sitl {
         false
     }
 
-    fn receive(&mut self, now: f64, _sys: u32, m: MavMessage) {
+    fn receive(&mut self, now: f64, m: MavMessage) {
         if self.lost(now) {
             return;
         }
