@@ -28,7 +28,7 @@ use crate::energy::{charging_energy_j, Propulsion};
 use crate::fairness::jain;
 use crate::rng::{self, Rng};
 use crate::scenario::{
-    ChannelMode, FairnessMode, ObservationMode, Scenario, ScenarioError, TrafficMode,
+    ChannelMode, FairnessMode, ObservationMode, RewardMode, Scenario, ScenarioError, TrafficMode,
 };
 use crate::traffic;
 use crate::units::{lin_to_db, w_to_dbm};
@@ -399,6 +399,12 @@ impl Env {
         };
         let fair = total * j;
         let energy = e_p + e_c;
+        // E_t > 0 always: P(v) >= P(v*) > 0 and t_d > 0 (validated).
+        let ratio_before = if self.cum_energy > 0.0 {
+            self.cum_fair / self.cum_energy
+        } else {
+            0.0
+        };
         self.cum_fair += fair;
         self.cum_energy += energy;
         let penalty = if border_hit {
@@ -406,7 +412,14 @@ impl Env {
         } else {
             0.0
         };
-        let reward = self.sc.xi * self.cum_fair / self.cum_energy - penalty;
+        let ratio_now = self.cum_fair / self.cum_energy;
+        let paid = match self.sc.reward {
+            // Eq. 18: the running ratio.
+            RewardMode::RunningRatio => ratio_now,
+            RewardMode::SlotRatio => fair / energy,
+            RewardMode::Increment => ratio_now - ratio_before,
+        };
+        let reward = self.sc.xi * paid - penalty;
 
         let m = &mut self.metrics;
         m.slots += 1;
@@ -486,6 +499,10 @@ impl Env {
         }
         out[0] = self.pos[0] * self.k.inv_w;
         out[1] = self.pos[1] * self.k.inv_h;
+        if self.sc.observation == ObservationMode::Ego {
+            self.observe_ego(&mut out[..need]);
+            return Ok(need);
+        }
         for (i, s) in self.sensors[..n].iter().enumerate() {
             out[2 + 2 * i] = s[0] * self.k.inv_w;
             out[3 + 2 * i] = s[1] * self.k.inv_h;
@@ -498,6 +515,35 @@ impl Env {
             out[base + n] = (self.sc.slots - self.metrics.slots) as f32 * self.k.inv_slots;
         }
         Ok(need)
+    }
+
+    /// The `ego` observation after the UAV's position (`out[0..2]`, already
+    /// written): time left, then BLSs nearest first. O(N^2) insertion sort
+    /// on the stack, no allocation.
+    fn observe_ego(&self, out: &mut [f32]) {
+        let n = self.k.n;
+        let [x, y] = self.pos;
+        let mut d2 = [0.0f32; N_MAX];
+        let mut order = [0u8; N_MAX];
+        for i in 0..n {
+            let [sx, sy] = self.sensors[i];
+            d2[i] = (sx - x) * (sx - x) + (sy - y) * (sy - y);
+            // insertion: shift farther BLSs right; equal distances keep index order
+            let mut j = i;
+            while j > 0 && d2[usize::from(order[j - 1])] > d2[i] {
+                order[j] = order[j - 1];
+                j -= 1;
+            }
+            order[j] = i as u8;
+        }
+        out[2] = (self.sc.slots - self.metrics.slots) as f32 * self.k.inv_slots;
+        for (k, &i) in order[..n].iter().enumerate() {
+            let i = usize::from(i);
+            let [sx, sy] = self.sensors[i];
+            out[3 + 3 * k] = (sx - x) * self.k.inv_w;
+            out[4 + 3 * k] = (sy - y) * self.k.inv_h;
+            out[5 + 3 * k] = self.backlog[i] * self.k.inv_q_max;
+        }
     }
 
     /// The scenario this environment runs.
@@ -594,6 +640,83 @@ mod tests {
         assert!((out.reward - 0.91111).abs() < 2e-4, "{}", out.reward);
         assert_eq!(slot.position_m, [200.0, 200.0]);
         assert!(!slot.border_hit);
+    }
+
+    #[test]
+    fn slot_ratio_and_increment_rewards_by_hand() {
+        // Slot 1 as above: fair = 3161.37 / 20 = 158.07 bit, E = 173.49 J.
+        // Slot 2 moves 10 m east (BLS 0 at 10 m offset, still served):
+        // every mode pays from the same slot score.
+        let run = |mode: RewardMode| {
+            let mut s = hover_scenario();
+            s.reward = mode;
+            let mut env = Env::new(s).unwrap();
+            let r1 = env.step([0.0, 0.0, 1.0]).unwrap().reward;
+            let r2 = env.step([0.5, 0.0, 1.0]).unwrap().reward;
+            (r1, r2, *env.last_slot(), *env.metrics())
+        };
+        let (p1, p2, slot, m) = run(RewardMode::RunningRatio);
+        let (s1, s2, slot_s, m_s) = run(RewardMode::SlotRatio);
+        let (i1, i2, _, m_i) = run(RewardMode::Increment);
+        // the metrics do not depend on the reward mode
+        assert_eq!(m.f1, m_s.f1);
+        assert_eq!(m.f2, m_i.f2);
+        assert_eq!(slot, SlotInfo { reward: slot.reward, ..slot_s });
+        // slot 1: every mode pays 0.91111 (nothing came before)
+        for r in [p1, s1, i1] {
+            assert!((r - 0.91111).abs() < 2e-4, "{r}");
+        }
+        // slot 2: P(10) = 126.03 W, E = 131.03 J
+        let e2 = slot.energy_propulsion_j + slot.energy_charging_j;
+        assert!((e2 - 131.03).abs() < 0.01, "{e2}");
+        let f2 = slot.fair_data_bits;
+        assert!((s2 - f2 / e2).abs() < 1e-6);
+        assert!((p2 - m.f1 / m.f2).abs() < 1e-6);
+        // increment: the running ratio's change, so r1 + r2 = f1 / f2
+        assert!((i1 + i2 - m.f1 / m.f2).abs() < 1e-6, "{} {}", i1 + i2, m.f1 / m.f2);
+    }
+
+    #[test]
+    fn ego_observation_sorts_by_distance() {
+        let mut s = Scenario {
+            observation: ObservationMode::Ego,
+            traffic: TrafficMode::FullBuffer,
+            uav_start_m: [100.0, 100.0],
+            slots: 4,
+            ..Scenario::default()
+        };
+        for p in [[300.0, 100.0], [100.0, 140.0], [60.0, 100.0], [100.0, 60.0]] {
+            s.sensors.push(p).unwrap();
+        }
+        s.n_sensors = 4;
+        let mut env = Env::new(s).unwrap();
+        let mut o = [9.0f32; 16];
+        assert_eq!(env.observe(&mut o).unwrap(), 15);
+        // UAV (0.25, 0.25); 4 slots left of 4
+        assert_eq!(&o[..3], &[0.25, 0.25, 1.0]);
+        // BLSs 1, 2, 3 are 40 m away (ties keep index order), BLS 0 200 m
+        let want = [
+            [0.0, 0.1, 1.0],
+            [-0.1, 0.0, 1.0],
+            [0.0, -0.1, 1.0],
+            [0.5, 0.0, 1.0],
+        ];
+        for (k, w) in want.iter().enumerate() {
+            for c in 0..3 {
+                assert!((o[3 + 3 * k + c] - w[c]).abs() < 1e-6, "rank {k}: {:?}", &o[3 + 3 * k..6 + 3 * k]);
+            }
+        }
+        assert_eq!(o[15], 9.0, "nothing written past the observation");
+        // 20 m east, at (120, 100): BLSs 1 and 3 tie at 44.7 m, then BLS 2
+        // (60 m), then BLS 0 (180 m)
+        env.step([1.0, 0.0, 1.0]).unwrap();
+        env.observe(&mut o).unwrap();
+        assert_eq!(o[2], 0.75);
+        let want = [-0.05, 0.1, -0.05, -0.1, -0.15, 0.0, 0.45, 0.0];
+        for (k, w) in want.chunks(2).enumerate() {
+            assert!((o[3 + 3 * k] - w[0]).abs() < 1e-6, "rank {k} x");
+            assert!((o[4 + 3 * k] - w[1]).abs() < 1e-6, "rank {k} y");
+        }
     }
 
     #[test]

@@ -55,7 +55,8 @@ pub mod wpt;
 
 pub use env::{Env, EnvError, EpisodeMetrics, SlotInfo, StepOutcome};
 pub use scenario::{
-    ChannelMode, Environment, FairnessMode, ObservationMode, Scenario, ScenarioError, TrafficMode,
+    ChannelMode, Environment, FairnessMode, ObservationMode, RewardMode, Scenario, ScenarioError,
+    TrafficMode,
 };
 
 /// Largest number of BLSs a scenario may hold; fixes every per-sensor array.

@@ -60,6 +60,12 @@ pub enum ObservationMode {
     /// `Paper` plus each backlog / `Q_max` and the fraction of the episode
     /// left: `3 + 3 N` values.
     Extended,
+    /// UAV-centred (an option beyond the paper and `Extended`): UAV `(x, y)`
+    /// normalised, the fraction of the episode left, then for every BLS,
+    /// nearest first (2-D distance, ties by index), its offset from the UAV
+    /// `((x_i - x) / w, (y_i - y) / h)` and its backlog / `Q_max`:
+    /// `3 + 3 N` values. The same policy reads any layout of `N` BLSs.
+    Ego,
 }
 
 impl ObservationMode {
@@ -67,9 +73,30 @@ impl ObservationMode {
     pub const fn len(self, n: usize) -> usize {
         match self {
             ObservationMode::Paper => 2 + 2 * n,
-            ObservationMode::Extended => 3 + 3 * n,
+            ObservationMode::Extended | ObservationMode::Ego => 3 + 3 * n,
         }
     }
+}
+
+/// How the per-slot reward is formed from the slot's score (`docs/model.md`
+/// "Reward"). Every mode leaves `f1`, `f2` and the other metrics unchanged:
+/// only what the learner is paid per slot differs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RewardMode {
+    /// The paper's Eq. 18: `r_t = xi (sum_{t'<=t} fair_t') / (sum_{t'<=t} E_t') - r_P`,
+    /// a running ratio: every slot's reward carries all earlier slots' data.
+    #[default]
+    RunningRatio,
+    /// The slot's own ratio: `r_t = xi fair_t / E_t - r_P`. A function of the
+    /// slot alone (Markov in the `extended` observation); its sum over an
+    /// episode is `f1 / mean(E_t)` up to the spread of the slot energies.
+    SlotRatio,
+    /// The increment of the running ratio:
+    /// `r_t = xi (F_t / E_t - F_{t-1} / E_{t-1}) - r_P` with `F`, `E` the
+    /// sums so far (`F_0 / E_0 = 0`): the episode's undiscounted return is
+    /// exactly `xi f1 / f2` less the penalties.
+    Increment,
 }
 
 /// Propagation environment of the LoS model (Al-Hourani et al. 2014).
@@ -101,6 +128,8 @@ pub struct Scenario {
     pub fairness: FairnessMode,
     /// Observation layout. Default `paper`.
     pub observation: ObservationMode,
+    /// Reward of a slot. Default `running-ratio` (the paper's Eq. 18).
+    pub reward: RewardMode,
     /// LoS environment preset. Default `suburban`.
     pub environment: Environment,
 
@@ -211,6 +240,7 @@ impl Default for Scenario {
             channel: ChannelMode::Expected,
             fairness: FairnessMode::PerSlot,
             observation: ObservationMode::Paper,
+            reward: RewardMode::RunningRatio,
             environment: Environment::Suburban,
             area_width_m: 400.0,
             area_height_m: 400.0,

@@ -197,6 +197,26 @@ pub fn run_episode(
     Ok(*env.metrics())
 }
 
+/// Runs one episode of `policy` from `env.reset(seed)` and returns the
+/// per-slot CSV ([`crate::trace::slot_header`] and one row per slot).
+pub fn trace_episode(
+    env: &mut Env,
+    policy: &mut dyn Policy,
+    seed: u64,
+) -> Result<String, EnvError> {
+    let n = env.scenario().n_sensors;
+    env.reset(seed);
+    policy.reset(env, seed);
+    let mut text = crate::trace::slot_header(n) + "\n";
+    while !env.is_done() {
+        let u = policy.act(env);
+        env.step(u)?;
+        text += &crate::trace::slot_row(env.last_slot(), n);
+        text.push('\n');
+    }
+    Ok(text)
+}
+
 /// Evaluates `policy` for `episodes` episodes with seeds `seed..`; `tick` is
 /// called after each episode (a progress bar, say).
 pub fn evaluate(

@@ -62,6 +62,9 @@ enum Command {
         /// Write the summary and every episode as JSON.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Also write the first episode's per-slot CSV (the columns of `trace`).
+        #[arg(long)]
+        trace: Option<PathBuf>,
     },
     /// Train SAC-PPV, SAC or an ablation; writes a run directory (see README).
     Train {
@@ -101,6 +104,16 @@ enum Command {
         /// Threads (2: actor passes and twin critics side by side, bit-identical to 1).
         #[arg(long)]
         threads: Option<usize>,
+        /// Factor on every stored reward (default 1, the paper's reward).
+        #[arg(long)]
+        reward_scale: Option<f64>,
+        /// Gradient updates per environment step (default 1).
+        #[arg(long)]
+        updates_per_step: Option<usize>,
+        /// A training config TOML: its `[train]` table (any subset of the keys of a run's
+        /// config.toml) replaces the --algo preset; the flags above still override it.
+        #[arg(long, conflicts_with = "resume")]
+        config: Option<PathBuf>,
         /// Episodes of the final comparison with the tour baseline.
         #[arg(long, default_value_t = 20)]
         final_episodes: usize,
@@ -287,6 +300,7 @@ fn run(cli: Cli) -> Result<()> {
             scenario,
             seed,
             out,
+            trace,
         } => {
             let s = scenario_file::load(scenario.as_deref())?;
             if episodes == 0 {
@@ -314,6 +328,12 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(path) = out {
                 write_json(&path, &e)?;
             }
+            if let Some(path) = trace {
+                let mut env = aerocharge_core::Env::new(s.clone())?;
+                let text = evaluate::trace_episode(&mut env, p.as_mut(), seed)?;
+                std::fs::write(&path, text)
+                    .with_context(|| format!("{}: cannot write", path.display()))?;
+            }
         }
         Command::Train {
             algo,
@@ -328,6 +348,9 @@ fn run(cli: Cli) -> Result<()> {
             eval_every,
             checkpoint_every,
             threads,
+            reward_scale,
+            updates_per_step,
+            config,
             final_episodes,
             out,
             resume,
@@ -336,8 +359,14 @@ fn run(cli: Cli) -> Result<()> {
                 (Some(dir), _) => train::Trainer::resume(dir, episodes)?,
                 (None, Some(dir)) => {
                     let s = scenario_file::load(scenario.as_deref())?;
-                    let Some(mut cfg) = train::TrainConfig::preset(&algo) else {
-                        bail!("--algo `{algo}`: unknown; choose sac-ppv, sac, td3, tqc or ppo");
+                    let mut cfg = match &config {
+                        Some(path) => train::load_train_config(path)?,
+                        None => match train::TrainConfig::preset(&algo) {
+                            Some(c) => c,
+                            None => bail!(
+                                "--algo `{algo}`: unknown; choose sac-ppv, sac, td3, tqc or ppo"
+                            ),
+                        },
                     };
                     cfg.seed = seed;
                     cfg.per |= per;
@@ -360,6 +389,12 @@ fn run(cli: Cli) -> Result<()> {
                     }
                     if let Some(n) = threads {
                         cfg.threads = n;
+                    }
+                    if let Some(x) = reward_scale {
+                        cfg.reward_scale = x;
+                    }
+                    if let Some(n) = updates_per_step {
+                        cfg.updates_per_step = n;
                     }
                     train::Trainer::new(cfg, s, dir)?
                 }

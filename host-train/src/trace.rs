@@ -125,6 +125,37 @@ pub fn read_actions(path: &Path) -> Result<Vec<[f32; 3]>, TraceError> {
     parse_actions(std::io::BufReader::new(file), path)
 }
 
+/// Header of the per-slot CSV for `n` BLSs:
+/// `t,x,y,p_u,energy_propulsion,energy_charging,data_total,jain,reward,data_0..`.
+pub fn slot_header(n: usize) -> String {
+    let mut header =
+        String::from("t,x,y,p_u,energy_propulsion,energy_charging,data_total,jain,reward");
+    for i in 0..n {
+        header += &format!(",data_{i}");
+    }
+    header
+}
+
+/// One row of the per-slot CSV (see [`slot_header`]).
+pub fn slot_row(s: &aerocharge_core::SlotInfo, n: usize) -> String {
+    let mut row = format!(
+        "{},{},{},{},{},{},{},{},{}",
+        s.t,
+        s.position_m[0],
+        s.position_m[1],
+        s.p_u_w,
+        s.energy_propulsion_j,
+        s.energy_charging_j,
+        s.data_total_bits,
+        s.jain,
+        s.reward
+    );
+    for d in &s.data_bits[..n] {
+        row += &format!(",{d}");
+    }
+    row
+}
+
 /// Runs `actions` from `reset(seed)` and writes the per-slot CSV to `out`
 /// (`out_name` names it in errors). Returns the episode's metrics.
 pub fn run_trace(
@@ -150,32 +181,11 @@ pub fn run_trace(
         source,
     };
     let mut w = std::io::BufWriter::new(out);
-    let mut header =
-        String::from("t,x,y,p_u,energy_propulsion,energy_charging,data_total,jain,reward");
-    for i in 0..n {
-        header += &format!(",data_{i}");
-    }
-    writeln!(w, "{header}").map_err(io_err)?;
+    writeln!(w, "{}", slot_header(n)).map_err(io_err)?;
     for &u in actions {
         // Validated above to be finite; the episode has room for every row.
         env.step(u).expect("finite actions within T slots");
-        let s = env.last_slot();
-        let mut row = format!(
-            "{},{},{},{},{},{},{},{},{}",
-            s.t,
-            s.position_m[0],
-            s.position_m[1],
-            s.p_u_w,
-            s.energy_propulsion_j,
-            s.energy_charging_j,
-            s.data_total_bits,
-            s.jain,
-            s.reward
-        );
-        for d in &s.data_bits[..n] {
-            row += &format!(",{d}");
-        }
-        writeln!(w, "{row}").map_err(io_err)?;
+        writeln!(w, "{}", slot_row(env.last_slot(), n)).map_err(io_err)?;
     }
     w.flush().map_err(io_err)?;
     Ok(*env.metrics())

@@ -9,7 +9,9 @@
 //! | `metrics.csv` | one row per episode (see [`METRICS_HEADER`]) |
 //! | `eval.csv` | deterministic evaluation through the kernel every `eval_every` episodes |
 //! | `checkpoint.bin` | everything needed to continue (networks, optimisers, replay, RNG, CSV rows), written atomically |
-//! | `policy.bin` | the actor in the kernel's weight format |
+//! | `policy.bin` | the actor in the kernel's weight format, as last trained |
+//! | `policy-best.bin` | the actor of the evaluation with the highest mean `f1` so far |
+//! | `best.json` | which evaluation that was: episode, steps, `f1` mean and CI, `f1/f2` |
 //!
 //! Episode `k` of a run with seed `s` resets the environment with seed
 //! `s * 1_000_003 + k`; evaluations use the fixed seeds `EVAL_SEED..`, the
@@ -40,11 +42,30 @@ pub const EVAL_SEED: u64 = 1_000_000_000;
 /// Header of `metrics.csv`. Every column but `wall_s` is identical between
 /// two runs with the same seed on the same machine.
 pub const METRICS_HEADER: &str =
-    "episode,steps,return,f1,f2,f1_over_f2,final_jain,lost_bits,alpha,critic_loss,r_bar,wall_s";
+    "episode,steps,return,f1,f2,f1_over_f2,final_jain,lost_bits,alpha,critic_loss,r_bar,entropy,saturated,wall_s";
+
+/// `|u|` above which a motion component counts as saturated in
+/// `metrics.csv`'s `saturated` column (the fraction of the episode's
+/// `u_1`, `u_2` beyond it; 0.95 is a 19 m step).
+pub const SATURATED: f32 = 0.95;
 
 /// Header of `eval.csv`.
 pub const EVAL_HEADER: &str =
     "episode,steps,return_mean,f1_mean,f1_ci95,f2_mean,f1_over_f2_mean,final_jain_mean";
+
+/// What acts during the first `learning_starts` steps.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Warmup {
+    /// Uniform random actions (SAC's usual warm-up; the paper's Algorithm 1
+    /// acts with the initial policy). Default.
+    #[default]
+    Uniform,
+    /// The `tour` baseline, with each action replaced by a uniform one with
+    /// probability `warmup_epsilon`: demonstrations in the replay buffer,
+    /// learned from off-policy like any other transition.
+    Tour,
+}
 
 /// Which algorithm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -82,8 +103,13 @@ pub struct TrainConfig {
     pub buffer: usize,
     /// Minibatch. Default 256 (paper).
     pub batch: usize,
-    /// Uniform random actions for the first steps. Default 5000.
+    /// Steps acted by the warm-up policy before learning starts. Default 5000.
     pub learning_starts: usize,
+    /// The warm-up policy. Default `uniform`.
+    pub warmup: Warmup,
+    /// With `warmup = "tour"`, the probability of a uniform action instead
+    /// of the tour's. Default 0.3.
+    pub warmup_epsilon: f64,
     /// Evaluate every this many episodes. Default 50.
     pub eval_every: usize,
     /// Episodes per evaluation. Default 10.
@@ -93,6 +119,19 @@ pub struct TrainConfig {
     /// Threads: 2 runs the two actor passes and the twin critics side by
     /// side (results are bit-identical to 1). Default 2.
     pub threads: usize,
+    /// Factor on every reward before it is stored (replay or rollout).
+    /// The environment's metrics are unscaled. Default 1 (the paper's reward).
+    pub reward_scale: f64,
+    /// Gradient updates per environment step once learning starts
+    /// (off-policy algorithms). Default 1 (the paper's Algorithm 1).
+    pub updates_per_step: usize,
+    /// n-step returns (off-policy algorithms): a stored transition is
+    /// `(s_t, a_t, sum_{k<n} gamma^k r_{t+k}, s_{t+n})` and the critics
+    /// bootstrap with `gamma^n`; the last `n - 1` slots of an episode,
+    /// which have no `s_{t+n}`, are not stored. The intermediate entropy
+    /// terms are left out, as in n-step SAC implementations. Not with VRC
+    /// (its centering is defined for one step) nor PPO (GAE). Default 1.
+    pub n_step: usize,
     /// The SAC networks and losses.
     pub sac: SacConfig,
     /// TD3's.
@@ -116,10 +155,15 @@ impl Default for TrainConfig {
             buffer: 1_000_000,
             batch: 256,
             learning_starts: 5_000,
+            warmup: Warmup::Uniform,
+            warmup_epsilon: 0.3,
             eval_every: 50,
             eval_episodes: 10,
             checkpoint_every: 50,
             threads: 2,
+            reward_scale: 1.0,
+            updates_per_step: 1,
+            n_step: 1,
             sac: SacConfig::default(),
             td3: Td3Config::default(),
             tqc: TqcConfig::default(),
@@ -195,15 +239,31 @@ impl TrainConfig {
 
     /// The learner for `state` under this config.
     pub fn learner(&self, state: LearnerState, od: usize) -> Learner {
-        Learner::from_state(
-            state,
-            &self.sac,
-            &self.td3,
-            &self.tqc,
-            &self.ppo,
-            od,
-            self.threads > 1,
-        )
+        // n-step targets bootstrap gamma^n ahead (`n_step`).
+        let g = |gamma: f64| gamma.powi(self.n_step as i32);
+        let sac = SacConfig {
+            gamma: g(self.sac.gamma),
+            ..self.sac.clone()
+        };
+        let td3 = Td3Config {
+            gamma: g(self.td3.gamma),
+            ..self.td3.clone()
+        };
+        let tqc = TqcConfig {
+            gamma: g(self.tqc.gamma),
+            ..self.tqc.clone()
+        };
+        Learner::from_state(state, &sac, &td3, &tqc, &self.ppo, od, self.threads > 1)
+    }
+
+    /// The discount of the chosen off-policy algorithm (per step).
+    pub fn gamma(&self) -> f64 {
+        match self.algo {
+            Algo::Sac => self.sac.gamma,
+            Algo::Td3 => self.td3.gamma,
+            Algo::Tqc => self.tqc.gamma,
+            Algo::Ppo => self.ppo.gamma,
+        }
     }
 
     /// Hidden widths of the chosen algorithm.
@@ -269,6 +329,13 @@ impl TrainConfig {
         if !(self.sac.lr > 0.0 && self.sac.lr.is_finite()) {
             return bad("sac.lr", "finite and > 0");
         }
+        if self
+            .sac
+            .vrc_lr
+            .is_some_and(|lr| !(lr > 0.0 && lr.is_finite()))
+        {
+            return bad("sac.vrc_lr", "finite and > 0");
+        }
         if !(self.sac.tau > 0.0 && self.sac.tau <= 1.0) {
             return bad("sac.tau", "(0, 1]");
         }
@@ -288,6 +355,21 @@ impl TrainConfig {
         }
         if self.threads == 0 {
             return bad("threads", ">= 1");
+        }
+        if !(self.warmup_epsilon >= 0.0 && self.warmup_epsilon <= 1.0) {
+            return bad("warmup_epsilon", "[0, 1]");
+        }
+        if !(self.reward_scale > 0.0 && self.reward_scale.is_finite()) {
+            return bad("reward_scale", "finite and > 0");
+        }
+        if !(1..=32).contains(&self.n_step) {
+            return bad("n_step", "[1, 32]");
+        }
+        if self.n_step > 1 && (self.algo == Algo::Ppo || (self.algo == Algo::Sac && self.sac.vrc)) {
+            return bad("n_step", "1 with algo = ppo or sac.vrc = true");
+        }
+        if !(1..=64).contains(&self.updates_per_step) {
+            return bad("updates_per_step", "[1, 64]");
         }
         Ok(())
     }
@@ -366,7 +448,23 @@ impl Replay {
 }
 
 /// Checkpoint format version.
-const CHECKPOINT_VERSION: u32 = 1;
+const CHECKPOINT_VERSION: u32 = 2;
+
+/// The best periodic evaluation so far (by mean `f1`), kept as
+/// `policy-best.bin` and described by `best.json`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BestEval {
+    /// Episodes trained when it was taken (1-based count).
+    pub episodes: usize,
+    /// Environment steps when it was taken.
+    pub steps: u64,
+    /// Mean `f1` over the evaluation episodes, bit.
+    pub f1_mean: f64,
+    /// 95 % CI half-width of that mean.
+    pub f1_ci95: f64,
+    /// Mean `f1 / f2`, bit/J.
+    pub f1_over_f2_mean: f64,
+}
 
 /// Everything needed to continue a run.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -390,6 +488,8 @@ pub struct Checkpoint {
     pub rng: Rng,
     /// PPO's rollout in progress (empty for the off-policy learners).
     pub rollout: Rollout,
+    /// The best evaluation so far.
+    pub best: Option<BestEval>,
     metrics_rows: Vec<String>,
     eval_rows: Vec<String>,
 }
@@ -401,6 +501,7 @@ pub struct Trainer {
     learner: Learner,
     dir: PathBuf,
     env: Env,
+    tour: crate::policy::Tour,
 }
 
 /// One episode's training summary.
@@ -438,6 +539,28 @@ pub fn config_toml(cfg: &TrainConfig, scenario: &Scenario) -> String {
     format!("# AeroCharge training run: [train] and [scenario] in force.\n{train}\n[scenario]\n{sc_table}")
 }
 
+/// Reads the `[train]` table of a TOML file (a run's `config.toml` or any
+/// subset of its keys; missing keys take [`TrainConfig::default`], a
+/// `[scenario]` table is ignored here) and validates it.
+pub fn load_train_config(path: &Path) -> Result<TrainConfig, TrainError> {
+    #[derive(Deserialize)]
+    struct File {
+        #[serde(default)]
+        train: TrainConfig,
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
+    let table: toml::Table = toml::from_str(&text).map_err(|e| io_err(path, e.message()))?;
+    let mut only_train = toml::Table::new();
+    if let Some(t) = table.get("train") {
+        only_train.insert("train".into(), t.clone());
+    }
+    let f: File = only_train
+        .try_into()
+        .map_err(|e: toml::de::Error| io_err(path, e.message()))?;
+    f.train.validate()?;
+    Ok(f.train)
+}
+
 impl Trainer {
     /// A fresh run writing into `dir` (created; existing files are replaced).
     pub fn new(cfg: TrainConfig, scenario: Scenario, dir: &Path) -> Result<Trainer, TrainError> {
@@ -471,6 +594,7 @@ impl Trainer {
             replay,
             rng,
             rollout: Rollout::default(),
+            best: None,
             metrics_rows: Vec::new(),
             eval_rows: Vec::new(),
         };
@@ -511,6 +635,7 @@ impl Trainer {
             ck,
             dir: dir.to_owned(),
             env,
+            tour: crate::policy::Tour::default(),
         };
         t.write_csvs()?;
         Ok(t)
@@ -573,8 +698,9 @@ impl Trainer {
         let cfg = self.ck.config.clone();
         let k = self.ck.episodes_done;
         let planned = (cfg.episodes as f64 * self.ck.scenario.slots as f64).max(1.0);
-        self.env
-            .reset(cfg.seed.wrapping_mul(1_000_003).wrapping_add(k as u64));
+        let episode_seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(k as u64);
+        self.env.reset(episode_seed);
+        crate::policy::Policy::reset(&mut self.tour, &self.env, episode_seed);
         let n = self.ck.scenario.observation_len();
         let mut obs = [0.0f32; OBS_MAX];
         let mut next = [0.0f32; OBS_MAX];
@@ -583,10 +709,16 @@ impl Trainer {
             .expect("OBS_MAX fits every layout");
         let mut batch = Batch::default();
         let (mut loss_sum, mut updates) = (0.0, 0u64);
+        let (mut logp_sum, mut saturated) = (0.0, 0u32);
+        // the last n slots (obs, action, stored reward), oldest first
+        let mut pending: std::collections::VecDeque<([f32; OBS_MAX], [f32; 3], f32)> =
+            std::collections::VecDeque::with_capacity(cfg.n_step);
+        let gamma = cfg.gamma();
         while !self.env.is_done() {
             if let Learner::Ppo(ppo) = &mut self.learner {
                 // on-policy: act from the current policy, learn every rollout
                 let (a, u, lp) = ppo.act(&obs[..n], &mut self.ck.rng);
+                saturated += a[..2].iter().filter(|x| x.abs() > SATURATED).count() as u32;
                 let out = self.env.step(a).expect("tanh actions are finite");
                 self.env
                     .observe(&mut next)
@@ -596,7 +728,7 @@ impl Trainer {
                 r.next_obs.extend_from_slice(&next[..n]);
                 r.u.extend_from_slice(&u);
                 r.log_prob.push(lp);
-                r.rew.push(out.reward);
+                r.rew.push((out.reward as f64 * cfg.reward_scale) as f32);
                 r.end.push(out.done);
                 obs = next;
                 self.ck.steps += 1;
@@ -608,10 +740,22 @@ impl Trainer {
                 continue;
             }
             let a: [f32; 3] = if (self.ck.steps as usize) < cfg.learning_starts {
-                std::array::from_fn(|_| 2.0 * rng::uniform(&mut self.ck.rng) - 1.0)
+                let uniform = |r: &mut Rng| std::array::from_fn(|_| 2.0 * rng::uniform(r) - 1.0);
+                match cfg.warmup {
+                    Warmup::Uniform => uniform(&mut self.ck.rng),
+                    Warmup::Tour => {
+                        let tour = crate::policy::Policy::act(&mut self.tour, &self.env);
+                        if (rng::uniform(&mut self.ck.rng) as f64) < cfg.warmup_epsilon {
+                            uniform(&mut self.ck.rng)
+                        } else {
+                            tour
+                        }
+                    }
+                }
             } else {
                 self.learner.act(&obs[..n], &mut self.ck.rng)
             };
+            saturated += a[..2].iter().filter(|x| x.abs() > SATURATED).count() as u32;
             let out = self
                 .env
                 .step(a)
@@ -619,10 +763,26 @@ impl Trainer {
             self.env
                 .observe(&mut next)
                 .expect("OBS_MAX fits every layout");
-            self.ck.replay.push(&obs[..n], &a, out.reward, &next[..n]);
+            let r = (out.reward as f64 * cfg.reward_scale) as f32;
+            if cfg.n_step == 1 {
+                self.ck.replay.push(&obs[..n], &a, r, &next[..n]);
+            } else {
+                pending.push_back((obs, a, r));
+                if pending.len() == cfg.n_step {
+                    // sum_{k<n} gamma^k r_{t+k}, in f64, oldest first
+                    let (ret, _) = pending
+                        .iter()
+                        .fold((0.0f64, 1.0f64), |(s, d), p| (s + d * p.2 as f64, d * gamma));
+                    let (o0, a0, _) = pending.pop_front().expect("n >= 2 entries");
+                    self.ck.replay.push(&o0[..n], &a0, ret as f32, &next[..n]);
+                }
+            }
             obs = next;
             self.ck.steps += 1;
-            if self.ck.steps as usize >= cfg.learning_starts && self.ck.replay.len() >= cfg.batch {
+            if (self.ck.steps as usize) < cfg.learning_starts || self.ck.replay.len() < cfg.batch {
+                continue;
+            }
+            for _ in 0..cfg.updates_per_step {
                 let stats = match &mut self.ck.replay {
                     Replay::Uniform(b) => {
                         b.sample(&mut self.ck.rng, cfg.batch, &mut batch);
@@ -641,6 +801,7 @@ impl Trainer {
                 };
                 if let Some(stats) = stats {
                     loss_sum += stats.critic_loss;
+                    logp_sum += stats.log_prob;
                     updates += 1;
                 }
             }
@@ -653,8 +814,14 @@ impl Trainer {
         } else {
             0.0
         };
+        let entropy = if updates > 0 {
+            -logp_sum / updates as f64
+        } else {
+            f64::NAN
+        };
+        let saturated = saturated as f64 / (2 * m.slots) as f64;
         let row = format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{:.3}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3}",
             k,
             self.ck.steps,
             m.episode_return,
@@ -666,6 +833,8 @@ impl Trainer {
             self.learner.temperature(),
             critic_loss,
             self.learner.r_bar(),
+            entropy,
+            saturated,
             self.ck.wall_s
         );
         self.append("metrics.csv", &row)?;
@@ -687,6 +856,20 @@ impl Trainer {
             );
             self.append("eval.csv", &row)?;
             self.ck.eval_rows.push(row);
+            let f1 = g("f1");
+            if self.ck.best.is_none_or(|b| f1 > b.f1_mean) {
+                let best = BestEval {
+                    episodes: done,
+                    steps: self.ck.steps,
+                    f1_mean: f1,
+                    f1_ci95: e.get("f1").map_or(f64::NAN, |s| s.ci95),
+                    f1_over_f2_mean: g("f1_over_f2"),
+                };
+                self.ck.best = Some(best);
+                write_atomic(&self.dir.join("policy-best.bin"), &self.policy_blob()?)?;
+                let json = serde_json::to_string_pretty(&best).expect("plain numbers serialise");
+                write_atomic(&self.dir.join("best.json"), json.as_bytes())?;
+            }
         }
         if done % cfg.checkpoint_every == 0 || done == cfg.episodes {
             self.checkpoint()?;

@@ -163,6 +163,9 @@ pub enum LearnerState {
 pub struct Stats {
     /// The critics' loss.
     pub critic_loss: f64,
+    /// Mean `log pi(a~|s)` of the fresh actions (SAC; NaN where the
+    /// algorithm has no stochastic actor update).
+    pub log_prob: f64,
 }
 
 impl Learner {
@@ -226,13 +229,19 @@ impl Learner {
 
     /// One off-policy update; `None` for PPO, which learns from rollouts.
     pub fn update(&mut self, b: &Batch, rng: &mut Rng) -> Option<Stats> {
-        let critic_loss = match self {
-            Learner::Sac(l) => l.update(b, rng).critic_loss,
-            Learner::Td3(l) => l.update(b, rng).0,
-            Learner::Tqc(l) => l.update(b, rng).0,
+        let (critic_loss, log_prob) = match self {
+            Learner::Sac(l) => {
+                let s = l.update(b, rng);
+                (s.critic_loss, s.log_prob)
+            }
+            Learner::Td3(l) => (l.update(b, rng).0, f64::NAN),
+            Learner::Tqc(l) => (l.update(b, rng).0, f64::NAN),
             Learner::Ppo(_) => return None,
         };
-        Some(Stats { critic_loss })
+        Some(Stats {
+            critic_loss,
+            log_prob,
+        })
     }
 
     /// TD errors of the last update, for PER (SAC and TD3).

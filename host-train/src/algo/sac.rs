@@ -54,6 +54,15 @@ pub struct SacConfig {
     pub vrc: bool,
     /// VRC's step factor `eta`. Default 0.01.
     pub vrc_eta: f64,
+    /// The step size `lr` in VRC's `r_bar += eta lr mean(delta)`; unset, the
+    /// critics' learning rate (`MODEL.md`, so `eta lr = 3e-6`, which leaves
+    /// `r_bar` nearly inert: `docs/learning.md`). Default unset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vrc_lr: Option<f64>,
+    /// Target entropy of the temperature loss, nats; unset, `-|A|` (SAC's
+    /// rule, -3 here). Default unset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_entropy: Option<f64>,
     /// Initial `log alpha`. Default 0 (alpha = 1).
     pub init_log_alpha: f64,
 }
@@ -69,6 +78,8 @@ impl Default for SacConfig {
             pfam_lambda: 1e-4,
             vrc: true,
             vrc_eta: 0.01,
+            vrc_lr: None,
+            target_entropy: None,
             init_log_alpha: 0.0,
         }
     }
@@ -316,7 +327,7 @@ impl<T: Real> Sac<T> {
 
     /// Target entropy `H_0 = -|A|`.
     pub fn target_entropy(&self) -> f64 {
-        -(self.act_dim as f64)
+        self.cfg.target_entropy.unwrap_or(-(self.act_dim as f64))
     }
 
     /// The TD errors `delta_i` of the last update (PER's new priorities).
@@ -525,7 +536,8 @@ impl<T: Real> Sac<T> {
             );
         }
         if self.cfg.vrc {
-            self.st.r_bar = vrc_step(self.st.r_bar, self.cfg.vrc_eta, self.cfg.lr, mean_td);
+            let lr = self.cfg.vrc_lr.unwrap_or(self.cfg.lr);
+            self.st.r_bar = vrc_step(self.st.r_bar, self.cfg.vrc_eta, lr, mean_td);
         }
         let (actor_loss, log_prob) = self.actor_loss(n);
         self.st
