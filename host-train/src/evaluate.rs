@@ -156,6 +156,38 @@ impl Evaluation {
     }
 }
 
+/// Several evaluations on the same seeds as one table: metric, then each
+/// policy's mean with its 95 % CI.
+pub fn compare(evals: &[Evaluation]) -> String {
+    let Some(first) = evals.first() else {
+        return String::new();
+    };
+    let names: Vec<&str> = evals.iter().map(|e| e.policy.as_str()).collect();
+    let width = names.iter().map(|n| n.len()).max().unwrap_or(0).max(26);
+    let mut out = format!(
+        "{} episodes, seeds {}..: {}\n{:<18}",
+        first.episodes.len(),
+        first.seed,
+        names.join(" vs "),
+        "metric"
+    );
+    for n in &names {
+        out += &format!(" {n:>width$}");
+    }
+    out.push('\n');
+    for m in &first.summary {
+        out += &format!("{:<18}", m.metric);
+        for e in evals {
+            let cell = e
+                .get(m.metric)
+                .map_or("-".to_owned(), |s| format!("{:.4} +- {:.4}", s.mean, s.ci95));
+            out += &format!(" {cell:>width$}");
+        }
+        out.push('\n');
+    }
+    out
+}
+
 /// Two evaluations on the same seeds as one table: metric, each mean with
 /// its 95 % CI.
 pub fn side_by_side(a: &Evaluation, b: &Evaluation) -> String {

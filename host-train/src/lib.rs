@@ -18,6 +18,7 @@
 
 pub mod algo;
 pub mod bench;
+pub mod diagnose;
 pub mod evaluate;
 pub mod export;
 pub mod nn;

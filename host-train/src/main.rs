@@ -47,9 +47,10 @@ enum Command {
     },
     /// Evaluate a policy over episodes and print mean and 95 % CI of each metric.
     Evaluate {
-        /// Policy: tour, greedy, random, hover, or a weight file (policy.bin) run through the kernel.
-        #[arg(long)]
-        policy: String,
+        /// Policy: tour, greedy, random, hover, or a weight file (policy.bin, policy-best.bin)
+        /// run through the kernel. Several (`--policy A B ...`) are compared on the same seeds.
+        #[arg(long, num_args = 1.., required = true)]
+        policy: Vec<String>,
         /// Number of episodes (seeds seed, seed+1, ...).
         #[arg(long, default_value_t = 100)]
         episodes: usize,
@@ -220,6 +221,21 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Diagnose a SAC run: its critic against Monte-Carlo returns of the same states.
+    Diagnose {
+        /// Run directory (its checkpoint.bin).
+        #[arg(long)]
+        run: PathBuf,
+        /// Episodes flown with the exploring policy (evaluation seeds).
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// Width of the reported slot ranges.
+        #[arg(long, default_value_t = 25)]
+        bucket: u32,
+        /// Write the report as JSON.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Throughput benchmarks.
     Bench {
         #[command(subcommand)]
@@ -248,6 +264,36 @@ enum BenchCommand {
         #[arg(long, default_value_t = 300)]
         updates: u64,
     },
+}
+
+/// The weight file behind `--policy NAME`, or `None` for a baseline.
+fn policy_blob(name: &str) -> Result<Option<Vec<u8>>> {
+    if policy::baseline(name).is_some() {
+        return Ok(None);
+    }
+    if !Path::new(name).is_file() {
+        bail!(
+            "--policy `{name}`: neither a baseline ({}) nor a weight file",
+            policy::BASELINES.join(", ")
+        );
+    }
+    Ok(Some(
+        std::fs::read(name).with_context(|| format!("{name}: cannot read"))?,
+    ))
+}
+
+/// The policy `name`: a baseline, or the kernel over `blob`.
+fn load_policy<'a>(
+    name: &str,
+    blob: Option<&'a [u8]>,
+    s: &aerocharge_core::Scenario,
+) -> Result<Box<dyn policy::Policy + 'a>> {
+    Ok(match blob {
+        None => policy::baseline(name).expect("checked by policy_blob"),
+        Some(b) => Box::new(
+            aerocharge_train::export::KernelPolicy::new(b, s).with_context(|| name.to_owned())?,
+        ),
+    })
 }
 
 fn main() -> ExitCode {
@@ -306,23 +352,31 @@ fn run(cli: Cli) -> Result<()> {
             if episodes == 0 {
                 bail!("--episodes must be at least 1");
             }
-            let blob;
-            let mut p: Box<dyn policy::Policy + '_> = match policy::baseline(&name) {
-                Some(p) => p,
-                None if Path::new(&name).is_file() => {
-                    blob = std::fs::read(&name).with_context(|| format!("{name}: cannot read"))?;
-                    Box::new(
-                        aerocharge_train::export::KernelPolicy::new(&blob, &s)
-                            .with_context(|| name.clone())?,
-                    )
+            if name.len() > 1 {
+                if trace.is_some() {
+                    bail!("--trace takes one --policy");
                 }
-                None => bail!(
-                    "--policy `{name}`: neither a baseline ({}) nor a weight file",
-                    policy::BASELINES.join(", ")
-                ),
-            };
+                let mut all = Vec::new();
+                for n in &name {
+                    let blob = policy_blob(n)?;
+                    let mut p = load_policy(n, blob.as_deref(), &s)?;
+                    let bar = progress(episodes as u64, "episodes");
+                    all.push(evaluate::evaluate(&s, n, p.as_mut(), episodes, seed, || {
+                        bar.inc(1)
+                    })?);
+                    bar.finish_and_clear();
+                }
+                emit(&evaluate::compare(&all))?;
+                if let Some(path) = out {
+                    write_json(&path, &all)?;
+                }
+                return Ok(());
+            }
+            let name = &name[0];
+            let blob = policy_blob(name)?;
+            let mut p = load_policy(name, blob.as_deref(), &s)?;
             let bar = progress(episodes as u64, "episodes");
-            let e = evaluate::evaluate(&s, &name, p.as_mut(), episodes, seed, || bar.inc(1))?;
+            let e = evaluate::evaluate(&s, name, p.as_mut(), episodes, seed, || bar.inc(1))?;
             bar.finish_and_clear();
             emit(&e.table())?;
             if let Some(path) = out {
@@ -430,6 +484,17 @@ fn run(cli: Cli) -> Result<()> {
                 t.ck.wall_s,
                 dir.display()
             ))?;
+            if let Some(b) = t.ck.best {
+                emitln(&format!(
+                    "best evaluation after episode {} ({} steps): f1 {:.1} +- {:.1}, f1/f2 {:.4}; kept as {}",
+                    b.episodes,
+                    b.steps,
+                    b.f1_mean,
+                    b.f1_ci95,
+                    b.f1_over_f2_mean,
+                    dir.join("policy-best.bin").display()
+                ))?;
+            }
             let learned = t.evaluate(final_episodes)?;
             let mut tour = policy::baseline("tour").expect("tour exists");
             let base = evaluate::evaluate(
@@ -637,6 +702,34 @@ fn run(cli: Cli) -> Result<()> {
                 "f1 over {episodes} episodes: float {f1f:.1}, int8 {f1q:.1} ({:+.2} %)",
                 100.0 * (f1q - f1f) / f1f.abs().max(1e-9)
             ))?;
+        }
+        Command::Diagnose {
+            run,
+            episodes,
+            bucket,
+            out,
+        } => {
+            let ck = train::Checkpoint::read(&run)?;
+            let od = ck.scenario.observation_len();
+            let aerocharge_train::algo::Learner::Sac(mut sac) =
+                ck.config.learner(ck.learner.clone(), od)
+            else {
+                bail!("{}: diagnose reads SAC runs only", run.display());
+            };
+            let mut rng = aerocharge_core::rng::seeded(0xD1A6);
+            let rep = aerocharge_train::diagnose::q_against_mc(
+                &mut sac,
+                &ck.scenario,
+                episodes.max(1),
+                train::EVAL_SEED,
+                ck.config.reward_scale,
+                bucket,
+                &mut rng,
+            )?;
+            emit(&rep.table())?;
+            if let Some(path) = out {
+                write_json(&path, &rep)?;
+            }
         }
         Command::Bench {
             what: BenchCommand::Env { scenario, steps },

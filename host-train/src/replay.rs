@@ -82,6 +82,12 @@ impl ReplayBuffer {
         self.len == 0
     }
 
+    /// The stored rewards by slot index (in arrival order until the ring
+    /// first wraps).
+    pub fn rewards(&self) -> &[f32] {
+        &self.rew
+    }
+
     /// Stores a transition; returns its index.
     pub fn push(
         &mut self,

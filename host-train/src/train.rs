@@ -430,6 +430,14 @@ pub enum Replay {
 }
 
 impl Replay {
+    /// The transitions, whichever the sampling.
+    pub fn buffer(&self) -> &ReplayBuffer {
+        match self {
+            Replay::Uniform(b) => b,
+            Replay::Prioritized(p) => &p.buffer,
+        }
+    }
+
     fn len(&self) -> usize {
         match self {
             Replay::Uniform(b) => b.len(),
@@ -492,6 +500,25 @@ pub struct Checkpoint {
     pub best: Option<BestEval>,
     metrics_rows: Vec<String>,
     eval_rows: Vec<String>,
+}
+
+impl Checkpoint {
+    /// Reads `dir/checkpoint.bin`, refusing another format version.
+    pub fn read(dir: &Path) -> Result<Checkpoint, TrainError> {
+        let path = dir.join("checkpoint.bin");
+        let bytes = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
+        let ck: Checkpoint = postcard::from_bytes(&bytes).map_err(|e| TrainError::Checkpoint {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        if ck.version != CHECKPOINT_VERSION {
+            return Err(TrainError::Checkpoint {
+                path,
+                message: format!("version {}, expected {CHECKPOINT_VERSION}", ck.version),
+            });
+        }
+        Ok(ck)
+    }
 }
 
 /// The run, as it goes.
@@ -604,19 +631,7 @@ impl Trainer {
     /// Continues the run in `dir` from its checkpoint; `episodes`, if given,
     /// replaces the planned total.
     pub fn resume(dir: &Path, episodes: Option<usize>) -> Result<Trainer, TrainError> {
-        let path = dir.join("checkpoint.bin");
-        let bytes = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
-        let mut ck: Checkpoint =
-            postcard::from_bytes(&bytes).map_err(|e| TrainError::Checkpoint {
-                path: path.clone(),
-                message: e.to_string(),
-            })?;
-        if ck.version != CHECKPOINT_VERSION {
-            return Err(TrainError::Checkpoint {
-                path,
-                message: format!("version {}, expected {CHECKPOINT_VERSION}", ck.version),
-            });
-        }
+        let mut ck = Checkpoint::read(dir)?;
         if let Some(n) = episodes {
             ck.config.episodes = n;
         }
@@ -976,6 +991,145 @@ mod tests {
         let c = tmp("c");
         run(&TrainConfig { seed: 6, ..cfg }, &sc, &c);
         assert_ne!(ma, metrics(&c));
+    }
+
+    /// Plain SAC acting the tour for the whole run (no update happens).
+    fn tour_only() -> (TrainConfig, Scenario) {
+        let (mut cfg, sc) = tiny();
+        cfg.per = false;
+        cfg.sac.pfam = false;
+        cfg.sac.vrc = false;
+        cfg.warmup = Warmup::Tour;
+        cfg.warmup_epsilon = 0.0;
+        cfg.episodes = 2;
+        cfg.learning_starts = 1_000;
+        (cfg, sc)
+    }
+
+    /// The tour's per-slot rewards in training episode `k` of `cfg`.
+    fn tour_rewards(cfg: &TrainConfig, sc: &Scenario, k: u64) -> Vec<f32> {
+        use crate::policy::Policy;
+        let mut env = Env::new(sc.clone()).unwrap();
+        let mut tour = crate::policy::Tour::default();
+        let seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(k);
+        env.reset(seed);
+        tour.reset(&env, seed);
+        let mut r = Vec::new();
+        while !env.is_done() {
+            let u = tour.act(&env);
+            r.push(env.step(u).unwrap().reward);
+        }
+        r
+    }
+
+    #[test]
+    fn tour_warmup_acts_the_tour_and_reward_scale_scales() {
+        let (mut cfg, sc) = tour_only();
+        let dir = tmp("tourwarm");
+        let mut t = Trainer::new(cfg.clone(), sc.clone(), &dir).unwrap();
+        t.episode().unwrap();
+        let want = tour_rewards(&cfg, &sc, 0);
+        assert_eq!(t.ck.replay.buffer().rewards(), &want[..]);
+        cfg.reward_scale = 2.5;
+        let mut t = Trainer::new(cfg.clone(), sc.clone(), &dir).unwrap();
+        t.episode().unwrap();
+        let got = t.ck.replay.buffer().rewards();
+        for (g, w) in got.iter().zip(&want) {
+            assert_eq!(*g, (*w as f64 * 2.5) as f32);
+        }
+    }
+
+    #[test]
+    fn n_step_stores_discounted_sums() {
+        let (mut cfg, sc) = tour_only();
+        cfg.n_step = 3;
+        let dir = tmp("nstep");
+        let mut t = Trainer::new(cfg.clone(), sc.clone(), &dir).unwrap();
+        t.episode().unwrap();
+        let r = tour_rewards(&cfg, &sc, 0);
+        let got = t.ck.replay.buffer().rewards();
+        assert_eq!(got.len(), r.len() - 2, "the last n - 1 slots are not stored");
+        let g = cfg.sac.gamma;
+        for (k, x) in got.iter().enumerate() {
+            let want = r[k] as f64 + g * r[k + 1] as f64 + g * g * r[k + 2] as f64;
+            assert!((*x as f64 - want).abs() < 1e-5, "{k}: {x} vs {want}");
+        }
+        // with VRC or PPO, n-step is refused
+        let mut bad = cfg.clone();
+        bad.sac.vrc = true;
+        assert!(bad.validate().unwrap_err().to_string().contains("n_step"));
+    }
+
+    #[test]
+    fn updates_per_step_multiplies_the_updates() {
+        let (mut cfg, sc) = tiny();
+        cfg.episodes = 3;
+        for ups in [1, 3] {
+            cfg.updates_per_step = ups;
+            let dir = tmp(&format!("ups{ups}"));
+            let mut t = Trainer::new(cfg.clone(), sc.clone(), &dir).unwrap();
+            while !t.finished() {
+                t.episode().unwrap();
+            }
+            let Learner::Sac(l) = &t.learner else {
+                panic!("sac")
+            };
+            // 60 steps, learning from step 40 on: 21 steps with updates
+            assert_eq!(l.st.updates, 21 * ups as u64);
+        }
+    }
+
+    #[test]
+    fn best_policy_is_the_best_evaluation() {
+        let (mut cfg, sc) = tiny();
+        cfg.eval_every = 1;
+        let dir = tmp("best");
+        run(&cfg, &sc, &dir);
+        let eval = std::fs::read_to_string(dir.join("eval.csv")).unwrap();
+        let f1: Vec<f64> = eval
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(3).unwrap().parse().unwrap())
+            .collect();
+        assert_eq!(f1.len(), 6);
+        let best: BestEval =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("best.json")).unwrap())
+                .unwrap();
+        let max = f1.iter().cloned().fold(f64::MIN, f64::max);
+        assert_eq!(best.f1_mean, max);
+        let first = f1.iter().position(|&x| x == max).unwrap();
+        assert_eq!(best.episodes, first + 1);
+        let blob = std::fs::read(dir.join("policy-best.bin")).unwrap();
+        let mut p = KernelPolicy::new(&blob, &sc).unwrap();
+        let e = evaluate(&sc, "best", &mut p, cfg.eval_episodes, EVAL_SEED, || {}).unwrap();
+        assert_eq!(e.get("f1").unwrap().mean, max, "the saved actor is the evaluated one");
+    }
+
+    #[test]
+    fn a_run_config_loads_back_and_new_fields_are_checked() {
+        let (mut cfg, sc) = tiny();
+        cfg.n_step = 1;
+        cfg.sac.target_entropy = Some(-1.5);
+        cfg.sac.vrc_lr = Some(0.1);
+        cfg.warmup = Warmup::Tour;
+        let dir = tmp("cfg");
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("config.toml");
+        std::fs::write(&path, config_toml(&cfg, &sc)).unwrap();
+        assert_eq!(load_train_config(&path).unwrap(), cfg);
+        std::fs::write(&path, "[train]\nreward_scale = 0.0\n").unwrap();
+        let e = load_train_config(&path).unwrap_err().to_string();
+        assert!(e.contains("reward_scale") && e.contains("> 0"), "{e}");
+        std::fs::write(&path, "[train]\nwarmup = \"tuor\"\n").unwrap();
+        let e = load_train_config(&path).unwrap_err().to_string();
+        assert!(e.contains("tuor"), "{e}");
+        for (f, c) in [
+            ("updates_per_step", TrainConfig { updates_per_step: 0, ..cfg.clone() }),
+            ("warmup_epsilon", TrainConfig { warmup_epsilon: 1.5, ..cfg.clone() }),
+            ("n_step", TrainConfig { n_step: 0, ..cfg.clone() }),
+        ] {
+            assert!(c.validate().unwrap_err().to_string().contains(f), "{f}");
+        }
     }
 
     #[test]

@@ -57,11 +57,11 @@ pub struct SacConfig {
     /// The step size `lr` in VRC's `r_bar += eta lr mean(delta)`; unset, the
     /// critics' learning rate (`MODEL.md`, so `eta lr = 3e-6`, which leaves
     /// `r_bar` nearly inert: `docs/learning.md`). Default unset.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub vrc_lr: Option<f64>,
     /// Target entropy of the temperature loss, nats; unset, `-|A|` (SAC's
     /// rule, -3 here). Default unset.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub target_entropy: Option<f64>,
     /// Initial `log alpha`. Default 0 (alpha = 1).
     pub init_log_alpha: f64,
@@ -340,6 +340,25 @@ impl<T: Real> Sac<T> {
         let w = &mut self.w;
         let bufs = (&mut w.obs, &mut w.eps, &mut w.actor_cache, &mut w.head);
         explore_gaussian(&self.st.actor, obs, self.act_dim, rng, bufs)
+    }
+
+    /// A stochastic action for one observation and its `log pi(a|s)`.
+    pub fn act_with_log_prob(&mut self, obs: &[f32], rng: &mut Rng) -> (Vec<f32>, f64) {
+        let a = self.act(obs, rng);
+        (a, self.w.head.log_prob[0].f64())
+    }
+
+    /// Both critics' `Q_k(s, a)` for one observation and action.
+    pub fn q_values(&mut self, obs: &[f32], act: &[f32]) -> [f64; 2] {
+        let w = &mut self.w;
+        w.qin.clear();
+        w.qin.extend(obs.iter().chain(act).map(|&v| T::c(v as f64)));
+        let [n0, n1] = &self.st.q;
+        let [c0, c1] = &mut w.q_cache;
+        [
+            n0.forward(&w.qin, 1, c0)[0].f64(),
+            n1.forward(&w.qin, 1, c1)[0].f64(),
+        ]
     }
 
     /// Copies the minibatch into the working precision.
