@@ -26,9 +26,11 @@
 use crate::channel;
 use crate::energy::{charging_energy_j, Propulsion};
 use crate::fairness::jain;
+use crate::motion::{CopterLimits, CopterState};
 use crate::rng::{self, Rng};
 use crate::scenario::{
-    ChannelMode, FairnessMode, ObservationMode, RewardMode, Scenario, ScenarioError, TrafficMode,
+    ChannelMode, FairnessMode, MotionMode, ObservationMode, RewardMode, Scenario, ScenarioError,
+    TrafficMode,
 };
 use crate::traffic;
 use crate::units::{lin_to_db, w_to_dbm};
@@ -163,7 +165,16 @@ struct Derived {
     inv_h: f32,
     inv_q_max: f32,
     inv_slots: f32,
+    copter: CopterLimits,
+    /// Controller steps per slot under `motion = "copter"`, and their length.
+    copter_steps: u32,
+    copter_dt: f32,
+    inv_slot_s: f32,
 }
+
+/// Controller rate of `motion = "copter"`, Hz (ArduCopter runs its position
+/// controller at 100 Hz and more).
+const COPTER_HZ: f32 = 100.0;
 
 /// The environment: scenario, state and episode accounting, all fixed-size.
 ///
@@ -191,6 +202,9 @@ pub struct Env {
     backlog: [f32; N_MAX],
     delivered: [f32; N_MAX],
     pos: [f32; 2],
+    /// `motion = "copter"`: the vehicle, and its target `g_t`.
+    vehicle: CopterState,
+    goal: [f32; 2],
     cum_fair: f32,
     cum_energy: f32,
     metrics: EpisodeMetrics,
@@ -235,6 +249,10 @@ impl Env {
             inv_h: 1.0 / sc.area_height_m,
             inv_q_max: 1.0 / sc.buffer_bits,
             inv_slots: 1.0 / sc.slots as f32,
+            copter: sc.copter_limits(),
+            copter_steps: libm::roundf(sc.slot_s * COPTER_HZ).max(1.0) as u32,
+            copter_dt: sc.slot_s / libm::roundf(sc.slot_s * COPTER_HZ).max(1.0),
+            inv_slot_s: 1.0 / sc.slot_s,
         };
         let mut env = Env {
             sc,
@@ -244,6 +262,8 @@ impl Env {
             backlog: [0.0; N_MAX],
             delivered: [0.0; N_MAX],
             pos: [0.0; 2],
+            vehicle: CopterState::at_rest([0.0; 2]),
+            goal: [0.0; 2],
             cum_fair: 0.0,
             cum_energy: 0.0,
             metrics: EpisodeMetrics::default(),
@@ -285,6 +305,8 @@ impl Env {
         self.backlog = [start; N_MAX];
         self.delivered = [0.0; N_MAX];
         self.pos = self.sc.uav_start_m;
+        self.vehicle = CopterState::at_rest(self.pos);
+        self.goal = self.pos;
         self.cum_fair = 0.0;
         self.cum_energy = 0.0;
         self.metrics = EpisodeMetrics {
@@ -308,9 +330,41 @@ impl Env {
         }
         let u = action.map(|a| a.clamp(-1.0, 1.0));
         let (ax, ay, p_u) = controls(&self.sc, u);
-        // Motion, clipped to the area (C1, C2).
-        let want = [self.pos[0] + ax, self.pos[1] + ay];
-        Ok(self.advance(want, p_u))
+        match self.sc.motion {
+            // Motion (Eq. 9), clipped to the area (C1, C2).
+            MotionMode::Ideal => {
+                let want = [self.pos[0] + ax, self.pos[1] + ay];
+                Ok(self.advance(want, p_u, None))
+            }
+            MotionMode::Copter => {
+                let (want, pushed) = self.fly_copter(ax, ay);
+                Ok(self.advance(want, p_u, Some(pushed)))
+            }
+        }
+    }
+
+    /// `motion = "copter"`: moves the target by `(a_x, a_y)` (clipped to the
+    /// area; `true` when clipped) and flies the controller through the slot
+    /// behind a reference moving from the old target to the new one at
+    /// `(g_t - g_{t-1}) / t_d`. Returns where the vehicle ends the slot.
+    fn fly_copter(&mut self, ax: f32, ay: f32) -> ([f32; 2], bool) {
+        let k = &self.k;
+        let want = [self.goal[0] + ax, self.goal[1] + ay];
+        let g = [
+            want[0].clamp(0.0, self.sc.area_width_m),
+            want[1].clamp(0.0, self.sc.area_height_m),
+        ];
+        let from = self.goal;
+        let step = [g[0] - from[0], g[1] - from[1]];
+        let v = [step[0] * k.inv_slot_s, step[1] * k.inv_slot_s];
+        let inv_n = 1.0 / k.copter_steps as f32;
+        for i in 1..=k.copter_steps {
+            let f = i as f32 * inv_n;
+            let r = [from[0] + f * step[0], from[1] + f * step[1]];
+            self.vehicle.step(&k.copter, r, v, k.copter_dt);
+        }
+        self.goal = g;
+        (self.vehicle.pos, want != g)
     }
 
     /// Scores one slot that a real (or simulated) vehicle flew: it ended the
@@ -334,19 +388,24 @@ impl Env {
             return Err(EnvError::NonFiniteAction(i));
         }
         let p_u = p_u_w.clamp(self.sc.p_u_min_w, self.sc.p_u_max_w);
-        Ok(self.advance(position_m, p_u))
+        Ok(self.advance(position_m, p_u, None))
     }
 
     /// The slot dynamics after the motion has been decided: the UAV wants to
     /// end the slot at `want` (clipped to the area here) with power `p_u`.
-    fn advance(&mut self, want: [f32; 2], p_u: f32) -> StepOutcome {
+    /// `pushed` overrides the border test (the copter's target was clipped;
+    /// its vehicle overshooting the border is clipped without penalty).
+    fn advance(&mut self, want: [f32; 2], p_u: f32, pushed: Option<bool>) -> StepOutcome {
         let k = self.k;
         let n = k.n;
         let new = [
             want[0].clamp(0.0, self.sc.area_width_m),
             want[1].clamp(0.0, self.sc.area_height_m),
         ];
-        let border_hit = new != want;
+        let border_hit = pushed.unwrap_or(new != want);
+        if pushed.is_some() {
+            self.vehicle.pos = new;
+        }
         let flown = [new[0] - self.pos[0], new[1] - self.pos[1]];
         self.pos = new;
 
@@ -569,6 +628,16 @@ impl Env {
     /// UAV position `(x, y)`, m.
     pub fn position(&self) -> [f32; 2] {
         self.pos
+    }
+
+    /// Where the actions steer, `(x, y)`, m: the UAV's position under
+    /// `motion = "ideal"`, the controller's target `g_t` under `"copter"`
+    /// (the next action moves it by `(a_x, a_y)`).
+    pub fn steered_position(&self) -> [f32; 2] {
+        match self.sc.motion {
+            MotionMode::Ideal => self.pos,
+            MotionMode::Copter => self.goal,
+        }
     }
 
     /// The episode's metrics so far.

@@ -31,7 +31,9 @@
 //! ## What the model leaves out
 //!
 //! The UAV flies at one fixed altitude; its speed changes instantly at slot
-//! boundaries (no acceleration cost); the WPT link has no small-scale fading
+//! boundaries under the paper's `ideal` motion (the `copter` motion of
+//! [`motion`] limits speed, acceleration and jerk instead; neither prices
+//! acceleration); the WPT link has no small-scale fading
 //! (only the uplink does, in [`ChannelMode::Random`]); BLSs neither store energy
 //! across slots nor contend for subchannels (each gets `B / N`).
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
@@ -44,6 +46,7 @@ pub mod energy;
 pub mod env;
 pub mod fairness;
 pub mod kernel;
+pub mod motion;
 pub mod policy;
 pub mod qpolicy;
 pub mod rng;
@@ -55,8 +58,8 @@ pub mod wpt;
 
 pub use env::{Env, EnvError, EpisodeMetrics, SlotInfo, StepOutcome};
 pub use scenario::{
-    ChannelMode, Environment, FairnessMode, ObservationMode, RewardMode, Scenario, ScenarioError,
-    TrafficMode,
+    ChannelMode, Environment, FairnessMode, MotionMode, ObservationMode, RewardMode, Scenario,
+    ScenarioError, TrafficMode,
 };
 
 /// Largest number of BLSs a scenario may hold; fixes every per-sensor array.

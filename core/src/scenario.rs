@@ -99,6 +99,22 @@ pub enum RewardMode {
     Increment,
 }
 
+/// How the UAV moves within a slot (`docs/model.md` "Motion").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MotionMode {
+    /// The paper's Eq. 9: the UAV ends the slot exactly at
+    /// `c_{t-1} + (a_x, a_y)`.
+    #[default]
+    Ideal,
+    /// A copter's position controller ([`crate::motion`], the `copter_*`
+    /// limits) follows a target `g_t = g_{t-1} + (a_x, a_y)` (clipped to the
+    /// area), fed as a reference moving from `g_{t-1}` to `g_t` during the
+    /// slot with the velocity `(g_t - g_{t-1}) / t_d`, as the MAVLink bridge
+    /// streams it; the slot is scored where the vehicle is at its end.
+    Copter,
+}
+
 /// Propagation environment of the LoS model (Al-Hourani et al. 2014).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -130,6 +146,8 @@ pub struct Scenario {
     pub observation: ObservationMode,
     /// Reward of a slot. Default `running-ratio` (the paper's Eq. 18).
     pub reward: RewardMode,
+    /// Motion within a slot. Default `ideal` (the paper's Eq. 9).
+    pub motion: MotionMode,
     /// LoS environment preset. Default `suburban`.
     pub environment: Environment,
 
@@ -230,6 +248,20 @@ pub struct Scenario {
     /// Border penalty `r_P` per slot spent pushing against the border.
     /// Default 1.
     pub border_penalty: f32,
+
+    /// `motion = "copter"`: horizontal speed limit, m/s. Default 10
+    /// (ArduCopter `WPNAV_SPEED`).
+    pub copter_speed_mps: f32,
+    /// `motion = "copter"`: horizontal acceleration limit, m/s^2. Default 2.5
+    /// (`WPNAV_ACCEL`).
+    pub copter_accel_mps2: f32,
+    /// `motion = "copter"`: horizontal jerk limit, m/s^3. Default 5
+    /// (`PSC_JERK_XY`).
+    pub copter_jerk_mps3: f32,
+    /// `motion = "copter"`: position gain, 1/s. Default 1 (`PSC_POSXY_P`).
+    pub copter_pos_gain: f32,
+    /// `motion = "copter"`: velocity gain, 1/s. Default 2 (`PSC_VELXY_P`).
+    pub copter_vel_gain: f32,
 }
 
 impl Default for Scenario {
@@ -241,6 +273,7 @@ impl Default for Scenario {
             fairness: FairnessMode::PerSlot,
             observation: ObservationMode::Paper,
             reward: RewardMode::RunningRatio,
+            motion: MotionMode::Ideal,
             environment: Environment::Suburban,
             area_width_m: 400.0,
             area_height_m: 400.0,
@@ -285,6 +318,11 @@ impl Default for Scenario {
             rotor_area_m2: p.rotor_area_m2,
             xi: 1.0,
             border_penalty: 1.0,
+            copter_speed_mps: 10.0,
+            copter_accel_mps2: 2.5,
+            copter_jerk_mps3: 5.0,
+            copter_pos_gain: 1.0,
+            copter_vel_gain: 2.0,
         }
     }
 }
@@ -467,6 +505,17 @@ impl Scenario {
         }
     }
 
+    /// The `copter_*` limits as the controller's.
+    pub fn copter_limits(&self) -> crate::motion::CopterLimits {
+        crate::motion::CopterLimits {
+            speed_mps: self.copter_speed_mps,
+            accel_mps2: self.copter_accel_mps2,
+            jerk_mps3: self.copter_jerk_mps3,
+            pos_gain: self.copter_pos_gain,
+            vel_gain: self.copter_vel_gain,
+        }
+    }
+
     /// Observation length of this scenario.
     pub fn observation_len(&self) -> usize {
         self.observation.len(self.n_sensors)
@@ -580,6 +629,11 @@ impl Scenario {
         check("rotor_area_m2", self.rotor_area_m2, NonNegative)?;
         check("xi", self.xi, Positive)?;
         check("border_penalty", self.border_penalty, NonNegative)?;
+        check("copter_speed_mps", self.copter_speed_mps, closed(0.1, 100.0))?;
+        check("copter_accel_mps2", self.copter_accel_mps2, closed(0.1, 100.0))?;
+        check("copter_jerk_mps3", self.copter_jerk_mps3, closed(0.1, 1000.0))?;
+        check("copter_pos_gain", self.copter_pos_gain, closed(0.01, 100.0))?;
+        check("copter_vel_gain", self.copter_vel_gain, closed(0.01, 100.0))?;
         Ok(())
     }
 }

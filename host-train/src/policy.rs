@@ -44,7 +44,7 @@ const FULL_POWER: f32 = 1.0;
 /// `speed` m/s, each axis within the per-slot cap.
 fn towards(env: &Env, target: [f32; 2], speed_mps: f32) -> [f32; 3] {
     let sc = env.scenario();
-    let [x, y] = env.position();
+    let [x, y] = env.steered_position();
     let (dx, dy) = (target[0] - x, target[1] - y);
     let dist = (dx * dx + dy * dy).sqrt();
     if dist < 1e-3 {
@@ -93,7 +93,7 @@ impl Policy for Tour {
         let sc = env.scenario();
         let sensors = env.sensors();
         let mut left: Vec<usize> = (0..sensors.len()).collect();
-        let mut at = env.position();
+        let mut at = env.steered_position();
         self.order.clear();
         while !left.is_empty() {
             let k = (0..left.len())
@@ -116,7 +116,7 @@ impl Policy for Tour {
     fn act(&mut self, env: &Env) -> [f32; 3] {
         let sensors = env.sensors();
         let mut target = self.order[self.next];
-        if dist2(env.position(), sensors[target]) < 1e-6 {
+        if dist2(env.steered_position(), sensors[target]) < 1e-6 {
             if env.backlog()[target] > 0.0 && self.hovered < self.hover_cap {
                 self.hovered += 1;
                 return [0.0, 0.0, FULL_POWER];
@@ -137,7 +137,7 @@ impl Policy for Greedy {
     fn reset(&mut self, _env: &Env, _seed: u64) {}
 
     fn act(&mut self, env: &Env) -> [f32; 3] {
-        let pos = env.position();
+        let pos = env.steered_position();
         let sensors = env.sensors();
         let backlog = env.backlog();
         let target = (0..sensors.len())

@@ -497,3 +497,80 @@ fn a_refused_handshake_fails_cleanly_and_keeps_the_report() {
         "the handshake so far is kept"
     );
 }
+
+#[test]
+fn recipe_config_best_policy_compare_trace_and_diagnose() {
+    let sc = tmp(
+        "ego.toml",
+        "slots = 20\nn_sensors = 4\nobservation = \"ego\"\nreward = \"slot-ratio\"\n",
+    );
+    let cfg = tmp(
+        "recipe.toml",
+        "[train]\nalgo = \"sac\"\nper = false\nwarmup = \"tour\"\nlearning_starts = 30\nthreads = 1\n\
+         [train.sac]\nhidden = [8, 8]\npfam = false\nvrc = false\n",
+    );
+    let dir = std::env::temp_dir().join(format!("aerocharge-cli-recipe-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (s, d) = (sc.to_str().unwrap(), dir.to_str().unwrap());
+    let out = aerocharge(&[
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--scenario",
+        s,
+        "--episodes",
+        "4",
+        "--eval-every",
+        "2",
+        "--final-episodes",
+        "2",
+        "--out",
+        d,
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("best evaluation after episode"), "{stdout}");
+    let toml = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    for key in ["warmup = \"tour\"", "learning_starts = 30", "observation = \"ego\"", "reward = \"slot-ratio\""] {
+        assert!(toml.contains(key), "{key} not in\n{toml}");
+    }
+    let best = dir.join("policy-best.bin");
+    let json = std::fs::read_to_string(dir.join("best.json")).unwrap();
+    assert!(json.contains("\"episodes\""), "{json}");
+    // several policies side by side, one column each
+    let trace = dir.join("trace.csv");
+    let out = aerocharge(&[
+        "evaluate", "--scenario", s, "--episodes", "2", "--policy",
+        best.to_str().unwrap(), dir.join("policy.bin").to_str().unwrap(), "tour",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("vs tour"), "{text}");
+    let f1 = text.lines().find(|l| l.starts_with("f1 ")).unwrap();
+    assert_eq!(f1.matches("+-").count(), 3, "{f1}");
+    // one policy's first episode, slot by slot
+    let out = aerocharge(&[
+        "evaluate", "--scenario", s, "--episodes", "1", "--policy", "tour",
+        "--trace", trace.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let csv = std::fs::read_to_string(&trace).unwrap();
+    assert_eq!(csv.lines().count(), 21);
+    assert!(csv.starts_with("t,x,y,p_u,"));
+    fails_with(
+        &aerocharge(&["evaluate", "--policy", "tour", "hover", "--trace", trace.to_str().unwrap()]),
+        "--trace takes one --policy",
+    );
+    // the critic against Monte-Carlo returns
+    let out = aerocharge(&["diagnose", "--run", d, "--episodes", "2", "--bucket", "10"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("critic against soft Monte-Carlo returns, 2 episodes"), "{text}");
+    assert_eq!(text.lines().count(), 2 + 3, "{text}");
+    // a bad config names the field
+    let bad = tmp("bad-recipe.toml", "[train]\nupdates_per_step = 0\n");
+    fails_with(
+        &aerocharge(&["train", "--config", bad.to_str().unwrap(), "--out", d]),
+        "updates_per_step",
+    );
+}

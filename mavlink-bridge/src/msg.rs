@@ -3,14 +3,24 @@
 
 use crate::autopilot::Autopilot;
 use crate::dialect::{
-    MavAutopilot, MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavState, MavType,
-    PositionTargetTypemask, COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
-    NAMED_VALUE_FLOAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    EkfStatusFlags, MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag,
+    MavResult, MavSeverity, MavState, MavType, MavVtolState, PositionTargetTypemask,
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, EKF_STATUS_REPORT_DATA, EXTENDED_SYS_STATE_DATA,
+    HEARTBEAT_DATA, NAMED_VALUE_FLOAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
 };
 
 /// `type_mask` of a position-only target: ignore velocity (bits 3-5),
 /// acceleration (6-8), yaw (10) and yaw rate (11); `0b1101_1111_1000`.
 pub const TYPE_MASK_POSITION: u16 = 0x0DF8;
+
+/// `type_mask` of a position target with velocity feed-forward: ignore
+/// acceleration (bits 6-8), yaw (10) and yaw rate (11); `0b1101_1100_0000`.
+pub const TYPE_MASK_POSITION_VELOCITY: u16 = 0x0DC0;
+
+/// The EKF flags ArduPilot reports once it navigates on GPS: attitude,
+/// horizontal and vertical velocity, relative and absolute horizontal
+/// position, absolute vertical position, and the predicted positions.
+pub const EKF_READY: u16 = 0x0001 | 0x0002 | 0x0004 | 0x0008 | 0x0010 | 0x0020 | 0x0100 | 0x0200;
 
 /// `LOCAL_POSITION_NED` message id.
 pub const ID_LOCAL_POSITION_NED: u32 = 32;
@@ -104,6 +114,61 @@ pub fn position_target(target: (u8, u8), time_boot_ms: u32, ned: [f32; 3]) -> Ma
         target_system: target.0,
         target_component: target.1,
         coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
+}
+
+/// An absolute target in `MAV_FRAME_LOCAL_NED` with a velocity
+/// feed-forward `vel` (NED, m/s; `type_mask` [`TYPE_MASK_POSITION_VELOCITY`]).
+pub fn position_velocity_target(
+    target: (u8, u8),
+    time_boot_ms: u32,
+    ned: [f32; 3],
+    vel: [f32; 3],
+) -> MavMessage {
+    let MavMessage::SET_POSITION_TARGET_LOCAL_NED(mut d) = position_target(target, time_boot_ms, ned)
+    else {
+        unreachable!("position_target builds SET_POSITION_TARGET_LOCAL_NED")
+    };
+    d.vx = vel[0];
+    d.vy = vel[1];
+    d.vz = vel[2];
+    d.type_mask = PositionTargetTypemask::from_bits_retain(TYPE_MASK_POSITION_VELOCITY);
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(d)
+}
+
+/// `STATUSTEXT` (at most 50 characters; longer text is cut).
+pub fn statustext(severity: MavSeverity, text: &str) -> MavMessage {
+    let cut: String = text.chars().take(50).collect();
+    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity,
+        text: cut.as_str().into(),
+    })
+}
+
+/// The text of a STATUSTEXT, up to its first NUL (invalid UTF-8 replaced).
+pub fn statustext_text(d: &STATUSTEXT_DATA) -> String {
+    let bytes: &[u8] = &d.text[..];
+    let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
+    String::from_utf8_lossy(&bytes[..end]).into_owned()
+}
+
+/// `EKF_STATUS_REPORT` with `flags` ([`EKF_READY`] once navigating).
+pub fn ekf_status(flags: u16) -> MavMessage {
+    MavMessage::EKF_STATUS_REPORT(EKF_STATUS_REPORT_DATA {
+        velocity_variance: 0.05,
+        pos_horiz_variance: 0.05,
+        pos_vert_variance: 0.05,
+        compass_variance: 0.05,
+        terrain_alt_variance: 0.0,
+        flags: EkfStatusFlags::from_bits_retain(flags),
+    })
+}
+
+/// `EXTENDED_SYS_STATE` of a multicopter in `landed` state.
+pub fn extended_sys_state(landed: MavLandedState) -> MavMessage {
+    MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+        vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+        landed_state: landed,
     })
 }
 

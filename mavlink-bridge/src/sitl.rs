@@ -59,21 +59,111 @@ use std::time::Instant;
 use aerocharge_core::rng::{self, Rng};
 use aerocharge_core::{Env, EpisodeMetrics, Scenario, ScenarioError};
 
+use aerocharge_core::motion::{sqrt_controller, CopterLimits, CopterState};
+
 use crate::autopilot::{copter, px4, Autopilot};
 use crate::clock::{Clock, Every};
 use crate::dialect::{
-    MavCmd, MavFrame, MavMessage, MavResult, PositionTargetTypemask, COMMAND_LONG_DATA,
-    GLOBAL_POSITION_INT_DATA, LOCAL_POSITION_NED_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    MavCmd, MavFrame, MavLandedState, MavMessage, MavResult, MavSeverity, PositionTargetTypemask,
+    COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, LOCAL_POSITION_NED_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use crate::frame::AreaFrame;
 use crate::link::{Link, LinkStats};
 use crate::msg;
+
+/// How the simulated vehicle moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Dynamics {
+    /// ArduCopter's position controller with its default parameters
+    /// ([`CopterParams`]), as a real ArduPilot SITL flew (`docs/mavlink.md`):
+    /// the `ardupilot` flavour's default.
+    Copter,
+    /// An agile point (`max_speed_mps` 30, `max_accel_mps2` 40, `k_p` 6) that
+    /// tracks a slot's step within the slot: the `px4` flavour's default, and
+    /// the explicit option for tests of the link rather than of the vehicle.
+    Agile,
+}
+
+impl std::str::FromStr for Dynamics {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "copter" => Ok(Dynamics::Copter),
+            "agile" => Ok(Dynamics::Agile),
+            _ => Err(format!("`{s}`: choose copter or agile")),
+        }
+    }
+}
+
+/// ArduCopter's parameters (4.x defaults, their names in brackets) that
+/// [`Dynamics::Copter`] follows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CopterParams {
+    /// Horizontal controller: `WPNAV_SPEED` 10 m/s, `WPNAV_ACCEL` 2.5 m/s^2,
+    /// `PSC_JERK_XY` 5 m/s^3, `PSC_POSXY_P` 1, `PSC_VELXY_P` 2.
+    pub horizontal: CopterLimits,
+    /// Climb rate limit (`WPNAV_SPEED_UP`), m/s [2.5].
+    pub climb_mps: f32,
+    /// Descent rate limit above `land_alt_low_m` (`WPNAV_SPEED_DN`), m/s [1.5].
+    pub descent_mps: f32,
+    /// Vertical acceleration limit (`WPNAV_ACCEL_Z`), m/s^2 [1].
+    pub accel_z_mps2: f32,
+    /// Vertical position gain (`PSC_POSZ_P`), 1/s [1].
+    pub pos_z_gain: f32,
+    /// Final descent rate below `land_alt_low_m` (`LAND_SPEED`), m/s [0.5].
+    pub land_speed_mps: f32,
+    /// Altitude of the slow final descent (`LAND_ALT_LOW`), m [10].
+    pub land_alt_low_m: f32,
+    /// Loiter above home before RTL's descent (`RTL_LOIT_TIME`), s [5].
+    pub rtl_loiter_s: f64,
+    /// Lowest altitude RTL returns at (`RTL_ALT`), m [15].
+    pub rtl_alt_m: f32,
+    /// From NAV_TAKEOFF to the climb (motor spool-up, take-off ramp), s [2].
+    pub takeoff_delay_s: f64,
+    /// From touchdown to the land detector's disarm, s [1].
+    pub disarm_delay_s: f64,
+}
+
+impl Default for CopterParams {
+    fn default() -> Self {
+        CopterParams {
+            horizontal: CopterLimits::ARDUCOPTER,
+            climb_mps: 2.5,
+            descent_mps: 1.5,
+            accel_z_mps2: 1.0,
+            pos_z_gain: 1.0,
+            land_speed_mps: 0.5,
+            land_alt_low_m: 10.0,
+            rtl_loiter_s: 5.0,
+            rtl_alt_m: 15.0,
+            takeoff_delay_s: 2.0,
+            disarm_delay_s: 1.0,
+        }
+    }
+}
 
 /// The simulated vehicle's settings. Defaults in brackets.
 #[derive(Clone, Debug)]
 pub struct SitlConfig {
     /// Which autopilot to imitate.
     pub flavour: Autopilot,
+    /// How the vehicle moves [`Dynamics::Copter`; [`SitlConfig::for_flavour`]
+    /// gives PX4 [`Dynamics::Agile`]].
+    pub dynamics: Dynamics,
+    /// The copter's parameters (with [`Dynamics::Copter`]).
+    pub copter: CopterParams,
+    /// Seconds after boot before the EKF navigates on GPS, s [40, as
+    /// ArduPilot SITL's first LOCAL_POSITION_NED at 41.4-41.7 s]: until then
+    /// no position is sent, arming fails its pre-arm check, and STATUSTEXT
+    /// tells the progress ("GPS 1: detected" at a quarter, "EKF3 IMU0 origin
+    /// set" at half, "EKF3 IMU0 is using GPS" at the end). 0 for quick tests.
+    pub ready_delay_s: f64,
+    /// Boot already flying at this altitude (m), armed, in the mission mode,
+    /// ready: a vehicle that a bridge re-attaches to [none].
+    pub start_airborne_m: Option<f32>,
     /// The BLS field and slot timing [`Scenario::default`].
     pub scenario: Scenario,
     /// Episode seed of the BLS field (as `aerocharge evaluate --seed`) [0].
@@ -116,10 +206,40 @@ pub struct SitlConfig {
     pub max_time_s: f64,
 }
 
+impl SitlConfig {
+    /// The defaults for `flavour`: ArduPilot flies [`Dynamics::Copter`], PX4
+    /// (not measured against a real PX4) [`Dynamics::Agile`].
+    pub fn for_flavour(flavour: Autopilot) -> SitlConfig {
+        SitlConfig {
+            flavour,
+            dynamics: match flavour {
+                Autopilot::ArduPilot => Dynamics::Copter,
+                Autopilot::Px4 => Dynamics::Agile,
+            },
+            ..SitlConfig::default()
+        }
+    }
+
+    /// The agile vehicle, ready at once: for tests of the link and the
+    /// bridge's logic rather than of the vehicle's dynamics.
+    pub fn agile(flavour: Autopilot) -> SitlConfig {
+        SitlConfig {
+            flavour,
+            dynamics: Dynamics::Agile,
+            ready_delay_s: 0.0,
+            ..SitlConfig::default()
+        }
+    }
+}
+
 impl Default for SitlConfig {
     fn default() -> Self {
         SitlConfig {
             flavour: Autopilot::ArduPilot,
+            dynamics: Dynamics::Copter,
+            copter: CopterParams::default(),
+            ready_delay_s: 40.0,
+            start_airborne_m: None,
             scenario: Scenario::default(),
             seed: 0,
             origin_m: None,
@@ -202,6 +322,40 @@ impl SitlConfig {
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(field, v.to_string(), "> 0");
+            }
+        }
+        let c = &self.copter;
+        for (field, v) in [
+            ("copter.horizontal.speed_mps", c.horizontal.speed_mps),
+            ("copter.horizontal.accel_mps2", c.horizontal.accel_mps2),
+            ("copter.horizontal.jerk_mps3", c.horizontal.jerk_mps3),
+            ("copter.horizontal.pos_gain", c.horizontal.pos_gain),
+            ("copter.horizontal.vel_gain", c.horizontal.vel_gain),
+            ("copter.climb_mps", c.climb_mps),
+            ("copter.descent_mps", c.descent_mps),
+            ("copter.accel_z_mps2", c.accel_z_mps2),
+            ("copter.pos_z_gain", c.pos_z_gain),
+            ("copter.land_speed_mps", c.land_speed_mps),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, v.to_string(), "> 0");
+            }
+        }
+        for (field, v) in [
+            ("copter.rtl_loiter_s", c.rtl_loiter_s),
+            ("copter.takeoff_delay_s", c.takeoff_delay_s),
+            ("copter.disarm_delay_s", c.disarm_delay_s),
+            ("copter.land_alt_low_m", f64::from(c.land_alt_low_m)),
+            ("copter.rtl_alt_m", f64::from(c.rtl_alt_m)),
+            ("ready_delay_s", self.ready_delay_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(field, v.to_string(), ">= 0");
+            }
+        }
+        if let Some(a) = self.start_airborne_m {
+            if !(a.is_finite() && a > 1.0 && a <= 500.0) {
+                return bad("start_airborne_m", a.to_string(), "in (1, 500] m");
             }
         }
         if !(self.prearm_s.is_finite() && self.prearm_s >= 0.0) {
@@ -324,6 +478,21 @@ const OFFBOARD_WINDOW_S: f64 = 1.0;
 /// ArduPilot's force-disarm magic number.
 const FORCE_DISARM: f32 = 21196.0;
 
+/// ArduCopter RTL's stages.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum RtlStage {
+    /// Flying home at the return altitude.
+    Return,
+    /// Above home since this instant, for `rtl_loiter_s`.
+    Loiter(f64),
+    /// The final descent.
+    Descend,
+}
+
+/// ArduPilot GUIDED drops a velocity target this long after its last
+/// update (`GUIDED_TIMEOUT`), s.
+const GUIDED_VELOCITY_TIMEOUT_S: f64 = 3.0;
+
 /// The simulated vehicle and its world.
 pub struct Sitl {
     cfg: SitlConfig,
@@ -339,6 +508,19 @@ pub struct Sitl {
     target: Option<[f32; 3]>,
     /// Arrival times of the setpoints of the last second (and the newest).
     setpoint_times: VecDeque<f64>,
+    /// Copter dynamics: the horizontal state, the feed-forward velocity of
+    /// the newest setpoint (NE, m/s) and its arrival, RTL's stage and
+    /// return altitude, take-off and touchdown instants.
+    xy: CopterState,
+    ref_vel: [f32; 2],
+    last_setpoint: f64,
+    rtl: RtlStage,
+    rtl_z: f32,
+    takeoff_at: Option<f64>,
+    touchdown_at: Option<f64>,
+    /// Readiness messages sent (0-3) and the 1 Hz status timer.
+    ready_said: u8,
+    status_timer: Every,
     intervals: [Option<f64>; 2],
     local_timer: Every,
     global_timer: Every,
@@ -362,10 +544,17 @@ impl Sitl {
         cfg.validate()?;
         let mut env = Env::new(cfg.scenario.clone())?;
         env.reset(cfg.seed);
-        let mode = match cfg.flavour {
+        let mut mode = match cfg.flavour {
             Autopilot::ArduPilot => copter::STABILIZE,
             Autopilot::Px4 => px4::POSCTL,
         };
+        let (mut pos, mut armed, mut target) = ([0.0; 3], false, None);
+        if let Some(alt) = cfg.start_airborne_m {
+            mode = cfg.flavour.mission_mode();
+            pos = [0.0, 0.0, -alt];
+            armed = true;
+            target = Some(pos);
+        }
         let report = SitlReport {
             flavour: cfg.flavour,
             seed: cfg.seed,
@@ -400,12 +589,21 @@ impl Sitl {
             clock: Clock::new(cfg.speedup),
             fault_rng: rng::seeded(cfg.fault_seed),
             env,
-            pos: [0.0; 3],
+            pos,
             vel: [0.0; 3],
-            armed: false,
+            armed,
             mode,
-            target: None,
+            target,
             setpoint_times: VecDeque::new(),
+            xy: CopterState::at_rest([0.0; 2]),
+            ref_vel: [0.0; 2],
+            last_setpoint: f64::NEG_INFINITY,
+            rtl: RtlStage::Return,
+            rtl_z: 0.0,
+            takeoff_at: None,
+            touchdown_at: None,
+            ready_said: 0,
+            status_timer: Every::new(1.0, 0.0),
             intervals: [None, None],
             local_timer: Every::new(1.0, 0.0),
             global_timer: Every::new(1.0, 0.0),
@@ -710,6 +908,17 @@ impl Sitl {
             };
         if obey {
             self.target = Some([s.x, s.y, s.z.min(0.0)]);
+            let vel_ignored = PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
+                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE;
+            self.ref_vel = if !s.type_mask.intersects(vel_ignored)
+                && s.vx.is_finite()
+                && s.vy.is_finite()
+            {
+                [s.vx, s.vy]
+            } else {
+                [0.0; 2]
+            };
+            self.last_setpoint = now;
         }
     }
 
@@ -727,9 +936,41 @@ impl Sitl {
             ),
         );
         self.mode = mode;
-        if mode == ap.hold_mode() || mode == px4::POSCTL || mode == ap.mission_mode() {
-            // hold where we are until told otherwise
+        self.ref_vel = [0.0; 2];
+        if mode == ap.hold_mode()
+            || mode == px4::POSCTL
+            || mode == ap.mission_mode()
+            || mode == ap.land_mode()
+        {
+            // hold where we are until told otherwise (LAND: descend here)
             self.target = self.airborne().then_some(self.pos);
+        }
+        if mode == ap.rtl_mode() {
+            self.rtl = RtlStage::Return;
+            self.rtl_z = self.pos[2].min(-self.cfg.copter.rtl_alt_m);
+        }
+    }
+
+    /// The EKF navigates on GPS: positions flow and arming may pass.
+    fn ready(&self, now: f64) -> bool {
+        self.cfg.start_airborne_m.is_some() || now >= self.cfg.ready_delay_s
+    }
+
+    /// MAVLink's landed state of the vehicle now.
+    fn landed_state(&self) -> MavLandedState {
+        let ap = self.cfg.flavour;
+        if !self.airborne() {
+            if self.armed && self.takeoff_at.is_some() && self.target.is_some_and(|t| t[2] < -0.5) {
+                MavLandedState::MAV_LANDED_STATE_TAKEOFF
+            } else {
+                MavLandedState::MAV_LANDED_STATE_ON_GROUND
+            }
+        } else if self.mode == ap.land_mode()
+            || (self.mode == ap.rtl_mode() && self.rtl == RtlStage::Descend)
+        {
+            MavLandedState::MAV_LANDED_STATE_LANDING
+        } else {
+            MavLandedState::MAV_LANDED_STATE_IN_AIR
         }
     }
 
@@ -801,7 +1042,14 @@ impl Sitl {
                     if self.armed {
                         return MavResult::MAV_RESULT_ACCEPTED;
                     }
-                    if now < self.cfg.prearm_s {
+                    if now < self.cfg.prearm_s || !self.ready(now) {
+                        self.emit(
+                            now,
+                            msg::statustext(
+                                MavSeverity::MAV_SEVERITY_CRITICAL,
+                                "PreArm: Need Position Estimate",
+                            ),
+                        );
                         return match ap {
                             Autopilot::ArduPilot => MavResult::MAV_RESULT_FAILED,
                             Autopilot::Px4 => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
@@ -844,6 +1092,7 @@ impl Sitl {
                         return MavResult::MAV_RESULT_FAILED;
                     }
                     self.target = Some([self.pos[0], self.pos[1], -alt]);
+                    self.takeoff_at = Some(now);
                     MavResult::MAV_RESULT_ACCEPTED
                 }
             },
@@ -880,6 +1129,143 @@ impl Sitl {
 
     /// One physics step: the position controller for the current mode.
     fn physics(&mut self, dt: f32, now: f64) {
+        match self.cfg.dynamics {
+            Dynamics::Agile => self.physics_agile(dt, now),
+            Dynamics::Copter => self.physics_copter(dt, now),
+        }
+    }
+
+    /// [`Dynamics::Copter`]: ArduCopter's horizontal controller
+    /// ([`CopterState::step`]) behind the mode's reference, the vertical
+    /// `sqrt_controller` limited to `climb_mps` / `descent_mps` at
+    /// `accel_z_mps2`, landing at `descent_mps` down to `land_alt_low_m`
+    /// and at `land_speed_mps` below, RTL's return, loiter and descent.
+    fn physics_copter(&mut self, dt: f32, now: f64) {
+        let ap = self.cfg.flavour;
+        let p = self.cfg.copter;
+        if self.xy.pos != [self.pos[0], self.pos[1]] {
+            // moved from outside the controller (a test, a reset)
+            self.xy = CopterState {
+                pos: [self.pos[0], self.pos[1]],
+                vel: [self.vel[0], self.vel[1]],
+                acc: [0.0; 2],
+            };
+        }
+        if !self.armed {
+            if !self.airborne() {
+                self.vel = [0.0; 3];
+                self.xy = CopterState::at_rest([self.pos[0], self.pos[1]]);
+            }
+            return;
+        }
+        // the horizontal reference (position, feed-forward) and the
+        // altitude goal (None: land here)
+        let here = [self.pos[0], self.pos[1]];
+        let home = [0.0f32, 0.0];
+        let (r_xy, r_v, z_goal): ([f32; 2], [f32; 2], Option<f32>) = if self.mode == ap.land_mode() {
+            let t = self.target.map_or(here, |t| [t[0], t[1]]);
+            (t, [0.0; 2], None)
+        } else if self.mode == ap.rtl_mode() {
+            match self.rtl {
+                RtlStage::Return => {
+                    let d = (here[0] - home[0]).hypot(here[1] - home[1]);
+                    let v = self.vel[0].hypot(self.vel[1]);
+                    if d < 2.0 && v < 0.5 {
+                        self.rtl = RtlStage::Loiter(now);
+                    }
+                    (home, [0.0; 2], Some(self.rtl_z))
+                }
+                RtlStage::Loiter(since) => {
+                    if now - since >= p.rtl_loiter_s {
+                        self.rtl = RtlStage::Descend;
+                    }
+                    (home, [0.0; 2], Some(self.rtl_z))
+                }
+                RtlStage::Descend => (home, [0.0; 2], None),
+            }
+        } else if self.mode == copter::STABILIZE && ap == Autopilot::ArduPilot {
+            return;
+        } else {
+            let Some(mut t) = self.target else {
+                if !self.airborne() {
+                    self.vel = [0.0; 3];
+                }
+                return;
+            };
+            let mut v = [0.0; 2];
+            if ap.is_mission_mode(self.mode) && now - self.last_setpoint <= GUIDED_VELOCITY_TIMEOUT_S
+            {
+                // a position + velocity target moves on at its velocity
+                // until the next one arrives
+                v = self.ref_vel;
+                t[0] += v[0] * dt;
+                t[1] += v[1] * dt;
+                self.target = Some(t);
+            }
+            (
+                [t[0], t[1]],
+                v,
+                Some(t[2]),
+            )
+        };
+        // horizontal: only in the air (a copter on the ground does not slide)
+        if self.airborne() {
+            self.xy.step(&p.horizontal, r_xy, r_v, dt);
+        } else {
+            self.xy = CopterState::at_rest(here);
+        }
+        let before = here;
+        self.pos[0] = self.xy.pos[0];
+        self.pos[1] = self.xy.pos[1];
+        self.vel[0] = self.xy.vel[0];
+        self.vel[1] = self.xy.vel[1];
+        // vertical (down positive)
+        let spooling = self
+            .takeoff_at
+            .is_some_and(|t| now < t + p.takeoff_delay_s && !self.airborne());
+        let vz_want = match z_goal {
+            _ if spooling => 0.0,
+            None => {
+                if -self.pos[2] > p.land_alt_low_m {
+                    p.descent_mps
+                } else {
+                    p.land_speed_mps
+                }
+            }
+            Some(z) => {
+                let e = z - self.pos[2];
+                let v = sqrt_controller(e.abs(), p.pos_z_gain, p.accel_z_mps2);
+                (v * e.signum()).clamp(-p.climb_mps, p.descent_mps)
+            }
+        };
+        let az = p.accel_z_mps2 * dt;
+        self.vel[2] += (vz_want - self.vel[2]).clamp(-az, az);
+        self.pos[2] += self.vel[2] * dt;
+        if self.pos[2] >= 0.0 {
+            self.pos[2] = 0.0;
+            self.vel[2] = self.vel[2].min(0.0);
+            if z_goal.is_none() {
+                self.vel = [0.0; 3];
+                self.xy = CopterState::at_rest([self.pos[0], self.pos[1]]);
+                let since = *self.touchdown_at.get_or_insert(now);
+                if now - since >= p.disarm_delay_s {
+                    self.armed = false;
+                    self.touchdown_at = None;
+                    self.takeoff_at = None;
+                    self.event(now, "landed, disarmed".into());
+                }
+            }
+        } else {
+            self.touchdown_at = None;
+        }
+        let step = (self.pos[0] - before[0]).hypot(self.pos[1] - before[1]);
+        self.report.distance_m += f64::from(step);
+        let v = self.vel[0].hypot(self.vel[1]);
+        self.report.max_speed_mps = self.report.max_speed_mps.max(v);
+    }
+
+    /// [`Dynamics::Agile`]: the speed- and acceleration-limited point.
+    fn physics_agile(&mut self, dt: f32, now: f64) {
         let ap = self.cfg.flavour;
         let land_target = |p: [f32; 3]| [p[0], p[1], 0.0];
         let goal = if !self.armed {
@@ -995,6 +1381,37 @@ impl Sitl {
 
     fn telemetry(&mut self, now: f64) {
         let ms = (now * 1000.0) as u32;
+        let delay = self.cfg.ready_delay_s;
+        if self.cfg.start_airborne_m.is_none() && delay > 0.0 {
+            const SAID: [(f64, &str); 3] = [
+                (0.25, "GPS 1: detected as u-blox at 230400 baud"),
+                (0.5, "EKF3 IMU0 origin set"),
+                (1.0, "EKF3 IMU0 is using GPS"),
+            ];
+            while let Some(&(at, text)) = SAID.get(usize::from(self.ready_said)) {
+                if now < at * delay {
+                    break;
+                }
+                self.ready_said += 1;
+                self.event(now, format!("says: {text}"));
+                self.emit(now, msg::statustext(MavSeverity::MAV_SEVERITY_INFO, text));
+            }
+        }
+        if self.status_timer.due(now) {
+            if self.cfg.flavour == Autopilot::ArduPilot {
+                let flags = if self.ready(now) {
+                    msg::EKF_READY
+                } else {
+                    0x0001 | 0x0080 // attitude, constant-position mode
+                };
+                self.emit(now, msg::ekf_status(flags));
+            }
+            let landed = self.landed_state();
+            self.emit(now, msg::extended_sys_state(landed));
+        }
+        if !self.ready(now) {
+            return;
+        }
         if self.intervals[0].is_some() && self.local_timer.due(now) {
             let m = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
                 time_boot_ms: ms,
@@ -1057,7 +1474,11 @@ mod tests {
     }
 
     fn guided_airborne(alt: f32) -> Sitl {
-        let mut s = Sitl::new(SitlConfig::default()).unwrap();
+        guided_airborne_in(SitlConfig::agile(Autopilot::ArduPilot), alt)
+    }
+
+    fn guided_airborne_in(cfg: SitlConfig, alt: f32) -> Sitl {
+        let mut s = Sitl::new(cfg).unwrap();
         s.armed = true;
         s.mode = copter::GUIDED;
         s.pos = [0.0, 0.0, -alt];
@@ -1135,7 +1556,7 @@ mod tests {
 
     #[test]
     fn telemetry_streams_only_at_the_requested_rates() {
-        let mut s = Sitl::new(SitlConfig::default()).unwrap();
+        let mut s = Sitl::new(SitlConfig::agile(Autopilot::ArduPilot)).unwrap();
         let count = |s: &Sitl, id: u32| {
             s.outbound
                 .iter()
@@ -1155,11 +1576,14 @@ mod tests {
             target_component: 1,
             confirmation: 0,
         };
-        // nothing streams until asked
+        // no position streams until asked
         for i in 0..1000 {
             s.telemetry(f64::from(i) * 0.001);
         }
-        assert_eq!(s.outbound.len(), 0);
+        assert_eq!(
+            count(&s, msg::ID_LOCAL_POSITION_NED) + count(&s, msg::ID_GLOBAL_POSITION_INT),
+            0
+        );
         assert_eq!(
             s.command(1.0, &interval(32, 50_000.0)),
             MavResult::MAV_RESULT_ACCEPTED
@@ -1192,7 +1616,7 @@ mod tests {
 
     #[test]
     fn takeoff_refused_unless_armed_in_guided() {
-        let mut s = Sitl::new(SitlConfig::default()).unwrap();
+        let mut s = Sitl::new(SitlConfig::agile(Autopilot::ArduPilot)).unwrap();
         let cmd = |command, p1: f32, p2: f32, p7: f32| COMMAND_LONG_DATA {
             param1: p1,
             param2: p2,
@@ -1229,11 +1653,7 @@ mod tests {
 
     #[test]
     fn px4_refuses_offboard_without_setpoints_and_leaves_it_when_they_stop() {
-        let mut s = Sitl::new(SitlConfig {
-            flavour: Autopilot::Px4,
-            ..SitlConfig::default()
-        })
-        .unwrap();
+        let mut s = Sitl::new(SitlConfig::for_flavour(Autopilot::Px4)).unwrap();
         let [p1, p2, p3] = Autopilot::Px4.set_mode_params(px4::OFFBOARD);
         let offboard = COMMAND_LONG_DATA {
             param1: p1,
@@ -1290,5 +1710,207 @@ mod tests {
         s.setpoint(1.0, &sp);
         assert_eq!(s.report.setpoints_outside_area, 1);
         assert_eq!(s.target, Some([500.0, 0.0, -50.0]));
+    }
+
+    // ArduCopter as measured against a real ArduPilot SITL (issue: take-off
+    // to holding 50 m in 26.9 s, RTL to disarmed 77-81 s from up to 177 m,
+    // 4.4 m behind 3.5 m steps, up to 19.7 m (mean 15.9 m) behind 8 m
+    // steps); the copter dynamics must land within 25 % of each.
+
+    const DT: f32 = 1.0 / 200.0;
+
+    fn copter() -> SitlConfig {
+        SitlConfig {
+            ready_delay_s: 0.0,
+            ..SitlConfig::default()
+        }
+    }
+
+    fn cmd(command: MavCmd, p1: f32, p2: f32, p7: f32) -> COMMAND_LONG_DATA {
+        COMMAND_LONG_DATA {
+            param1: p1,
+            param2: p2,
+            param3: 0.0,
+            param4: 0.0,
+            param5: 0.0,
+            param6: 0.0,
+            param7: p7,
+            command,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        }
+    }
+
+    fn within(x: f64, want: f64, frac: f64) -> bool {
+        (x - want).abs() <= frac * want
+    }
+
+    #[test]
+    fn copter_takes_off_to_50_m_in_arducopters_time() {
+        let mut s = Sitl::new(copter()).unwrap();
+        let guided = cmd(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 4.0, 0.0);
+        assert_eq!(s.command(3.0, &guided), MavResult::MAV_RESULT_ACCEPTED);
+        let arm = cmd(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0, 0.0);
+        assert_eq!(s.command(3.0, &arm), MavResult::MAV_RESULT_ACCEPTED);
+        let takeoff = cmd(MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 50.0);
+        assert_eq!(s.command(3.0, &takeoff), MavResult::MAV_RESULT_ACCEPTED);
+        // the bridge's test: within 1 m and |vz| < 0.5 m/s for 1 s
+        let (mut t, mut held_since) = (3.0, None);
+        let mut top_climb = 0.0f32;
+        while t < 80.0 {
+            t += f64::from(DT);
+            s.physics(DT, t);
+            top_climb = top_climb.max(-s.vel[2]);
+            let ok = (s.pos[2] + 50.0).abs() <= 1.0 && s.vel[2].abs() < 0.5;
+            match (ok, held_since) {
+                (false, _) => held_since = None,
+                (true, None) => held_since = Some(t),
+                (true, Some(h)) if t - h >= 1.0 => break,
+                _ => {}
+            }
+        }
+        let took = t - 3.0;
+        eprintln!("take-off to holding 50 m: {took:.1} s (ArduPilot 26.9 s)");
+        assert!(within(took, 26.9, 0.25), "{took}");
+        assert!((top_climb - 2.5).abs() < 0.01, "WPNAV_SPEED_UP: {top_climb}");
+    }
+
+    /// RTL from `(north, east)` at 50 m to landed and disarmed, s.
+    fn rtl_time(from: [f32; 2]) -> f64 {
+        let mut s = guided_airborne_in(copter(), 50.0);
+        s.pos = [from[0], from[1], -50.0];
+        s.target = Some(s.pos);
+        s.set_mode(0.0, copter::RTL, "test");
+        let mut t = 0.0;
+        while s.armed && t < 300.0 {
+            t += f64::from(DT);
+            s.physics(DT, t);
+            assert!(s.vel[0].hypot(s.vel[1]) <= 10.0 + 1e-3);
+        }
+        assert!(!s.armed && s.pos[2] == 0.0);
+        assert!(s.pos[0].hypot(s.pos[1]) < 2.0, "landed home: {:?}", s.pos);
+        t
+    }
+
+    #[test]
+    fn copter_rtl_takes_arducopters_time() {
+        let near = rtl_time([150.0, -94.0]); // 177 m out
+        let corner = rtl_time([300.0, 300.0]); // 424 m: the area's far corner from (100, 100)
+        eprintln!("RTL: 177 m {near:.1} s (ArduPilot 77-81 s), 424 m {corner:.1} s");
+        assert!(within(near, 79.0, 0.25), "{near}");
+        assert!(corner > 100.0, "{corner}");
+    }
+
+    /// Lag behind a target moving `step` m east at each 1 s slot, over
+    /// `slots` slots after 20 to settle: `(mean, max)` of the distance from
+    /// the newest target sampled at every physics step (as a log of the
+    /// 20 Hz telemetry against the targets sent measures it), and the mean
+    /// distance from the slot's target at each slot's end. Position-only
+    /// targets as the bridge re-sends them, or (`feed_forward`) the
+    /// target moving along the slot with the velocity `step / 1 s`.
+    fn lag_behind_steps(step: f32, slots: u32, feed_forward: bool) -> (f32, f32, f32) {
+        let mut s = guided_airborne_in(copter(), 50.0);
+        let (mut t, mut goal) = (0.0f64, 0.0f32);
+        let (mut sum, mut max, mut n, mut end_sum) = (0.0f32, 0.0f32, 0u32, 0.0f32);
+        for k in 0..20 + slots {
+            let from = goal;
+            goal += step;
+            for i in 0..200 {
+                let f = (i + 1) as f32 / 200.0;
+                if i % 10 == 0 {
+                    let m = if feed_forward {
+                        let ned = [0.0, from + f * step, -50.0];
+                        msg::position_velocity_target((1, 1), 0, ned, [0.0, step, 0.0])
+                    } else {
+                        msg::position_target((1, 1), 0, [0.0, goal, -50.0])
+                    };
+                    let MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) = m else {
+                        unreachable!()
+                    };
+                    s.setpoint(t, &sp);
+                }
+                t += f64::from(DT);
+                s.physics(DT, t);
+                if k >= 20 {
+                    let lag = (goal - s.pos[1]).abs();
+                    sum += lag;
+                    max = max.max(lag);
+                    n += 1;
+                }
+            }
+            if k >= 20 {
+                end_sum += (goal - s.pos[1]).abs();
+            }
+        }
+        (sum / n as f32, max, end_sum / slots as f32)
+    }
+
+    #[test]
+    fn copter_lags_behind_steps_as_arducopter_does() {
+        let (small, _, small_end) = lag_behind_steps(3.5, 40, false);
+        let (big, big_max, big_end) = lag_behind_steps(8.0, 40, false);
+        let (_, _, ff_end) = lag_behind_steps(8.0, 40, true);
+        eprintln!(
+            "lag, position only: 3.5 m steps mean {small:.2} m (ArduPilot 4.4); 8 m steps mean \
+             {big:.2} m, max {big_max:.2} m (15.9, 19.7); at the slot's end {small_end:.2} m and \
+             {big_end:.2} m; with the velocity feed-forward {ff_end:.2} m"
+        );
+        assert!(within(f64::from(small), 4.4, 0.25), "{small}");
+        assert!(within(f64::from(big), 15.9, 0.25), "{big}");
+        assert!(within(f64::from(big_max), 19.7, 0.25), "{big_max}");
+        // the velocity feed-forward along the moving target leads: the
+        // copter ends each slot near where the policy wanted it
+        assert!(ff_end < 0.1 * big_end, "{ff_end} vs {big_end}");
+    }
+
+    #[test]
+    fn copter_is_ready_only_after_the_ekf_delay() {
+        let mut s = Sitl::new(SitlConfig::default()).unwrap();
+        let interval = cmd(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 32.0, 50_000.0, 0.0);
+        assert_eq!(s.command(0.5, &interval), MavResult::MAV_RESULT_ACCEPTED);
+        let arm = cmd(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0, 0.0);
+        assert_eq!(s.command(30.0, &arm), MavResult::MAV_RESULT_FAILED);
+        let mut first_position = None;
+        let mut texts = Vec::new();
+        let mut ekf = Vec::new();
+        for i in 0..50_000 {
+            let t = 0.5 + f64::from(i) * 0.001;
+            s.telemetry(t);
+            for (_, m) in s.outbound.drain(..) {
+                match m {
+                    MavMessage::LOCAL_POSITION_NED(_) => {
+                        first_position.get_or_insert(t);
+                    }
+                    MavMessage::STATUSTEXT(d) => texts.push((t, msg::statustext_text(&d))),
+                    MavMessage::EKF_STATUS_REPORT(d) => ekf.push((t, d.flags.bits())),
+                    _ => {}
+                }
+            }
+        }
+        let first = first_position.expect("positions after the delay");
+        assert!((40.0..40.1).contains(&first), "{first}");
+        assert_eq!(texts.len(), 4, "{texts:?}"); // the refused arm's PreArm and three milestones
+        assert!(texts[0].1.starts_with("PreArm"));
+        assert!(texts[3].1.contains("using GPS") && (texts[3].0 - 40.0).abs() < 0.01);
+        assert!(ekf.iter().all(|&(t, f)| (f == msg::EKF_READY) == (t >= 40.0)));
+        assert_eq!(s.command(41.0, &arm), MavResult::MAV_RESULT_ACCEPTED);
+    }
+
+    #[test]
+    fn a_vehicle_may_boot_airborne_in_the_mission_mode() {
+        let mut s = Sitl::new(SitlConfig {
+            start_airborne_m: Some(30.0),
+            ..SitlConfig::default()
+        })
+        .unwrap();
+        assert!(s.armed && s.airborne() && s.mode == copter::GUIDED);
+        assert_eq!(s.landed_state(), MavLandedState::MAV_LANDED_STATE_IN_AIR);
+        assert!(s.ready(0.0));
+        // it holds its position and altitude
+        for i in 0..400 {
+            s.physics(DT, f64::from(i) * f64::from(DT));
+        }
+        assert!((s.pos[2] + 30.0).abs() < 1e-3 && s.pos[0].abs() < 1e-3);
     }
 }
