@@ -730,7 +730,13 @@ mod tests {
         // the metrics do not depend on the reward mode
         assert_eq!(m.f1, m_s.f1);
         assert_eq!(m.f2, m_i.f2);
-        assert_eq!(slot, SlotInfo { reward: slot.reward, ..slot_s });
+        assert_eq!(
+            slot,
+            SlotInfo {
+                reward: slot.reward,
+                ..slot_s
+            }
+        );
         // slot 1: every mode pays 0.91111 (nothing came before)
         for r in [p1, s1, i1] {
             assert!((r - 0.91111).abs() < 2e-4, "{r}");
@@ -742,7 +748,12 @@ mod tests {
         assert!((s2 - f2 / e2).abs() < 1e-6);
         assert!((p2 - m.f1 / m.f2).abs() < 1e-6);
         // increment: the running ratio's change, so r1 + r2 = f1 / f2
-        assert!((i1 + i2 - m.f1 / m.f2).abs() < 1e-6, "{} {}", i1 + i2, m.f1 / m.f2);
+        assert!(
+            (i1 + i2 - m.f1 / m.f2).abs() < 1e-6,
+            "{} {}",
+            i1 + i2,
+            m.f1 / m.f2
+        );
     }
 
     #[test]
@@ -772,7 +783,11 @@ mod tests {
         ];
         for (k, w) in want.iter().enumerate() {
             for c in 0..3 {
-                assert!((o[3 + 3 * k + c] - w[c]).abs() < 1e-6, "rank {k}: {:?}", &o[3 + 3 * k..6 + 3 * k]);
+                assert!(
+                    (o[3 + 3 * k + c] - w[c]).abs() < 1e-6,
+                    "rank {k}: {:?}",
+                    &o[3 + 3 * k..6 + 3 * k]
+                );
             }
         }
         assert_eq!(o[15], 9.0, "nothing written past the observation");

@@ -134,10 +134,16 @@ impl CopterState {
         );
         self.acc = [self.acc[0] + da[0], self.acc[1] + da[1]];
         self.vel = cap(
-            [self.vel[0] + self.acc[0] * dt, self.vel[1] + self.acc[1] * dt],
+            [
+                self.vel[0] + self.acc[0] * dt,
+                self.vel[1] + self.acc[1] * dt,
+            ],
             lim.speed_mps,
         );
-        self.pos = [self.pos[0] + self.vel[0] * dt, self.pos[1] + self.vel[1] * dt];
+        self.pos = [
+            self.pos[0] + self.vel[0] * dt,
+            self.pos[1] + self.vel[1] * dt,
+        ];
     }
 }
 
@@ -169,8 +175,9 @@ mod tests {
         for _ in 0..6000 {
             s.step(&L, [300.0, 100.0], [0.0; 2], dt);
             let a = libm::sqrtf(s.acc[0] * s.acc[0] + s.acc[1] * s.acc[1]);
-            let j = libm::sqrtf((s.acc[0] - prev_acc[0]).powi(2) + (s.acc[1] - prev_acc[1]).powi(2))
-                / dt;
+            let j =
+                libm::sqrtf((s.acc[0] - prev_acc[0]).powi(2) + (s.acc[1] - prev_acc[1]).powi(2))
+                    / dt;
             assert!(speed(&s) <= L.speed_mps + 1e-4);
             assert!(a <= L.accel_mps2 + 1e-4);
             assert!(j <= L.jerk_mps3 + 1e-2, "{j}");

@@ -629,9 +629,21 @@ impl Scenario {
         check("rotor_area_m2", self.rotor_area_m2, NonNegative)?;
         check("xi", self.xi, Positive)?;
         check("border_penalty", self.border_penalty, NonNegative)?;
-        check("copter_speed_mps", self.copter_speed_mps, closed(0.1, 100.0))?;
-        check("copter_accel_mps2", self.copter_accel_mps2, closed(0.1, 100.0))?;
-        check("copter_jerk_mps3", self.copter_jerk_mps3, closed(0.1, 1000.0))?;
+        check(
+            "copter_speed_mps",
+            self.copter_speed_mps,
+            closed(0.1, 100.0),
+        )?;
+        check(
+            "copter_accel_mps2",
+            self.copter_accel_mps2,
+            closed(0.1, 100.0),
+        )?;
+        check(
+            "copter_jerk_mps3",
+            self.copter_jerk_mps3,
+            closed(0.1, 1000.0),
+        )?;
         check("copter_pos_gain", self.copter_pos_gain, closed(0.01, 100.0))?;
         check("copter_vel_gain", self.copter_vel_gain, closed(0.01, 100.0))?;
         Ok(())

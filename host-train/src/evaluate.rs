@@ -178,9 +178,9 @@ pub fn compare(evals: &[Evaluation]) -> String {
     for m in &first.summary {
         out += &format!("{:<18}", m.metric);
         for e in evals {
-            let cell = e
-                .get(m.metric)
-                .map_or("-".to_owned(), |s| format!("{:.4} +- {:.4}", s.mean, s.ci95));
+            let cell = e.get(m.metric).map_or("-".to_owned(), |s| {
+                format!("{:.4} +- {:.4}", s.mean, s.ci95)
+            });
             out += &format!(" {cell:>width$}");
         }
         out.push('\n');

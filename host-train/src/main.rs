@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
 
+use aerocharge_mavlink_bridge::bridge::SignalAction;
+use aerocharge_mavlink_bridge::sitl::Dynamics;
 use aerocharge_mavlink_bridge::{Bridge, BridgeConfig, EndAction, Link, Sitl, SitlConfig};
 use aerocharge_train::{bench, evaluate, policy, scenario_file, trace, train};
 use anyhow::{bail, Context, Result};
@@ -178,6 +180,18 @@ enum Command {
         /// Write the bridge's report (slots, events, counters) as JSON.
         #[arg(long)]
         report: Option<PathBuf>,
+        /// On SIGINT / SIGTERM: stop the mission and command rtl, land or loiter (a second signal aborts at once).
+        #[arg(long, default_value = "rtl")]
+        on_signal: String,
+        /// Wait this long for the vehicle's position estimate (a cold ArduPilot SITL needs about 41 s), s.
+        #[arg(long, default_value_t = 120.0)]
+        ready_timeout: f64,
+        /// Send position-only targets (no velocity feed-forward along the slot).
+        #[arg(long)]
+        no_feed_forward: bool,
+        /// Wait this long for landed and disarmed after the end command, s (default: from the distance home and the altitude; 0: do not wait).
+        #[arg(long)]
+        landing_timeout: Option<f64>,
     },
     /// A SITL-style simulated vehicle that scores the flown trajectory.
     Sitl {
@@ -217,6 +231,15 @@ enum Command {
         /// Give up after this many simulated seconds.
         #[arg(long, default_value_t = 1200.0)]
         max_time: f64,
+        /// Vehicle dynamics: copter (ArduCopter's controller and rates, as measured) or agile; default copter for ardupilot, agile for px4.
+        #[arg(long)]
+        dynamics: Option<String>,
+        /// Seconds after boot before the EKF navigates and positions flow (0: at once).
+        #[arg(long, default_value_t = 40.0)]
+        ready_delay: f64,
+        /// Boot flying at this altitude (m), armed, in GUIDED / OFFBOARD (a vehicle to re-attach to).
+        #[arg(long)]
+        start_airborne: Option<f32>,
         /// Write the flown episode's metrics, track and events as JSON.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -361,9 +384,14 @@ fn run(cli: Cli) -> Result<()> {
                     let blob = policy_blob(n)?;
                     let mut p = load_policy(n, blob.as_deref(), &s)?;
                     let bar = progress(episodes as u64, "episodes");
-                    all.push(evaluate::evaluate(&s, n, p.as_mut(), episodes, seed, || {
-                        bar.inc(1)
-                    })?);
+                    all.push(evaluate::evaluate(
+                        &s,
+                        n,
+                        p.as_mut(),
+                        episodes,
+                        seed,
+                        || bar.inc(1),
+                    )?);
                     bar.finish_and_clear();
                 }
                 emit(&evaluate::compare(&all))?;
@@ -519,6 +547,10 @@ fn run(cli: Cli) -> Result<()> {
             end,
             mavlink1,
             report,
+            on_signal,
+            ready_timeout,
+            no_feed_forward,
+            landing_timeout,
         } => {
             let s = scenario_file::load(scenario.as_deref())?;
             let blob = std::fs::read(&policy)
@@ -531,6 +563,12 @@ fn run(cli: Cli) -> Result<()> {
                 time_scale,
                 end: end.parse::<EndAction>().map_err(anyhow::Error::msg)?,
                 allow_mavlink1: mavlink1,
+                on_signal: on_signal
+                    .parse::<SignalAction>()
+                    .map_err(anyhow::Error::msg)?,
+                ready_timeout_s: ready_timeout,
+                feed_forward: !no_feed_forward,
+                landing_timeout_s: landing_timeout,
                 ..BridgeConfig::default()
             };
             let log: Option<Box<dyn std::io::Write + Send>> = match &log {
@@ -540,8 +578,23 @@ fn run(cli: Cli) -> Result<()> {
                 ))),
                 None => None,
             };
-            let stop = AtomicBool::new(false);
+            let stop = std::sync::Arc::new(AtomicBool::new(false));
+            let signal = std::sync::Arc::new(AtomicBool::new(false));
             let mut bridge = Bridge::connect(cfg, &blob, &connect, log)?;
+            bridge.set_signal(signal.clone());
+            {
+                let (stop, signal) = (stop.clone(), signal.clone());
+                // the first signal ends the mission cleanly, a second aborts
+                ctrlc::set_handler(move || {
+                    if signal.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                    }
+                })
+                .context("cannot install the signal handler")?;
+            }
+            // every event as it happens, on stderr (progress, the
+            // autopilot's STATUSTEXT, commands, pauses)
+            bridge.on_event(|e| eprintln!("{:9.2} s  {:?}  {}", e.t_s, e.kind, e.detail));
             let flown = bridge.fly(&stop);
             let r = bridge.report();
             if let Some(p) = &report {
@@ -558,9 +611,6 @@ fn run(cli: Cli) -> Result<()> {
                 r.reconnects,
                 r.landed
             ))?;
-            for e in &r.events {
-                emitln(&format!("{:9.2} s  {:?}  {}", e.t_s, e.kind, e.detail))?;
-            }
         }
         Command::Sitl {
             listen,
@@ -576,14 +626,25 @@ fn run(cli: Cli) -> Result<()> {
             pilot_takeover,
             max_time,
             out,
+            dynamics,
+            ready_delay,
+            start_airborne,
         } => {
             let s = scenario_file::load(scenario.as_deref())?;
             let blackout = match blackout {
                 Some(b) => Some(parse_interval(&b)?),
                 None => None,
             };
+            let flavour = flavour.parse()?;
+            let base = SitlConfig::for_flavour(flavour);
+            let dynamics = match dynamics {
+                Some(d) => d.parse::<Dynamics>().map_err(anyhow::Error::msg)?,
+                None => base.dynamics,
+            };
             let cfg = SitlConfig {
-                flavour: flavour.parse()?,
+                dynamics,
+                ready_delay_s: ready_delay,
+                start_airborne_m: start_airborne,
                 scenario: s,
                 seed,
                 origin_m: origin.as_deref().map(parse_point).transpose()?,
@@ -594,7 +655,7 @@ fn run(cli: Cli) -> Result<()> {
                 blackout,
                 pilot_takeover_s: pilot_takeover,
                 max_time_s: max_time,
-                ..SitlConfig::default()
+                ..base
             };
             let vehicle = Sitl::new(cfg)?;
             // a bare HOST:PORT listens on UDP; anything else is a rust-mavlink address

@@ -785,9 +785,9 @@ impl Trainer {
                 pending.push_back((obs, a, r));
                 if pending.len() == cfg.n_step {
                     // sum_{k<n} gamma^k r_{t+k}, in f64, oldest first
-                    let (ret, _) = pending
-                        .iter()
-                        .fold((0.0f64, 1.0f64), |(s, d), p| (s + d * p.2 as f64, d * gamma));
+                    let (ret, _) = pending.iter().fold((0.0f64, 1.0f64), |(s, d), p| {
+                        (s + d * p.2 as f64, d * gamma)
+                    });
                     let (o0, a0, _) = pending.pop_front().expect("n >= 2 entries");
                     self.ck.replay.push(&o0[..n], &a0, ret as f32, &next[..n]);
                 }
@@ -1048,7 +1048,11 @@ mod tests {
         t.episode().unwrap();
         let r = tour_rewards(&cfg, &sc, 0);
         let got = t.ck.replay.buffer().rewards();
-        assert_eq!(got.len(), r.len() - 2, "the last n - 1 slots are not stored");
+        assert_eq!(
+            got.len(),
+            r.len() - 2,
+            "the last n - 1 slots are not stored"
+        );
         let g = cfg.sac.gamma;
         for (k, x) in got.iter().enumerate() {
             let want = r[k] as f64 + g * r[k + 1] as f64 + g * g * r[k + 2] as f64;
@@ -1093,8 +1097,7 @@ mod tests {
             .collect();
         assert_eq!(f1.len(), 6);
         let best: BestEval =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("best.json")).unwrap())
-                .unwrap();
+            serde_json::from_str(&std::fs::read_to_string(dir.join("best.json")).unwrap()).unwrap();
         let max = f1.iter().cloned().fold(f64::MIN, f64::max);
         assert_eq!(best.f1_mean, max);
         let first = f1.iter().position(|&x| x == max).unwrap();
@@ -1102,7 +1105,11 @@ mod tests {
         let blob = std::fs::read(dir.join("policy-best.bin")).unwrap();
         let mut p = KernelPolicy::new(&blob, &sc).unwrap();
         let e = evaluate(&sc, "best", &mut p, cfg.eval_episodes, EVAL_SEED, || {}).unwrap();
-        assert_eq!(e.get("f1").unwrap().mean, max, "the saved actor is the evaluated one");
+        assert_eq!(
+            e.get("f1").unwrap().mean,
+            max,
+            "the saved actor is the evaluated one"
+        );
     }
 
     #[test]
@@ -1124,9 +1131,27 @@ mod tests {
         let e = load_train_config(&path).unwrap_err().to_string();
         assert!(e.contains("tuor"), "{e}");
         for (f, c) in [
-            ("updates_per_step", TrainConfig { updates_per_step: 0, ..cfg.clone() }),
-            ("warmup_epsilon", TrainConfig { warmup_epsilon: 1.5, ..cfg.clone() }),
-            ("n_step", TrainConfig { n_step: 0, ..cfg.clone() }),
+            (
+                "updates_per_step",
+                TrainConfig {
+                    updates_per_step: 0,
+                    ..cfg.clone()
+                },
+            ),
+            (
+                "warmup_epsilon",
+                TrainConfig {
+                    warmup_epsilon: 1.5,
+                    ..cfg.clone()
+                },
+            ),
+            (
+                "n_step",
+                TrainConfig {
+                    n_step: 0,
+                    ..cfg.clone()
+                },
+            ),
         ] {
             assert!(c.validate().unwrap_err().to_string().contains(f), "{f}");
         }

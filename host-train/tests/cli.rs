@@ -414,6 +414,8 @@ fn bridge_flies_the_sitl_vehicle_through_the_cli() {
     let (mut sitl, listen) = spawn_sitl(
         "ardupilot",
         &[
+            "--ready-delay",
+            "5",
             "--max-time",
             "300",
             "--scenario",
@@ -467,7 +469,7 @@ fn bridge_flies_the_sitl_vehicle_through_the_cli() {
 fn a_refused_handshake_fails_cleanly_and_keeps_the_report() {
     let dir = std::env::temp_dir().join(format!("aerocharge-cli-refused-{}", std::process::id()));
     let policy = tiny_policy(&dir, "10", "8,8");
-    let (mut sitl, listen) = spawn_sitl("px4", &["--max-time", "60"]);
+    let (mut sitl, listen) = spawn_sitl("px4", &["--max-time", "60", "--ready-delay", "0"]);
     let report = dir.join("report.json");
     let out = aerocharge(&[
         "bridge",
@@ -528,10 +530,19 @@ fn recipe_config_best_policy_compare_trace_and_diagnose() {
         d,
     ]);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(stdout.contains("best evaluation after episode"), "{stdout}");
     let toml = std::fs::read_to_string(dir.join("config.toml")).unwrap();
-    for key in ["warmup = \"tour\"", "learning_starts = 30", "observation = \"ego\"", "reward = \"slot-ratio\""] {
+    for key in [
+        "warmup = \"tour\"",
+        "learning_starts = 30",
+        "observation = \"ego\"",
+        "reward = \"slot-ratio\"",
+    ] {
         assert!(toml.contains(key), "{key} not in\n{toml}");
     }
     let best = dir.join("policy-best.bin");
@@ -540,32 +551,64 @@ fn recipe_config_best_policy_compare_trace_and_diagnose() {
     // several policies side by side, one column each
     let trace = dir.join("trace.csv");
     let out = aerocharge(&[
-        "evaluate", "--scenario", s, "--episodes", "2", "--policy",
-        best.to_str().unwrap(), dir.join("policy.bin").to_str().unwrap(), "tour",
+        "evaluate",
+        "--scenario",
+        s,
+        "--episodes",
+        "2",
+        "--policy",
+        best.to_str().unwrap(),
+        dir.join("policy.bin").to_str().unwrap(),
+        "tour",
     ]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(text.contains("vs tour"), "{text}");
     let f1 = text.lines().find(|l| l.starts_with("f1 ")).unwrap();
     assert_eq!(f1.matches("+-").count(), 3, "{f1}");
     // one policy's first episode, slot by slot
     let out = aerocharge(&[
-        "evaluate", "--scenario", s, "--episodes", "1", "--policy", "tour",
-        "--trace", trace.to_str().unwrap(),
+        "evaluate",
+        "--scenario",
+        s,
+        "--episodes",
+        "1",
+        "--policy",
+        "tour",
+        "--trace",
+        trace.to_str().unwrap(),
     ]);
     assert!(out.status.success());
     let csv = std::fs::read_to_string(&trace).unwrap();
     assert_eq!(csv.lines().count(), 21);
     assert!(csv.starts_with("t,x,y,p_u,"));
     fails_with(
-        &aerocharge(&["evaluate", "--policy", "tour", "hover", "--trace", trace.to_str().unwrap()]),
+        &aerocharge(&[
+            "evaluate",
+            "--policy",
+            "tour",
+            "hover",
+            "--trace",
+            trace.to_str().unwrap(),
+        ]),
         "--trace takes one --policy",
     );
     // the critic against Monte-Carlo returns
     let out = aerocharge(&["diagnose", "--run", d, "--episodes", "2", "--bucket", "10"]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(text.contains("critic against soft Monte-Carlo returns, 2 episodes"), "{text}");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("critic against soft Monte-Carlo returns, 2 episodes"),
+        "{text}"
+    );
     assert_eq!(text.lines().count(), 2 + 3, "{text}");
     // a bad config names the field
     let bad = tmp("bad-recipe.toml", "[train]\nupdates_per_step = 0\n");
@@ -573,4 +616,94 @@ fn recipe_config_best_policy_compare_trace_and_diagnose() {
         &aerocharge(&["train", "--config", bad.to_str().unwrap(), "--out", d]),
         "updates_per_step",
     );
+}
+
+#[test]
+fn sigterm_stops_the_mission_commands_rtl_and_keeps_log_and_report() {
+    let dir = std::env::temp_dir().join(format!("aerocharge-cli-signal-{}", std::process::id()));
+    let policy = tiny_policy(&dir, "10", "8,8");
+    let scenario = tmp("signal.toml", "slots = 60\n");
+    let sitl_json = dir.join("sitl.json");
+    let (mut sitl, listen) = spawn_sitl(
+        "ardupilot",
+        &[
+            "--ready-delay",
+            "0",
+            "--max-time",
+            "400",
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--out",
+            sitl_json.to_str().unwrap(),
+        ],
+    );
+    let (log, report) = (dir.join("signal.csv"), dir.join("signal.json"));
+    let bridge = Command::new(env!("CARGO_BIN_EXE_aerocharge"))
+        .args([
+            "bridge",
+            "--policy",
+            policy.to_str().unwrap(),
+            "--connect",
+            &format!("udpout:{listen}"),
+            "--time-scale",
+            "10",
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--log",
+            log.to_str().unwrap(),
+            "--report",
+            report.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // wait for the mission to be 5 slots in (the log is flushed per slot)
+    let slots = |text: &str| {
+        text.lines()
+            .filter(|l| l.split(',').nth(1) == Some("slot"))
+            .count()
+    };
+    let started = std::time::Instant::now();
+    while slots(&std::fs::read_to_string(&log).unwrap_or_default()) < 5 {
+        assert!(
+            started.elapsed().as_secs() < 60,
+            "the mission never started"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let killed = Command::new("kill")
+        .args(["-TERM", &bridge.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let out = bridge.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("error: interrupted: Rtl commanded (accepted)"),
+        "{stderr}"
+    );
+    let csv = std::fs::read_to_string(&log).unwrap();
+    let flown = slots(&csv);
+    assert!((5..60).contains(&flown), "{flown} slots in the log");
+    assert!(csv.contains(",Signal,") && csv.contains("MAV_CMD_NAV_RETURN_TO_LAUNCH accepted"));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(
+        r["outcome"]["Aborted"]
+            .as_str()
+            .unwrap()
+            .contains("interrupted"),
+        "{}",
+        r["outcome"]
+    );
+    assert_eq!(r["slots"].as_array().unwrap().len(), flown);
+    // the vehicle flew home and landed on RTL
+    let status = sitl.wait().unwrap();
+    assert!(status.success());
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&sitl_json).unwrap()).unwrap();
+    assert_eq!(v["final_mode"], "RTL");
+    assert_eq!(v["landed"], true);
 }

@@ -57,6 +57,7 @@
 
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use aerocharge_core::env::controls;
@@ -66,7 +67,7 @@ use aerocharge_core::{Env, Scenario, ScenarioError, OBS_MAX};
 
 use crate::autopilot::Autopilot;
 use crate::clock::{Clock, Every};
-use crate::dialect::{MavCmd, MavMessage, MavModeFlag, MavResult, MavType};
+use crate::dialect::{MavCmd, MavLandedState, MavMessage, MavModeFlag, MavResult, MavType};
 use crate::frame::AreaFrame;
 use crate::link::{Link, LinkStats};
 use crate::msg;
@@ -79,6 +80,33 @@ pub enum EndAction {
     Rtl,
     /// `MAV_CMD_NAV_LAND` where the mission ended.
     Land,
+}
+
+/// What to do when the bridge is told to stop (SIGINT, SIGTERM): the
+/// mission stops and this is commanded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SignalAction {
+    /// `MAV_CMD_NAV_RETURN_TO_LAUNCH`.
+    Rtl,
+    /// `MAV_CMD_NAV_LAND` where the vehicle is.
+    Land,
+    /// The autopilot's hold mode (ArduPilot LOITER, PX4 AUTO.LOITER).
+    Loiter,
+}
+
+impl std::str::FromStr for SignalAction {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "rtl" => Ok(SignalAction::Rtl),
+            "land" => Ok(SignalAction::Land),
+            "loiter" => Ok(SignalAction::Loiter),
+            _ => Err(format!(
+                "unknown signal action `{s}`: expected `rtl`, `land` or `loiter`"
+            )),
+        }
+    }
 }
 
 impl std::str::FromStr for EndAction {
@@ -138,9 +166,20 @@ pub struct BridgeConfig {
     pub pause_timeout_s: f64,
     /// After the last slot [RTL].
     pub end: EndAction,
-    /// Wait for landing and disarm after the end command, s [120; 0: do
+    /// Wait for landing and disarm after the end command, s [none: derived
+    /// from the distance home and the altitude, [`landing_limit_s`]; 0: do
     /// not wait].
-    pub landing_timeout_s: f64,
+    pub landing_timeout_s: Option<f64>,
+    /// Wait for the vehicle's position estimate (a LOCAL_POSITION_NED and,
+    /// where the autopilot reports one, an EKF on GPS), s [120: a cold
+    /// ArduPilot SITL boot sends its first position after about 41 s].
+    pub ready_timeout_s: f64,
+    /// Send the velocity `step / t_d` with each target, the target moving
+    /// from the previous one along the slot, so the position controller
+    /// leads instead of chasing [true].
+    pub feed_forward: bool,
+    /// Commanded when told to stop ([`Bridge::set_signal`]) [RTL].
+    pub on_signal: SignalAction,
     /// Accept (and send) MAVLink 1 [false].
     pub allow_mavlink1: bool,
 }
@@ -168,7 +207,10 @@ impl Default for BridgeConfig {
             stale_s: 0.5,
             pause_timeout_s: 120.0,
             end: EndAction::Rtl,
-            landing_timeout_s: 120.0,
+            landing_timeout_s: None,
+            ready_timeout_s: 120.0,
+            feed_forward: true,
+            on_signal: SignalAction::Rtl,
             allow_mavlink1: false,
         }
     }
@@ -211,8 +253,13 @@ impl BridgeConfig {
                 return bad(field, v, "> 0");
             }
         }
-        if !(self.landing_timeout_s.is_finite() && self.landing_timeout_s >= 0.0) {
-            return bad("landing_timeout_s", self.landing_timeout_s, ">= 0");
+        if let Some(t) = self.landing_timeout_s {
+            if !(t.is_finite() && t >= 0.0) {
+                return bad("landing_timeout_s", t, ">= 0");
+            }
+        }
+        if !finite_pos(self.ready_timeout_s) {
+            return bad("ready_timeout_s", self.ready_timeout_s, "> 0");
         }
         if let Some(o) = self.origin_m {
             if !AreaFrame::valid_origin(&self.scenario, o) {
@@ -288,6 +335,15 @@ pub enum BridgeError {
     /// The caller asked to stop.
     #[error("stopped")]
     Stopped,
+    /// Told to stop by a signal: the mission stopped and `action` was
+    /// commanded (`accepted` says whether the vehicle acknowledged it).
+    #[error("interrupted: {action:?} commanded ({})", if *.accepted { "accepted" } else { "not acknowledged" })]
+    Signalled {
+        /// The action commanded.
+        action: SignalAction,
+        /// The vehicle acknowledged it.
+        accepted: bool,
+    },
     /// Writing the CSV log failed.
     #[error("log: {0}")]
     Log(std::io::Error),
@@ -321,6 +377,10 @@ pub enum EventKind {
     Reconnect,
     /// A command result.
     Command,
+    /// A STATUSTEXT from the autopilot.
+    Vehicle,
+    /// Told to stop by a signal.
+    Signal,
     /// The mission ended.
     End,
 }
@@ -398,6 +458,76 @@ struct Vehicle {
     armed: bool,
     /// (receive time, north, east, down, vertical speed)
     position: Option<(f64, [f32; 3], f32)>,
+    /// Horizontal velocity (north, east) of that sample, m/s.
+    velocity_ne: [f32; 2],
+    /// The last EKF_STATUS_REPORT's flags, where the autopilot sends them.
+    ekf_flags: Option<u16>,
+    /// The last EXTENDED_SYS_STATE's landed state.
+    landed_state: Option<MavLandedState>,
+}
+
+/// The EKF flags the bridge needs before it flies: horizontal velocity and
+/// absolute horizontal position.
+const EKF_NAVIGATING: u16 = 0x0002 | 0x0010;
+
+/// The target being streamed: from `from` towards `to` over `dur` mission
+/// seconds from `t0` (a fixed point when `dur` is 0).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Stream {
+    from: [f32; 3],
+    to: [f32; 3],
+    t0: f64,
+    dur: f64,
+}
+
+impl Stream {
+    fn fixed(p: [f32; 3]) -> Stream {
+        Stream {
+            from: p,
+            to: p,
+            t0: 0.0,
+            dur: 0.0,
+        }
+    }
+
+    /// Position and velocity of the reference at `t`: along the segment
+    /// at `(to - from) / dur`, then at rest on `to`.
+    fn at(&self, t: f64) -> ([f32; 3], [f32; 3]) {
+        if self.dur <= 0.0 || t >= self.t0 + self.dur {
+            return (self.to, [0.0; 3]);
+        }
+        let f = ((t - self.t0) / self.dur).clamp(0.0, 1.0) as f32;
+        let inv = 1.0 / self.dur as f32;
+        let mut p = [0.0; 3];
+        let mut v = [0.0; 3];
+        for i in 0..3 {
+            let d = self.to[i] - self.from[i];
+            p[i] = self.from[i] + f * d;
+            v[i] = d * inv;
+        }
+        (p, v)
+    }
+}
+
+/// ArduCopter's defaults behind [`landing_limit_s`]: return speed
+/// (`RTL_SPEED` = `WPNAV_SPEED`), descent above 10 m (`WPNAV_SPEED_DN`),
+/// final descent (`LAND_SPEED`), loiter above home (`RTL_LOIT_TIME`).
+const RETURN_MPS: f64 = 10.0;
+const DESCENT_MPS: f64 = 1.5;
+const LAND_MPS: f64 = 0.5;
+const LOITER_S: f64 = 5.0;
+
+/// How long to wait for landed and disarmed after RTL from `distance_m`
+/// out at `altitude_m` (0 m for LAND): twice the time at ArduCopter's
+/// default speeds, plus 30 s. From the far corner of the default area
+/// (424 m, 50 m) that is 208 s; a real ArduPilot needed 77-81 s from 177 m.
+pub fn landing_limit_s(distance_m: f64, altitude_m: f64) -> f64 {
+    let alt = altitude_m.max(0.0);
+    let t = distance_m.max(0.0) / RETURN_MPS
+        + LOITER_S
+        + (alt - 10.0).max(0.0) / DESCENT_MPS
+        + alt.min(10.0) / LAND_MPS;
+    30.0 + 2.0 * t
 }
 
 /// Why the mission is not stepping.
@@ -422,13 +552,18 @@ pub struct Bridge<'p> {
     vehicle: Vehicle,
     link_up: bool,
     acks: Vec<(MavCmd, MavResult)>,
-    stream: Option<[f32; 3]>,
+    stream: Option<Stream>,
     heartbeat: Every,
     resend: Every,
     log: Option<csv_log::CsvLog>,
     /// After an I/O error: when to try reopening, and the backoff.
     broken: Option<(Instant, Duration)>,
     report: BridgeReport,
+    /// Set by a signal handler: stop the mission, command `on_signal`.
+    signal: Option<Arc<AtomicBool>>,
+    /// The signal was seen and is being handled (waits ignore it).
+    ending: bool,
+    on_event: Option<Box<dyn FnMut(&BridgeEvent) + Send>>,
 }
 
 /// First and longest wait before reopening a broken connection.
@@ -514,6 +649,9 @@ impl<'p> Bridge<'p> {
             resend: Every::new(1.0 / cfg.setpoint_hz, 0.0),
             log,
             broken: None,
+            signal: None,
+            ending: false,
+            on_event: None,
             report: BridgeReport {
                 outcome: Outcome::Aborted("not started".into()),
                 autopilot: cfg.autopilot,
@@ -541,7 +679,10 @@ impl<'p> Bridge<'p> {
     /// [`Bridge::run`], keeping the report (and the CSV log, flushed) in
     /// either case: read it with [`Bridge::report`].
     pub fn fly(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
-        let result = self.fly_inner(stop);
+        let mut result = self.fly_inner(stop);
+        if let Err(BridgeError::Signalled { .. }) = result {
+            result = Err(self.on_signal(stop));
+        }
         if let Err(e) = &result {
             self.event(EventKind::End, format!("error: {e}"));
             self.report.outcome = Outcome::Aborted(e.to_string());
@@ -558,6 +699,57 @@ impl<'p> Bridge<'p> {
     /// What the bridge did so far.
     pub fn report(&self) -> &BridgeReport {
         &self.report
+    }
+
+    /// A flag a signal handler sets: once set, the mission stops, the
+    /// configured [`SignalAction`] is commanded and acknowledged (within
+    /// the usual `ack_timeout_s` and `retries`), and [`Bridge::fly`] returns
+    /// [`BridgeError::Signalled`] with the log flushed and the report kept.
+    pub fn set_signal(&mut self, flag: Arc<AtomicBool>) {
+        self.signal = Some(flag);
+    }
+
+    /// Called with every event as it happens (a progress line on stderr,
+    /// say), besides the report and the CSV log.
+    pub fn on_event(&mut self, f: impl FnMut(&BridgeEvent) + Send + 'static) {
+        self.on_event = Some(Box::new(f));
+    }
+
+    /// The signal's end: stop streaming the mission, command the action,
+    /// wait for its ACK. `stop` still aborts at once.
+    fn on_signal(&mut self, stop: &AtomicBool) -> BridgeError {
+        self.ending = true;
+        let action = self.cfg.on_signal;
+        self.event(EventKind::Signal, format!("stopping: {action:?}"));
+        let accepted = match action {
+            SignalAction::Rtl | SignalAction::Land => {
+                self.stream = None;
+                let cmd = if action == SignalAction::Rtl {
+                    MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH
+                } else {
+                    MavCmd::MAV_CMD_NAV_LAND
+                };
+                self.command(
+                    cmd,
+                    [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, 0.0],
+                    stop,
+                )
+            }
+            SignalAction::Loiter => {
+                let r = self.set_mode(self.cfg.autopilot.hold_mode(), stop);
+                self.stream = None;
+                r
+            }
+        };
+        let accepted = match accepted {
+            Ok(()) => true,
+            Err(BridgeError::Stopped) => return BridgeError::Stopped,
+            Err(e) => {
+                self.event(EventKind::Signal, format!("{action:?} failed: {e}"));
+                false
+            }
+        };
+        BridgeError::Signalled { action, accepted }
     }
 
     fn fly_inner(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
@@ -582,6 +774,9 @@ impl<'p> Bridge<'p> {
             // a failing log must not bring the vehicle down: the error
             // surfaces at the end, when the log is flushed
             let _ = l.event(&e);
+        }
+        if let Some(f) = self.on_event.as_mut() {
+            f(&e);
         }
         self.report.events.push(e);
     }
@@ -614,9 +809,21 @@ impl<'p> Bridge<'p> {
             self.send(&msg::gcs_heartbeat());
         }
         if self.resend.due(now) {
-            if let Some(ned) = self.stream {
-                self.send(&msg::position_target(self.target_ids, ms(now), ned));
+            if let Some(st) = self.stream {
+                let m = self.setpoint(&st, now);
+                self.send(&m);
             }
+        }
+    }
+
+    /// The setpoint of stream `st` at `now`: with the feed-forward on and
+    /// the reference moving, position and velocity; else position only.
+    fn setpoint(&self, st: &Stream, now: f64) -> MavMessage {
+        let (p, v) = st.at(now);
+        if self.cfg.feed_forward && v != [0.0; 3] {
+            msg::position_velocity_target(self.target_ids, ms(now), p, v)
+        } else {
+            msg::position_target(self.target_ids, ms(now), p)
         }
     }
 
@@ -704,8 +911,23 @@ impl<'p> Bridge<'p> {
                     && p.z.is_finite() =>
             {
                 self.vehicle.position = Some((now, [p.x, p.y, p.z], p.vz));
+                self.vehicle.velocity_ne = if p.vx.is_finite() && p.vy.is_finite() {
+                    [p.vx, p.vy]
+                } else {
+                    [0.0; 2]
+                };
             }
             MavMessage::COMMAND_ACK(a) => self.acks.push((a.command, a.result)),
+            MavMessage::EKF_STATUS_REPORT(r) if sys as u8 == self.target_ids.0 => {
+                self.vehicle.ekf_flags = Some(r.flags.bits());
+            }
+            MavMessage::EXTENDED_SYS_STATE(x) if sys as u8 == self.target_ids.0 => {
+                self.vehicle.landed_state = Some(x.landed_state);
+            }
+            MavMessage::STATUSTEXT(t) if sys as u8 == self.target_ids.0 => {
+                let text = msg::statustext_text(&t);
+                self.event(EventKind::Vehicle, format!("{:?}: {text}", t.severity));
+            }
             _ => {}
         }
     }
@@ -728,6 +950,17 @@ impl<'p> Bridge<'p> {
             }
             if stop.load(Ordering::Relaxed) {
                 return Err(BridgeError::Stopped);
+            }
+            if !self.ending
+                && self
+                    .signal
+                    .as_ref()
+                    .is_some_and(|s| s.load(Ordering::Relaxed))
+            {
+                return Err(BridgeError::Signalled {
+                    action: self.cfg.on_signal,
+                    accepted: false,
+                });
             }
             let next = self.resend.next().min(self.heartbeat.next()).min(deadline);
             self.clock.sleep_towards(next);
@@ -815,16 +1048,14 @@ impl<'p> Bridge<'p> {
                 stop,
             )?;
         }
-        let t = self.clock.now();
-        if !self.wait_until(t + 5.0, stop, |b| b.vehicle.position.is_some())? {
-            return Err(BridgeError::Timeout(
-                "no LOCAL_POSITION_NED within 5 s".into(),
-            ));
+        self.wait_ready(stop)?;
+        if self.airborne() {
+            return self.reattach(stop);
         }
         let home = self.vehicle.position.map_or([0.0; 3], |p| p.1);
         if ap == Autopilot::Px4 {
             // OFFBOARD needs the stream first
-            self.stream = Some([home[0], home[1], self.altitude_ned()]);
+            self.stream = Some(Stream::fixed([home[0], home[1], self.altitude_ned()]));
             self.pump_for(self.cfg.offboard_lead_s, stop)?;
         }
         self.set_mode(ap.mission_mode(), stop)?;
@@ -838,6 +1069,98 @@ impl<'p> Bridge<'p> {
             )?;
         }
         self.event(EventKind::Handshake, "taking off".into());
+        self.wait_altitude(stop)?;
+        self.fly_to_start(stop)
+    }
+
+    /// Waits for the vehicle's position estimate: a LOCAL_POSITION_NED and,
+    /// where EKF_STATUS_REPORT comes, horizontal velocity and absolute
+    /// position in its flags; a progress event every 5 s.
+    fn wait_ready(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
+        let ready = |b: &Self| {
+            b.vehicle.position.is_some()
+                && b.vehicle
+                    .ekf_flags
+                    .is_none_or(|f| f & EKF_NAVIGATING == EKF_NAVIGATING)
+        };
+        let t0 = self.clock.now();
+        let deadline = t0 + self.cfg.ready_timeout_s;
+        loop {
+            let until = (self.clock.now() + 5.0).min(deadline);
+            if self.wait_until(until, stop, ready)? {
+                let waited = self.clock.now() - t0;
+                self.event(
+                    EventKind::Handshake,
+                    format!("position estimate ready after {waited:.1} s"),
+                );
+                return Ok(());
+            }
+            let now = self.clock.now();
+            if now >= deadline {
+                let why = match (self.vehicle.position.is_some(), self.vehicle.ekf_flags) {
+                    (false, _) => "no LOCAL_POSITION_NED".to_string(),
+                    (true, Some(f)) => format!("EKF flags {f:#06x} lack horizontal position"),
+                    (true, None) => "no position estimate".to_string(),
+                };
+                return Err(BridgeError::Timeout(format!(
+                    "vehicle not ready within {} s: {why}",
+                    self.cfg.ready_timeout_s
+                )));
+            }
+            self.event(
+                EventKind::Handshake,
+                format!(
+                    "waiting for the vehicle's position estimate: {:.0} s of {} s",
+                    now - t0,
+                    self.cfg.ready_timeout_s
+                ),
+            );
+        }
+    }
+
+    /// Armed and in the air already: EXTENDED_SYS_STATE says IN_AIR, or,
+    /// without it, the vehicle is armed more than 1 m up.
+    fn airborne(&self) -> bool {
+        let up = self.vehicle.position.is_some_and(|(_, p, _)| p[2] < -1.0);
+        self.vehicle.armed
+            && match self.vehicle.landed_state {
+                Some(s) => {
+                    s == MavLandedState::MAV_LANDED_STATE_IN_AIR
+                        || (up && s == MavLandedState::MAV_LANDED_STATE_UNDEFINED)
+                }
+                None => up,
+            }
+    }
+
+    /// Re-attaches to a vehicle that is already flying: no arming, no
+    /// take-off; the mission mode if it is not in it, then the mission
+    /// altitude above where it is.
+    fn reattach(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
+        let ap = self.cfg.autopilot;
+        let p = self.vehicle.position.map_or([0.0; 3], |p| p.1);
+        let mode = self.vehicle.mode.map_or("?".into(), |m| ap.mode_name(m));
+        self.event(
+            EventKind::Handshake,
+            format!(
+                "re-attaching: armed and airborne at {:.1} m in {mode}",
+                -p[2]
+            ),
+        );
+        // hold the position, at the mission altitude
+        self.stream = Some(Stream::fixed([p[0], p[1], self.altitude_ned()]));
+        if !self.vehicle.mode.is_some_and(|m| ap.is_mission_mode(m)) {
+            if ap == Autopilot::Px4 {
+                self.pump_for(self.cfg.offboard_lead_s, stop)?;
+            }
+            self.set_mode(ap.mission_mode(), stop)?;
+        }
+        self.wait_altitude(stop)?;
+        self.fly_to_start(stop)
+    }
+
+    /// Waits until the mission altitude is held: within
+    /// `altitude_tolerance_m`, `|v_z| < 0.5` m/s, for 1 s.
+    fn wait_altitude(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
         let want = self.altitude_ned();
         let tol = self.cfg.altitude_tolerance_m;
         let deadline = self.clock.now() + self.cfg.takeoff_timeout_s;
@@ -867,7 +1190,7 @@ impl<'p> Bridge<'p> {
             )));
         }
         self.event(EventKind::Handshake, "altitude held".into());
-        self.fly_to_start(stop)
+        Ok(())
     }
 
     /// Flies from home to the episode's start when they differ (another
@@ -885,7 +1208,7 @@ impl<'p> Bridge<'p> {
             return Ok(());
         }
         self.event(EventKind::Handshake, format!("to the start {start:?}"));
-        self.stream = Some([n, e, self.altitude_ned()]);
+        self.stream = Some(Stream::fixed([n, e, self.altitude_ned()]));
         let deadline = self.clock.now() + self.cfg.takeoff_timeout_s;
         if !self.wait_until(deadline, stop, near)? {
             return Err(BridgeError::Timeout(format!(
@@ -985,10 +1308,9 @@ impl<'p> Bridge<'p> {
         let t_d = f64::from(sc.slot_s);
         let mut target = sc.uav_start_m;
         let down = self.altitude_ned();
-        {
-            let [n, e] = self.frame.to_ned(target);
-            self.stream = Some([n, e, down]);
-        }
+        let [n0, e0] = self.frame.to_ned(target);
+        let mut prev_ned = [n0, e0, down];
+        self.stream = Some(Stream::fixed(prev_ned));
         let mut obs = [0.0f32; OBS_MAX];
         let mut p_u_prev: Option<f32> = None;
         let mut anchor = self.clock.now();
@@ -1027,7 +1349,11 @@ impl<'p> Bridge<'p> {
             let Some((t_rx, ned, _)) = self.vehicle.position else {
                 continue;
             };
-            let reported = self.frame.from_ned(ned[0], ned[1]);
+            // the sample carried to the slot boundary with its velocity
+            // (at most `stale_s` old: a 20 Hz stream is up to 50 ms behind)
+            let age = (now - t_rx) as f32;
+            let [vn, ve] = self.vehicle.velocity_ne;
+            let reported = self.frame.from_ned(ned[0] + vn * age, ned[1] + ve * age);
             if let Some(p) = p_u_prev {
                 // close the previous slot in the twin at the flown position
                 let _ = twin.step_at(reported, p);
@@ -1050,9 +1376,19 @@ impl<'p> Bridge<'p> {
             target = self.frame.fence([target[0] + ax, target[1] + ay]);
             let [tn, te] = self.frame.to_ned(target);
             let ned_target = [tn, te, down];
-            self.stream = Some(ned_target);
+            // the reference moves from the previous target to this one
+            // along the slot (position only without the feed-forward)
+            let st = Stream {
+                from: prev_ned,
+                to: ned_target,
+                t0: now,
+                dur: t_d,
+            };
+            prev_ned = ned_target;
+            self.stream = Some(st);
             let stamp = ms(now);
-            self.send(&msg::position_target(self.target_ids, stamp, ned_target));
+            let sp = self.setpoint(&st, now);
+            self.send(&sp);
             self.send(&msg::wpt_power(stamp, p_u));
             p_u_prev = Some(p_u);
             k += 1;
@@ -1071,7 +1407,8 @@ impl<'p> Bridge<'p> {
                 inference_us,
             };
             if let Some(l) = self.log.as_mut() {
-                let _ = l.slot(&rec);
+                // flushed every slot: a killed bridge leaves its log
+                let _ = l.slot(&rec).and_then(|()| l.0.flush());
             }
             self.report.slots.push(rec);
         }
@@ -1089,8 +1426,22 @@ impl<'p> Bridge<'p> {
             stop,
         )?;
         self.stream = None;
-        if self.cfg.landing_timeout_s > 0.0 {
-            let deadline = self.clock.now() + self.cfg.landing_timeout_s;
+        let (distance, altitude) = self.vehicle.position.map_or((0.0, 0.0), |(_, p, _)| {
+            (f64::from(p[0].hypot(p[1])), f64::from(-p[2]))
+        });
+        let limit = self
+            .cfg
+            .landing_timeout_s
+            .unwrap_or_else(|| match self.cfg.end {
+                EndAction::Rtl => landing_limit_s(distance, altitude),
+                EndAction::Land => landing_limit_s(0.0, altitude),
+            });
+        if limit > 0.0 {
+            self.event(
+                EventKind::Handshake,
+                format!("waiting up to {limit:.0} s for landed and disarmed"),
+            );
+            let deadline = self.clock.now() + limit;
             self.report.landed = self.wait_until(deadline, stop, |b| {
                 !b.vehicle.armed && b.vehicle.position.is_some_and(|(_, p, _)| p[2] > -0.5)
             })?;

@@ -6,11 +6,14 @@
 //!   per slot: freshest `LOCAL_POSITION_NED` in, absolute geofenced
 //!   `SET_POSITION_TARGET_LOCAL_NED` out, re-sent at >= 10 Hz, `P_U`
 //!   published as `NAMED_VALUE_FLOAT "wpt_pwr"`; failsafes for link loss and
-//!   pilot take-over; RTL or land at the end.
+//!   pilot take-over; RTL or land at the end; a wait for the vehicle's
+//!   position estimate, re-attaching to a vehicle already flying, and a
+//!   clean stop (the configured RTL, land or loiter) on a signal.
 //! - [`sitl`]: a simulated multicopter (system 1, component 1) with
-//!   ArduPilot and PX4 flavours, a speed- and acceleration-limited position
-//!   controller, telemetry at the requested rates, fault injection, and the
-//!   BLS field of `aerocharge-core` scoring the trajectory actually flown.
+//!   ArduPilot and PX4 flavours: ArduCopter's position controller, rates and
+//!   EKF start-up as a real ArduPilot SITL measured (or an agile point),
+//!   telemetry at the requested rates, fault injection, and the BLS field of
+//!   `aerocharge-core` scoring the trajectory actually flown.
 //! - [`autopilot`]: the two autopilots' mode numbers and conventions.
 //! - [`frame`]: the area frame of the model against the vehicle's NED frame.
 //! - [`link`]: a MAVLink connection that never blocks and never dies of a
@@ -31,7 +34,7 @@
 //! use aerocharge_mavlink_bridge::{Autopilot, Bridge, BridgeConfig, Link, Sitl, SitlConfig};
 //!
 //! let stop = AtomicBool::new(false);
-//! let vehicle = Sitl::new(SitlConfig { flavour: Autopilot::Px4, speedup: 10.0, ..SitlConfig::default() })?;
+//! let vehicle = Sitl::new(SitlConfig { speedup: 10.0, ..SitlConfig::for_flavour(Autopilot::Px4) })?;
 //! let mut link = Link::open("udpin:127.0.0.1:14550", (1, 1), false)?;
 //! let sim = std::thread::spawn(move || vehicle.run(&mut link, &AtomicBool::new(false)));
 //!
@@ -54,8 +57,10 @@ pub mod link;
 pub mod msg;
 pub mod sitl;
 
-pub use bridge::{Bridge, BridgeConfig, BridgeError, BridgeReport, EndAction, Outcome};
-pub use sitl::{Sitl, SitlConfig, SitlReport};
+pub use bridge::{
+    Bridge, BridgeConfig, BridgeError, BridgeReport, EndAction, Outcome, SignalAction,
+};
+pub use sitl::{Dynamics, Sitl, SitlConfig, SitlReport};
 
 pub use autopilot::Autopilot;
 

@@ -125,7 +125,8 @@ pub fn position_velocity_target(
     ned: [f32; 3],
     vel: [f32; 3],
 ) -> MavMessage {
-    let MavMessage::SET_POSITION_TARGET_LOCAL_NED(mut d) = position_target(target, time_boot_ms, ned)
+    let MavMessage::SET_POSITION_TARGET_LOCAL_NED(mut d) =
+        position_target(target, time_boot_ms, ned)
     else {
         unreachable!("position_target builds SET_POSITION_TARGET_LOCAL_NED")
     };

@@ -910,14 +910,12 @@ impl Sitl {
             self.target = Some([s.x, s.y, s.z.min(0.0)]);
             let vel_ignored = PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
                 | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE;
-            self.ref_vel = if !s.type_mask.intersects(vel_ignored)
-                && s.vx.is_finite()
-                && s.vy.is_finite()
-            {
-                [s.vx, s.vy]
-            } else {
-                [0.0; 2]
-            };
+            self.ref_vel =
+                if !s.type_mask.intersects(vel_ignored) && s.vx.is_finite() && s.vy.is_finite() {
+                    [s.vx, s.vy]
+                } else {
+                    [0.0; 2]
+                };
             self.last_setpoint = now;
         }
     }
@@ -1162,7 +1160,8 @@ impl Sitl {
         // altitude goal (None: land here)
         let here = [self.pos[0], self.pos[1]];
         let home = [0.0f32, 0.0];
-        let (r_xy, r_v, z_goal): ([f32; 2], [f32; 2], Option<f32>) = if self.mode == ap.land_mode() {
+        let (r_xy, r_v, z_goal): ([f32; 2], [f32; 2], Option<f32>) = if self.mode == ap.land_mode()
+        {
             let t = self.target.map_or(here, |t| [t[0], t[1]]);
             (t, [0.0; 2], None)
         } else if self.mode == ap.rtl_mode() {
@@ -1193,7 +1192,8 @@ impl Sitl {
                 return;
             };
             let mut v = [0.0; 2];
-            if ap.is_mission_mode(self.mode) && now - self.last_setpoint <= GUIDED_VELOCITY_TIMEOUT_S
+            if ap.is_mission_mode(self.mode)
+                && now - self.last_setpoint <= GUIDED_VELOCITY_TIMEOUT_S
             {
                 // a position + velocity target moves on at its velocity
                 // until the next one arrives
@@ -1202,11 +1202,7 @@ impl Sitl {
                 t[1] += v[1] * dt;
                 self.target = Some(t);
             }
-            (
-                [t[0], t[1]],
-                v,
-                Some(t[2]),
-            )
+            ([t[0], t[1]], v, Some(t[2]))
         };
         // horizontal: only in the air (a copter on the ground does not slide)
         if self.airborne() {
@@ -1773,7 +1769,10 @@ mod tests {
         let took = t - 3.0;
         eprintln!("take-off to holding 50 m: {took:.1} s (ArduPilot 26.9 s)");
         assert!(within(took, 26.9, 0.25), "{took}");
-        assert!((top_climb - 2.5).abs() < 0.01, "WPNAV_SPEED_UP: {top_climb}");
+        assert!(
+            (top_climb - 2.5).abs() < 0.01,
+            "WPNAV_SPEED_UP: {top_climb}"
+        );
     }
 
     /// RTL from `(north, east)` at 50 m to landed and disarmed, s.
@@ -1893,7 +1892,9 @@ mod tests {
         assert_eq!(texts.len(), 4, "{texts:?}"); // the refused arm's PreArm and three milestones
         assert!(texts[0].1.starts_with("PreArm"));
         assert!(texts[3].1.contains("using GPS") && (texts[3].0 - 40.0).abs() < 0.01);
-        assert!(ekf.iter().all(|&(t, f)| (f == msg::EKF_READY) == (t >= 40.0)));
+        assert!(ekf
+            .iter()
+            .all(|&(t, f)| (f == msg::EKF_READY) == (t >= 40.0)));
         assert_eq!(s.command(41.0, &arm), MavResult::MAV_RESULT_ACCEPTED);
     }
 

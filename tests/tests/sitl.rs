@@ -14,8 +14,9 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use aerocharge_core::policy::Head;
-use aerocharge_core::{ObservationMode, Scenario};
-use aerocharge_mavlink_bridge::bridge::{BridgeEvent, EventKind, Outcome};
+use aerocharge_core::{MotionMode, ObservationMode, Scenario};
+use aerocharge_mavlink_bridge::bridge::{BridgeEvent, EventKind, Outcome, SignalAction};
+use aerocharge_mavlink_bridge::sitl::Dynamics;
 use aerocharge_mavlink_bridge::{
     Autopilot, Bridge, BridgeConfig, BridgeError, BridgeReport, EndAction, Link, Sitl, SitlConfig,
     SitlReport,
@@ -31,6 +32,12 @@ const SPEEDUP: f64 = 10.0;
 const SEED: u64 = 7;
 
 static TURN: Mutex<()> = Mutex::new(());
+
+thread_local! {
+    /// Set before a flight: raise the bridge's signal flag this long
+    /// (wall) after it starts.
+    static SIGNAL_AFTER: std::cell::Cell<Option<Duration>> = const { std::cell::Cell::new(None) };
+}
 
 /// A PPO policy trained for a few hundred episodes (seconds), shared by
 /// every test of this file.
@@ -113,7 +120,20 @@ fn fly_full(
         s3.store(true, Ordering::Relaxed);
     });
     let address = via(port, stop.clone());
-    let bridge = Bridge::connect(bridge, blob, &address, None).and_then(|b| b.run(&stop));
+    let signal_after = SIGNAL_AFTER.with(|c| c.take());
+    let bridge = Bridge::connect(bridge, blob, &address, None).and_then(|mut b| {
+        if let Some(after) = signal_after {
+            // a "signal handler": the flag set mid-mission from another thread
+            let flag = Arc::new(AtomicBool::new(false));
+            b.set_signal(flag.clone());
+            std::thread::spawn(move || {
+                std::thread::sleep(after);
+                flag.store(true, Ordering::Relaxed);
+            });
+        }
+        b.fly(&stop)?;
+        Ok(b.report().clone())
+    });
     // let the vehicle land and finish scoring, then stop everything
     let deadline = Instant::now() + linger;
     while !sitl_thread.is_finished() && Instant::now() < deadline {
@@ -141,13 +161,14 @@ fn dump(f: &Flight) {
     }
 }
 
+/// The agile vehicle, ready at once: these tests are about the link and
+/// the bridge's logic; the copter dynamics have tests of their own below.
 fn configs(ap: Autopilot) -> (SitlConfig, BridgeConfig) {
     (
         SitlConfig {
-            flavour: ap,
             seed: SEED,
             speedup: SPEEDUP,
-            ..SitlConfig::default()
+            ..SitlConfig::agile(ap)
         },
         BridgeConfig {
             autopilot: ap,
@@ -495,4 +516,229 @@ fn a_policy_for_another_observation_is_refused_before_connecting() {
         Err(e) => panic!("wrong error: {e}"),
         Ok(_) => panic!("a 42-input policy accepted for 10 BLSs"),
     }
+}
+
+// ---- the copter vehicle (ArduCopter's dynamics and readiness, measured
+// against a real ArduPilot SITL: docs/mavlink.md)
+
+/// The ArduPilot flavour with the copter dynamics, ready after `ready_s`.
+fn copter_configs(slots: u32, ready_s: f64) -> (SitlConfig, BridgeConfig) {
+    let (_, mut b) = short(Autopilot::ArduPilot, slots);
+    let mut s = SitlConfig {
+        seed: SEED,
+        speedup: SPEEDUP,
+        ready_delay_s: ready_s,
+        ..SitlConfig::for_flavour(Autopilot::ArduPilot)
+    };
+    assert_eq!(s.dynamics, Dynamics::Copter);
+    s.scenario.slots = slots;
+    b.scenario.slots = slots;
+    (s, b)
+}
+
+#[test]
+fn a_cold_vehicle_is_waited_for_and_its_status_shown() {
+    // positions only after 15 s: the old bridge gave up after 5 s
+    let (s, b) = copter_configs(10, 15.0);
+    let f = fly(s, b, Duration::from_secs(60), Duration::from_secs(15));
+    dump(&f);
+    let r = f.bridge.expect("waits and completes");
+    assert_eq!(r.outcome, Outcome::Completed);
+    let hs = events(&r, EventKind::Handshake);
+    assert!(hs.iter().any(|e| e
+        .detail
+        .starts_with("waiting for the vehicle's position estimate")));
+    let ready = hs
+        .iter()
+        .find(|e| e.detail.starts_with("position estimate ready"))
+        .expect("ready event");
+    assert!(ready.t_s > 10.0, "{}", ready.t_s);
+    let said: Vec<&str> = events(&r, EventKind::Vehicle)
+        .iter()
+        .map(|e| e.detail.as_str())
+        .collect();
+    assert!(
+        said.iter().any(|t| t.contains("EKF3 IMU0 is using GPS")),
+        "{said:?}"
+    );
+    assert!(r.landed);
+}
+
+#[test]
+fn a_vehicle_that_never_gets_ready_times_out_by_name() {
+    let (s, mut b) = copter_configs(5, 1000.0);
+    b.ready_timeout_s = 8.0;
+    let f = fly(s, b, Duration::from_secs(30), Duration::ZERO);
+    match f.bridge {
+        Err(BridgeError::Timeout(why)) => {
+            assert_eq!(why, "vehicle not ready within 8 s: no LOCAL_POSITION_NED")
+        }
+        other => panic!("expected a timeout, got {:?}", other.map(|r| r.outcome)),
+    }
+}
+
+/// An open-loop "policy with large steps" under the `extended`
+/// observation: it reads only the fraction of the episode left and flies
+/// a zig-zag, 8 m steps east for 20 slots, 8 m west for 20, ..., drifting
+/// 2 m north per slot, at full power. Hand-set weights: pairs of ReLU
+/// ramps of the time feature make each reversal within one slot. Having no
+/// feedback, it flies the same actions whatever the vehicle does, so a
+/// flight and `evaluate` differ only by the motion.
+fn zigzag_policy() -> Vec<u8> {
+    let sc = Scenario {
+        observation: ObservationMode::Extended,
+        ..Scenario::default()
+    };
+    let (od, hidden) = (sc.observation_len(), 18);
+    let slots = sc.slots as f32;
+    let mut r = aerocharge_core::rng::seeded(1);
+    let mut actor =
+        aerocharge_train::nn::mlp::Mlp::<f32>::new(&[od, hidden, 3], &[false], 1e-4, &mut r);
+    let p = &mut actor.params;
+    p.iter_mut().for_each(|v| *v = 0.0);
+    let level = 0.4f32.atanh();
+    // hidden unit 2k, 2k+1: relu(tau_a - tau), relu(tau_b - tau) at the
+    // k-th reversal (slot 20 (k + 1)); W1 is hidden x od, then b1
+    let tau = od - 1;
+    let b1 = hidden * od;
+    for k in 0..9 {
+        let t = 20.0 * (k + 1) as f32;
+        for (j, at) in [(2 * k, t - 1.0), (2 * k + 1, t)] {
+            p[j * od + tau] = -1.0;
+            p[b1 + j] = 1.0 - at / slots;
+        }
+    }
+    // W2 is 3 x hidden, then b2: u_x alternates, u_y and u_p constant
+    let w2 = b1 + hidden;
+    let b2 = w2 + 3 * hidden;
+    for k in 0..9 {
+        let sign = if k % 2 == 0 { -1.0 } else { 1.0 };
+        let c = sign * 2.0 * level * slots;
+        p[w2 + 2 * k] = c;
+        p[w2 + 2 * k + 1] = -c;
+    }
+    p[b2] = level;
+    p[b2 + 1] = 0.1f32.atanh();
+    p[b2 + 2] = 3.0;
+    actor_blob(&actor, ObservationMode::Extended, Head::Deterministic).unwrap()
+}
+
+#[test]
+fn the_zigzag_policy_flies_its_zigzag() {
+    let blob = zigzag_policy();
+    let sc = Scenario {
+        observation: ObservationMode::Extended,
+        ..Scenario::default()
+    };
+    let mut k = aerocharge_train::export::KernelPolicy::new(&blob, &sc).unwrap();
+    let mut env = aerocharge_core::Env::new(sc).unwrap();
+    let mut xs = Vec::new();
+    while !env.is_done() {
+        let u = aerocharge_train::policy::Policy::act(&mut k, &env);
+        env.step(u).unwrap();
+        xs.push(env.position()[0]);
+    }
+    // 100 + 8 t east for 20 slots, back west for 20, ...
+    assert!((xs[19] - 260.0).abs() < 1e-2, "{}", xs[19]);
+    assert!((xs[39] - 100.0).abs() < 1e-2, "{}", xs[39]);
+    assert!((xs[59] - 260.0).abs() < 1e-2, "{}", xs[59]);
+}
+
+#[test]
+fn the_copter_flight_agrees_with_evaluate_under_copter_motion() {
+    // a policy with large steps (the open-loop zig-zag) flown on the
+    // realistic vehicle, velocity feed-forward on (the default), against
+    // `evaluate` with motion = "copter" (the same controller) and with the
+    // paper's ideal motion
+    let blob = zigzag_policy();
+    let (mut s, mut b) = copter_configs(200, 0.0);
+    let sc = Scenario {
+        observation: ObservationMode::Extended,
+        ..Scenario::default()
+    };
+    s.scenario = sc.clone();
+    b.scenario = sc.clone();
+    let f = fly_full(
+        s,
+        b,
+        &blob,
+        Duration::from_secs(120),
+        Duration::from_secs(20),
+        udpout,
+    );
+    let r = f.bridge.expect("completes");
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert!(r.landed, "RTL landed within the derived limit");
+    let flown = f.sitl.metrics.f1;
+    let copter = evaluate_f1(
+        &blob,
+        &Scenario {
+            motion: MotionMode::Copter,
+            ..sc.clone()
+        },
+        SEED,
+    );
+    let ideal = evaluate_f1(&blob, &sc, SEED);
+    eprintln!(
+        "copter vehicle, zig-zag: flown f1 {flown:.1}, evaluate copter {copter:.1} ({:+.2} %), ideal {ideal:.1} ({:+.2} %)",
+        100.0 * (flown - copter) / copter,
+        100.0 * (flown - ideal) / ideal
+    );
+    assert!(
+        (flown - copter).abs() <= 0.05 * copter,
+        "flown {flown} vs evaluate (copter) {copter}"
+    );
+}
+
+#[test]
+fn reattaches_to_an_airborne_vehicle_without_arming_or_take_off() {
+    let (mut s, b) = copter_configs(10, 40.0);
+    s.start_airborne_m = Some(30.0);
+    let f = fly(s, b, Duration::from_secs(60), Duration::from_secs(15));
+    dump(&f);
+    let r = f.bridge.expect("re-attaches and completes");
+    assert_eq!(r.outcome, Outcome::Completed);
+    let hs = events(&r, EventKind::Handshake);
+    assert!(hs.iter().any(|e| e
+        .detail
+        .starts_with("re-attaching: armed and airborne at 30.0 m in GUIDED")));
+    let cmds: Vec<&str> = events(&r, EventKind::Command)
+        .iter()
+        .map(|e| e.detail.as_str())
+        .collect();
+    assert!(
+        !cmds
+            .iter()
+            .any(|c| c.contains("TAKEOFF") || c.contains("ARM_DISARM")),
+        "{cmds:?}"
+    );
+    // climbed from 30 m to the mission's 50 m before slot 1
+    assert!((r.slots[0].reported_alt_m - 50.0).abs() <= 1.0);
+    assert!(r.landed && f.sitl.landed);
+}
+
+#[test]
+fn a_signal_stops_the_mission_and_commands_rtl() {
+    let (s, b) = copter_configs(200, 0.0);
+    // take-off takes ~25 s of the vehicle's time: 4 s of wall at 10x
+    // puts the signal some slots into the mission
+    SIGNAL_AFTER.with(|c| c.set(Some(Duration::from_secs(5))));
+    let f = fly(s, b, Duration::from_secs(90), Duration::from_secs(30));
+    dump(&f);
+    match &f.bridge {
+        Err(BridgeError::Signalled { action, accepted }) => {
+            assert_eq!(*action, SignalAction::Rtl);
+            assert!(*accepted);
+        }
+        other => panic!(
+            "expected Signalled, got {:?}",
+            other.as_ref().map(|r| r.outcome.clone())
+        ),
+    }
+    assert!(f
+        .sitl
+        .events
+        .iter()
+        .any(|e| e.what.contains("-> RTL (command)")));
+    assert!(f.sitl.landed && !f.sitl.armed, "RTL landed and disarmed");
 }
