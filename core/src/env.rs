@@ -7,6 +7,9 @@
 //!    `P_U = P_min^U + (u_3 + 1) / 2 (P_max^U - P_min^U)`.
 //! 2. **Motion** (Eq. 9, C1-C4): `c_t = c_{t-1} + (a_x, a_y)`, clipped to the
 //!    area; a clipped move pays the border penalty `r_P` once in the slot.
+//!    Under `motion = "copter"` the target `g_t = g_{t-1} + (a_x, a_y)` is
+//!    clipped (and pays `r_P`) instead, and [`crate::motion`]'s controller
+//!    flies towards it through the slot at 100 Hz: `c_t` is where it ends.
 //! 3. **Energy** (Eq. 10-11): `E_t = P(v) t_d + P_U tau t_d / eta_amp`, with
 //!    `v` the speed actually flown.
 //! 4. **Arrivals** (`MODEL.md` "Data generation"), then
@@ -15,7 +18,9 @@
 //!    its `B / N` subchannel (Eq. 6-8), unless `R < R_th` (C6).
 //! 6. **Score**: fair data `sum_i D_i J` (Eq. 12-13, `J` per the fairness
 //!    mode), and the reward of Eq. 18:
-//!    `r_t = xi (sum_{t'<=t} fair_t') / (sum_{t'<=t} E_t') - r_P,t`.
+//!    `r_t = xi (sum_{t'<=t} fair_t') / (sum_{t'<=t} E_t') - r_P,t`
+//!    (or, by the reward mode, the slot's own ratio or the running ratio's
+//!    increment; [`crate::RewardMode`]).
 //!
 //! The episode ends after `T` slots ([`StepOutcome::done`]); it is a time
 //! limit, not a terminal state of the dynamics.
@@ -754,6 +759,49 @@ mod tests {
             i1 + i2,
             m.f1 / m.f2
         );
+    }
+
+    #[test]
+    fn copter_motion_follows_its_target_within_the_controllers_limits() {
+        let sc = Scenario {
+            motion: MotionMode::Copter,
+            ..Scenario::default()
+        };
+        let mut env = Env::new(sc).unwrap();
+        // 8 m east per slot (under the 10 m/s limit): the feed-forward
+        // reference is tracked to centimetres once the copter is up to speed
+        for _ in 0..20 {
+            env.step([0.4, 0.0, 1.0]).unwrap();
+        }
+        let goal = env.steered_position();
+        assert!((goal[0] - 260.0).abs() < 1e-3 && goal[1] == 100.0);
+        let lag = goal[0] - env.position()[0];
+        assert!(lag.abs() < 0.5, "lag {lag}");
+        // the propulsion energy is priced at the speed flown: 8 m/s
+        let e = env.last_slot().energy_propulsion_j;
+        let want = env.propulsion().power_w(8.0);
+        assert!((e - want).abs() < 0.5, "{e} vs {want}");
+        // 20 m per slot is twice the speed limit: the target runs ahead,
+        // the vehicle flies at most 10 m per slot
+        let before = env.position()[0];
+        for _ in 0..5 {
+            let x0 = env.position()[0];
+            env.step([1.0, 0.0, 1.0]).unwrap();
+            assert!(env.position()[0] - x0 <= 10.0 + 1e-3);
+        }
+        assert!(env.steered_position()[0] - env.position()[0] > 40.0);
+        assert!(env.position()[0] - before > 30.0);
+        // the target is clipped at the border and pays r_P; the vehicle
+        // never leaves the area
+        let mut pushed = 0;
+        while !env.is_done() {
+            let out = env.step([1.0, 0.0, 1.0]).unwrap();
+            pushed += (out.reward < 0.0) as u32;
+            assert!(env.position()[0] <= 400.0);
+        }
+        assert_eq!(env.steered_position()[0], 400.0);
+        assert!(pushed > 100 && env.metrics().border_slots == pushed);
+        assert!((env.position()[0] - 400.0).abs() < 0.01, "it arrived");
     }
 
     #[test]

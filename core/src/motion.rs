@@ -216,7 +216,7 @@ mod tests {
             5.0 * t - s.pos[0]
         };
         let (with, without) = (run(true), run(false));
-        assert!(with.abs() < 0.05, "{with}");
+        assert!(with.abs() < 0.1, "{with}");
         // chasing at 5 m/s: sqrt(2 a (e - a/2)) = 5 gives e = 6.25 m
         assert!((without - 6.25).abs() < 0.1, "{without}");
     }

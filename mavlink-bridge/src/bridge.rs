@@ -9,7 +9,14 @@
 //! 1. wait for the vehicle's HEARTBEAT (its system and component become the
 //!    command target);
 //! 2. `MAV_CMD_SET_MESSAGE_INTERVAL` for `LOCAL_POSITION_NED` (32) and
-//!    `GLOBAL_POSITION_INT` (33) at `telemetry_hz`;
+//!    `GLOBAL_POSITION_INT` (33) at `telemetry_hz`, then wait up to
+//!    `ready_timeout_s` for the position estimate (a `LOCAL_POSITION_NED`
+//!    and, where `EKF_STATUS_REPORT` comes, horizontal velocity and
+//!    absolute position in its flags), with a progress event every 5 s and
+//!    every STATUSTEXT as an event; a vehicle already armed and airborne
+//!    (`EXTENDED_SYS_STATE` IN_AIR, or armed above 1 m) is re-attached to:
+//!    steps 3-5 are skipped but for the mission mode, and step 6 holds its
+//!    position at the mission altitude;
 //! 3. mode: ArduPilot `MAV_CMD_DO_SET_MODE` GUIDED (custom mode 4); PX4
 //!    streams setpoints at the take-off point for `offboard_lead_s` (> 1 s)
 //!    first, then OFFBOARD (main mode 6);
@@ -36,11 +43,21 @@
 //! map to `(a_x, a_y, P_U)` ([`controls`]); form the absolute target
 //! `previous target + (a_x, a_y)` clamped to the area: a geofence that holds
 //! whatever the policy says. The target goes out at once as
-//! `SET_POSITION_TARGET_LOCAL_NED` (`MAV_FRAME_LOCAL_NED`, type_mask
-//! `0x0DF8`, `z = -altitude`) and `P_U` as `NAMED_VALUE_FLOAT "wpt_pwr"`
-//! stamped with the slot's start; a separate timer re-sends the current
-//! target at `setpoint_hz` (>= 10 Hz). After `T` slots and one slot more
-//! for the last move: RTL or land, as configured.
+//! `SET_POSITION_TARGET_LOCAL_NED` (`MAV_FRAME_LOCAL_NED`, `z = -altitude`)
+//! and `P_U` as `NAMED_VALUE_FLOAT "wpt_pwr"` stamped with the slot's
+//! start; a separate timer re-sends the target at `setpoint_hz` (>= 10 Hz).
+//! With `feed_forward` the target moves from the previous one to the new
+//! one along the slot and carries the velocity `step / t_d` (type_mask
+//! `0x0DC0`), else it is the new target alone (`0x0DF8`). The observed
+//! position is the freshest sample carried to the slot boundary with its
+//! velocity. After `T` slots and one slot more for the last move: RTL or
+//! land, as configured, and a wait for landed and disarmed of
+//! [`landing_limit_s`] (distance home and altitude).
+//!
+//! **Signals.** [`Bridge::set_signal`]'s flag stops the mission: the
+//! configured [`SignalAction`] is commanded and acknowledged, and
+//! [`Bridge::fly`] returns [`BridgeError::Signalled`] with the report and
+//! the (per-slot flushed) CSV log kept.
 //!
 //! **Failsafes.** No vehicle HEARTBEAT for `link_timeout_s` (3 s) declares
 //! the link lost: the policy stops stepping (the vehicle holds the last
@@ -136,7 +153,8 @@ pub struct BridgeConfig {
     pub origin_m: Option<[f32; 2]>,
     /// Our system id [255].
     pub system_id: u8,
-    /// Our component id [190, `MAV_COMP_ID_ONBOARD_COMPUTER`].
+    /// Our component id [190, which MAVLink's common set names
+    /// `MAV_COMP_ID_MISSIONPLANNER`].
     pub component_id: u8,
     /// Mission seconds per wall second [1].
     pub time_scale: f64,
@@ -563,8 +581,11 @@ pub struct Bridge<'p> {
     signal: Option<Arc<AtomicBool>>,
     /// The signal was seen and is being handled (waits ignore it).
     ending: bool,
-    on_event: Option<Box<dyn FnMut(&BridgeEvent) + Send>>,
+    on_event: Option<EventHook>,
 }
+
+/// A callback for every event as it happens ([`Bridge::on_event`]).
+type EventHook = Box<dyn FnMut(&BridgeEvent) + Send>;
 
 /// First and longest wait before reopening a broken connection.
 const RECONNECT_FIRST: Duration = Duration::from_millis(100);

@@ -29,12 +29,22 @@
 //! AUTO.LOITER as soon as they fall below that. ArduPilot GUIDED holds the last
 //! target indefinitely.
 //!
-//! **Dynamics.** A kinematic point with a speed- and acceleration-limited
-//! position controller, integrated at `physics_hz`: the commanded velocity
-//! points at the target with magnitude `min(v_max, sqrt(2 a_max d), k_p d)`
-//! (`d` the distance left: it can always stop in time), and the velocity
-//! moves towards it by at most `a_max dt` per step; vertical likewise with
-//! climb and descent limits.
+//! **Dynamics**, integrated at `physics_hz`. [`Dynamics::Copter`] (the
+//! ArduPilot flavour's default): ArduCopter's position controller with its
+//! default parameters ([`CopterParams`], [`aerocharge_core::motion`]),
+//! position + velocity targets moving on at their velocity between
+//! messages as in GUIDED, take-off at 2.5 m/s after a 2 s spool-up,
+//! landing at 1.5 m/s then 0.5 m/s below 10 m, RTL's return, 5 s loiter and
+//! descent; calibrated against a real ArduPilot SITL (`docs/mavlink.md`).
+//! [`Dynamics::Agile`]: a kinematic point whose commanded velocity points
+//! at the target with magnitude `min(v_max, sqrt(2 a_max d), k_p d)` (`d`
+//! the distance left: it can always stop in time), the velocity moving
+//! towards it by at most `a_max dt` per step; vertical likewise with climb
+//! and descent limits.
+//!
+//! **Readiness.** No position streams for `ready_delay_s` after boot (the
+//! EKF's start-up); STATUSTEXT tells the milestones, `EKF_STATUS_REPORT`
+//! (ArduPilot) its flags, and arming fails until then.
 //!
 //! **Scoring.** The first `NAMED_VALUE_FLOAT "wpt_pwr"` received in the
 //! mission mode while airborne starts the episode at `t0`. Slot `k`

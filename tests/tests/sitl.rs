@@ -742,3 +742,72 @@ fn a_signal_stops_the_mission_and_commands_rtl() {
         .any(|e| e.what.contains("-> RTL (command)")));
     assert!(f.sitl.landed && !f.sitl.armed, "RTL landed and disarmed");
 }
+
+/// Distance from each slot's target to where the vehicle reported itself
+/// at the next slot's start, after the first 20 slots: `(mean, max)` over
+/// every slot, and the mean over the steady ones (the same step as in the
+/// 8 slots before: the controller is not turning round).
+fn slot_end_lag(r: &BridgeReport) -> (f32, f32, f32) {
+    let step = |k: usize| {
+        let (a, b) = (r.slots[k - 1].target_m, r.slots[k].target_m);
+        [b[0] - a[0], b[1] - a[1]]
+    };
+    let (mut all, mut steady) = (Vec::new(), Vec::new());
+    for k in 20..r.slots.len() - 1 {
+        let ([tx, ty], [rx, ry]) = (r.slots[k].target_m, r.slots[k + 1].reported_m);
+        let lag = (tx - rx).hypot(ty - ry);
+        all.push(lag);
+        if (k - 8..k).all(|j| step(j) == step(k)) {
+            steady.push(lag);
+        }
+    }
+    let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
+    (
+        mean(&all),
+        all.iter().cloned().fold(0.0, f32::max),
+        mean(&steady),
+    )
+}
+
+/// A policy that steps `step_m` east every slot, whatever it sees (paper
+/// observation, zero weights, the step in the output bias).
+fn constant_step_policy(step_m: f32) -> Vec<u8> {
+    let mut r = aerocharge_core::rng::seeded(1);
+    let mut actor = aerocharge_train::nn::mlp::Mlp::<f32>::new(&[42, 2, 3], &[false], 1e-4, &mut r);
+    actor.params.iter_mut().for_each(|v| *v = 0.0);
+    let n = actor.params.len();
+    actor.params[n - 3] = (step_m / 20.0).atanh();
+    actor.params[n - 1] = 3.0;
+    actor_blob(&actor, ObservationMode::Paper, Head::Deterministic).unwrap()
+}
+
+/// A measurement for docs/mavlink.md, not a check (eight short flights):
+/// `cargo test --release -p aerocharge-tests --test sitl -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn measure_lag_with_and_without_feed_forward() {
+    for step in [3.5f32, 8.0] {
+        for ff in [true, false] {
+            let blob = constant_step_policy(step);
+            // east from x = 100 until the border at 400
+            let slots = (280.0 / step) as u32;
+            let (s, mut b) = copter_configs(slots, 0.0);
+            b.feed_forward = ff;
+            b.landing_timeout_s = Some(0.0);
+            let f = fly_full(
+                s,
+                b,
+                &blob,
+                Duration::from_secs(120),
+                Duration::from_secs(2),
+                udpout,
+            );
+            let r = f.bridge.expect("completes");
+            let (mean, max, steady) = slot_end_lag(&r);
+            eprintln!(
+                "{step} m steps, feed-forward {ff}: lag at the slot's end mean {mean:.2} m, \
+                 max {max:.2} m, steady {steady:.2} m"
+            );
+        }
+    }
+}
