@@ -105,7 +105,7 @@ pub struct TrainConfig {
     pub batch: usize,
     /// Steps acted by the warm-up policy before learning starts. Default 5000.
     pub learning_starts: usize,
-    /// The warm-up policy. Default `uniform`.
+    /// The warm-up policy of the off-policy algorithms. Default `uniform`.
     pub warmup: Warmup,
     /// With `warmup = "tour"`, the probability of a uniform action instead
     /// of the tour's. Default 0.3.
@@ -356,6 +356,9 @@ impl TrainConfig {
         if self.threads == 0 {
             return bad("threads", ">= 1");
         }
+        if self.warmup == Warmup::Tour && self.algo == Algo::Ppo {
+            return bad("warmup", "uniform with algo = ppo (on-policy: no warm-up)");
+        }
         if !(self.warmup_epsilon >= 0.0 && self.warmup_epsilon <= 1.0) {
             return bad("warmup_epsilon", "[0, 1]");
         }
@@ -507,17 +510,20 @@ impl Checkpoint {
     pub fn read(dir: &Path) -> Result<Checkpoint, TrainError> {
         let path = dir.join("checkpoint.bin");
         let bytes = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
-        let ck: Checkpoint = postcard::from_bytes(&bytes).map_err(|e| TrainError::Checkpoint {
+        let bad = |message: String| TrainError::Checkpoint {
             path: path.clone(),
-            message: e.to_string(),
-        })?;
-        if ck.version != CHECKPOINT_VERSION {
-            return Err(TrainError::Checkpoint {
-                path,
-                message: format!("version {}, expected {CHECKPOINT_VERSION}", ck.version),
-            });
+            message,
+        };
+        // the version leads the encoding: read it alone first, so that an
+        // older layout is named as such rather than failing to decode
+        let (version, _) =
+            postcard::take_from_bytes::<u32>(&bytes).map_err(|e| bad(e.to_string()))?;
+        if version != CHECKPOINT_VERSION {
+            return Err(bad(format!(
+                "version {version}, expected {CHECKPOINT_VERSION}"
+            )));
         }
-        Ok(ck)
+        postcard::from_bytes(&bytes).map_err(|e| bad(e.to_string()))
     }
 }
 
@@ -1207,6 +1213,21 @@ mod tests {
             Trainer::resume(&tmp("missing"), None),
             Err(TrainError::Io { .. })
         ));
+        // an older layout is named by its version (varint 1 leads it)
+        std::fs::write(d.join("checkpoint.bin"), [1u8, 0, 0, 0]).unwrap();
+        let e = Trainer::resume(&d, None).err().unwrap().to_string();
+        assert!(
+            e.ends_with("not a readable checkpoint (version 1, expected 2)"),
+            "{e}"
+        );
+        // PPO has no warm-up to act the tour in
+        let (mut cfg, _) = tiny();
+        cfg.algo = Algo::Ppo;
+        cfg.per = false;
+        cfg.sac.pfam = false;
+        cfg.sac.vrc = false;
+        cfg.warmup = Warmup::Tour;
+        assert!(cfg.validate().unwrap_err().to_string().contains("warmup"));
     }
 
     #[test]

@@ -30,6 +30,17 @@ fn fails_with(out: &Output, needle: &str) {
     assert!(!err.contains("panicked"), "{err}");
 }
 
+/// Asserts a clean failure whose last stderr line is the error containing
+/// `needle` (commands that show progress on stderr first: the bridge).
+fn fails_last_with(out: &Output, needle: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let last = err.trim_end().lines().last().unwrap_or("");
+    assert!(last.starts_with("error: "), "{err}");
+    assert!(last.contains(needle), "`{needle}` not in {last}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
 #[test]
 fn scenario_prints_every_default() {
     let out = aerocharge(&["scenario"]);
@@ -486,7 +497,7 @@ fn a_refused_handshake_fails_cleanly_and_keeps_the_report() {
     ]);
     let _ = sitl.kill();
     let _ = sitl.wait();
-    fails_with(&out, "MAV_CMD_DO_SET_MODE refused: MAV_RESULT_DENIED");
+    fails_last_with(&out, "MAV_CMD_DO_SET_MODE refused: MAV_RESULT_DENIED");
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert!(

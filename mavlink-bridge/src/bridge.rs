@@ -538,7 +538,7 @@ const LOITER_S: f64 = 5.0;
 /// How long to wait for landed and disarmed after RTL from `distance_m`
 /// out at `altitude_m` (0 m for LAND): twice the time at ArduCopter's
 /// default speeds, plus 30 s. From the far corner of the default area
-/// (424 m, 50 m) that is 208 s; a real ArduPilot needed 77-81 s from 177 m.
+/// (424 m, 50 m) that is 218 s; a real ArduPilot needed 77-81 s from 177 m.
 pub fn landing_limit_s(distance_m: f64, altitude_m: f64) -> f64 {
     let alt = altitude_m.max(0.0);
     let t = distance_m.max(0.0) / RETURN_MPS
@@ -1526,6 +1526,45 @@ mod tests {
             "bridge setting `origin_m` = [500.0, 10.0]: allowed inside the area"
         );
         assert!(BridgeConfig::default().validate().is_ok());
+    }
+
+    #[test]
+    fn landing_limit_by_hand() {
+        // overhead at 50 m: 5 s loiter + 40 m at 1.5 m/s + 10 m at 0.5 m/s
+        // = 51.67 s, twice that plus 30 s
+        assert!((landing_limit_s(0.0, 50.0) - 133.333).abs() < 1e-3);
+        // the far corner of the default area, 424.26 m out
+        let far = landing_limit_s(300.0f64.hypot(300.0), 50.0);
+        assert!((far - 218.19).abs() < 0.01, "{far}");
+        // on the ground: only the loiter term and the margin
+        assert_eq!(landing_limit_s(0.0, -3.0), 40.0);
+    }
+
+    #[test]
+    fn the_stream_moves_along_the_slot_then_holds() {
+        let st = Stream {
+            from: [0.0, 0.0, -50.0],
+            to: [8.0, -4.0, -50.0],
+            t0: 10.0,
+            dur: 1.0,
+        };
+        let (p, v) = st.at(10.25);
+        assert_eq!(p, [2.0, -1.0, -50.0]);
+        assert_eq!(v, [8.0, -4.0, 0.0]);
+        assert_eq!(st.at(11.0), ([8.0, -4.0, -50.0], [0.0; 3]));
+        assert_eq!(
+            st.at(9.0).0,
+            [0.0, 0.0, -50.0],
+            "before its start: the old target"
+        );
+        let fixed = Stream::fixed([1.0, 2.0, 3.0]);
+        assert_eq!(fixed.at(123.0), ([1.0, 2.0, 3.0], [0.0; 3]));
+    }
+
+    #[test]
+    fn signal_actions_parse_by_name() {
+        assert_eq!("loiter".parse::<SignalAction>(), Ok(SignalAction::Loiter));
+        assert!("hover".parse::<SignalAction>().unwrap_err().contains("rtl"));
     }
 
     #[test]

@@ -1623,19 +1623,6 @@ mod tests {
     #[test]
     fn takeoff_refused_unless_armed_in_guided() {
         let mut s = Sitl::new(SitlConfig::agile(Autopilot::ArduPilot)).unwrap();
-        let cmd = |command, p1: f32, p2: f32, p7: f32| COMMAND_LONG_DATA {
-            param1: p1,
-            param2: p2,
-            param3: 0.0,
-            param4: 0.0,
-            param5: 0.0,
-            param6: 0.0,
-            param7: p7,
-            command,
-            target_system: 1,
-            target_component: 1,
-            confirmation: 0,
-        };
         let takeoff = cmd(MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 50.0);
         assert_eq!(s.command(3.0, &takeoff), MavResult::MAV_RESULT_FAILED);
         let arm = cmd(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0, 0.0);

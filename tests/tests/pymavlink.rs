@@ -221,22 +221,33 @@ fn pymavlink_vehicle_takes_the_bridge_through_the_ardupilot_handshake() {
         );
         assert_eq!(h["_v2"], true);
     }
-    // every slot's target reached pymavlink with the same f32 values
+    // every slot's target reached pymavlink with the same f32 values: with
+    // the velocity feed-forward (the default) each slot's first setpoint is
+    // the previous target with the velocity towards the new one (type_mask
+    // 0x0DC0); a setpoint at rest is position only (0x0DF8)
     let sps = rec["setpoints"].as_array().unwrap();
     for sp in sps {
-        assert_eq!(sp["type_mask"], 0x0DF8);
+        let mask = sp["type_mask"].as_i64().unwrap();
+        assert!(mask == 0x0DF8 || mask == 0x0DC0, "type_mask {mask:#x}");
         assert_eq!(sp["coordinate_frame"], 1);
         assert_eq!(f(&sp["z"]), -50.0);
+        if mask == 0x0DC0 {
+            assert_eq!(f(&sp["vz"]), 0.0);
+        }
     }
+    let mut from = [0.0f32, 0.0, -50.0];
     for s in &report.slots {
-        let [n, e, d] = s.target_ned;
+        let to = s.target_ned;
+        let v = [to[0] - from[0], to[1] - from[1]];
         assert!(
-            sps.iter()
-                .any(|sp| (f(&sp["x"]), f(&sp["y"]), f(&sp["z"])) == (n, e, d)),
-            "slot {} target {:?} not decoded",
+            sps.iter().any(|sp| {
+                (f(&sp["x"]), f(&sp["y"]), f(&sp["z"])) == (from[0], from[1], from[2])
+                    && (f(&sp["vx"]), f(&sp["vy"])) == (v[0], v[1])
+            }),
+            "slot {} start {from:?} with velocity {v:?} not decoded",
             s.slot,
-            s.target_ned
         );
+        from = to;
     }
     let powers: Vec<f32> = rec["named"]
         .as_array()
