@@ -3,7 +3,7 @@
 # with the project's recipe (policies/recipe.toml: SAC 64-64, the replay
 # buffer seeded with tour demonstrations; policies/recipe-scenario.toml: the
 # `ego` observation and the slot-ratio reward) for 600 episodes (about
-# 3 minutes here, plus the first build), then evaluate, through the policy
+# 2 minutes here, plus the first build), then evaluate, through the policy
 # kernel on the same 100 seeds, the freshly trained policy beside the
 # shipped pretrained one (policies/default.bin) and the `tour` baseline.
 # The run directory is runs/main (metrics.csv, eval.csv, checkpoint.bin,
