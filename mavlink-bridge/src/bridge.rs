@@ -172,7 +172,9 @@ pub struct BridgeConfig {
     pub connect_timeout_s: f64,
     /// Give up arming after, s [30].
     pub arm_deadline_s: f64,
-    /// Give up reaching the altitude after, s [60].
+    /// Give up reaching the altitude, or the start, after this long or, when
+    /// longer, 30 s plus twice the time at 1.5 m/s of climb or descent
+    /// (10 m/s to the start), s [60].
     pub takeoff_timeout_s: f64,
     /// Altitude held when within this, m [1].
     pub altitude_tolerance_m: f32,
@@ -1184,7 +1186,18 @@ impl<'p> Bridge<'p> {
     fn wait_altitude(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
         let want = self.altitude_ned();
         let tol = self.cfg.altitude_tolerance_m;
-        let deadline = self.clock.now() + self.cfg.takeoff_timeout_s;
+        // a long climb or descent (a re-attached vehicle far above or below):
+        // twice the time at ArduCopter's 1.5 m/s descent, plus 30 s, when
+        // that is longer
+        let dh = self
+            .vehicle
+            .position
+            .map_or(0.0, |(_, p, _)| f64::from((p[2] - want).abs()));
+        let limit = self
+            .cfg
+            .takeoff_timeout_s
+            .max(30.0 + 2.0 * dh / DESCENT_MPS);
+        let deadline = self.clock.now() + limit;
         let mut held_since: Option<f64> = None;
         let held = self.wait_until(deadline, stop, |b| {
             let ok = b
@@ -1206,8 +1219,8 @@ impl<'p> Bridge<'p> {
         })?;
         if !held {
             return Err(BridgeError::Timeout(format!(
-                "altitude {} m not held within {} s",
-                self.cfg.scenario.altitude_m, self.cfg.takeoff_timeout_s
+                "altitude {} m not held within {limit:.0} s",
+                self.cfg.scenario.altitude_m
             )));
         }
         self.event(EventKind::Handshake, "altitude held".into());
@@ -1230,11 +1243,17 @@ impl<'p> Bridge<'p> {
         }
         self.event(EventKind::Handshake, format!("to the start {start:?}"));
         self.stream = Some(Stream::fixed([n, e, self.altitude_ned()]));
-        let deadline = self.clock.now() + self.cfg.takeoff_timeout_s;
+        // far away (a re-attached vehicle, a distant home): twice the time
+        // at ArduCopter's 10 m/s, plus 30 s, when that is longer
+        let d = self
+            .vehicle
+            .position
+            .map_or(0.0, |(_, p, _)| f64::from((p[0] - n).hypot(p[1] - e)));
+        let limit = self.cfg.takeoff_timeout_s.max(30.0 + 2.0 * d / RETURN_MPS);
+        let deadline = self.clock.now() + limit;
         if !self.wait_until(deadline, stop, near)? {
             return Err(BridgeError::Timeout(format!(
-                "start {start:?} not reached within {} s",
-                self.cfg.takeoff_timeout_s
+                "start {start:?} not reached within {limit:.0} s"
             )));
         }
         // settle before the first slot
