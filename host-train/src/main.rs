@@ -115,7 +115,7 @@ enum Command {
         updates_per_step: Option<usize>,
         /// A training config TOML: its `[train]` table (any subset of the keys of a run's
         /// config.toml) replaces the --algo preset; the flags above still override it.
-        #[arg(long, conflicts_with = "resume")]
+        #[arg(long, conflicts_with_all = ["resume", "algo"])]
         config: Option<PathBuf>,
         /// Episodes of the final comparison with the tour baseline.
         #[arg(long, default_value_t = 20)]

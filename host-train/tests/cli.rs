@@ -621,6 +621,18 @@ fn recipe_config_best_policy_compare_trace_and_diagnose() {
         "{text}"
     );
     assert_eq!(text.lines().count(), 2 + 3, "{text}");
+    // --config replaces the preset: an --algo beside it is refused, not ignored
+    let out = aerocharge(&[
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--algo",
+        "td3",
+        "--out",
+        d,
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be used with '--algo"));
     // a bad config names the field
     let bad = tmp("bad-recipe.toml", "[train]\nupdates_per_step = 0\n");
     fails_with(
