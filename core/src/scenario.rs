@@ -267,6 +267,7 @@ pub struct Scenario {
 impl Default for Scenario {
     fn default() -> Self {
         let p = PropulsionParams::DEFAULT;
+        let copter = crate::motion::CopterLimits::ARDUCOPTER;
         Scenario {
             traffic: TrafficMode::Bernoulli,
             channel: ChannelMode::Expected,
@@ -318,11 +319,11 @@ impl Default for Scenario {
             rotor_area_m2: p.rotor_area_m2,
             xi: 1.0,
             border_penalty: 1.0,
-            copter_speed_mps: 10.0,
-            copter_accel_mps2: 2.5,
-            copter_jerk_mps3: 5.0,
-            copter_pos_gain: 1.0,
-            copter_vel_gain: 2.0,
+            copter_speed_mps: copter.speed_mps,
+            copter_accel_mps2: copter.accel_mps2,
+            copter_jerk_mps3: copter.jerk_mps3,
+            copter_pos_gain: copter.pos_gain,
+            copter_vel_gain: copter.vel_gain,
         }
     }
 }

@@ -188,43 +188,29 @@ pub fn compare(evals: &[Evaluation]) -> String {
     out
 }
 
-/// Two evaluations on the same seeds as one table: metric, each mean with
-/// its 95 % CI.
-pub fn side_by_side(a: &Evaluation, b: &Evaluation) -> String {
-    let mut out = format!(
-        "{} episodes, seeds {}..: {} vs {}\n{:<18} {:>24} {:>24}\n",
-        a.episodes.len(),
-        a.seed,
-        a.policy,
-        b.policy,
-        "metric",
-        a.policy,
-        b.policy
-    );
-    for m in &a.summary {
-        let Some(o) = b.get(m.metric) else { continue };
-        let cell = |s: &Summary| format!("{:.4} +- {:.4}", s.mean, s.ci95);
-        out += &format!(
-            "{:<18} {:>24} {:>24}\n",
-            m.metric,
-            cell(&m.summary),
-            cell(o)
-        );
-    }
-    out
-}
-
 /// Runs one episode of `policy` from `env.reset(seed)` to the end.
 pub fn run_episode(
     env: &mut Env,
     policy: &mut dyn Policy,
     seed: u64,
 ) -> Result<EpisodeMetrics, EnvError> {
+    run_episode_with(env, policy, seed, |_| {})
+}
+
+/// [`run_episode`], calling `after_slot` with the environment after every
+/// slot.
+pub fn run_episode_with(
+    env: &mut Env,
+    policy: &mut dyn Policy,
+    seed: u64,
+    mut after_slot: impl FnMut(&Env),
+) -> Result<EpisodeMetrics, EnvError> {
     env.reset(seed);
     policy.reset(env, seed);
     while !env.is_done() {
         let u = policy.act(env);
         env.step(u)?;
+        after_slot(env);
     }
     Ok(*env.metrics())
 }
@@ -237,15 +223,11 @@ pub fn trace_episode(
     seed: u64,
 ) -> Result<String, EnvError> {
     let n = env.scenario().n_sensors;
-    env.reset(seed);
-    policy.reset(env, seed);
     let mut text = crate::trace::slot_header(n) + "\n";
-    while !env.is_done() {
-        let u = policy.act(env);
-        env.step(u)?;
-        text += &crate::trace::slot_row(env.last_slot(), n);
+    run_episode_with(env, policy, seed, |e| {
+        text += &crate::trace::slot_row(e.last_slot(), n);
         text.push('\n');
-    }
+    })?;
     Ok(text)
 }
 

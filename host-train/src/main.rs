@@ -375,46 +375,43 @@ fn run(cli: Cli) -> Result<()> {
             if episodes == 0 {
                 bail!("--episodes must be at least 1");
             }
-            if name.len() > 1 {
-                if trace.is_some() {
-                    bail!("--trace takes one --policy");
-                }
-                let mut all = Vec::new();
-                for n in &name {
-                    let blob = policy_blob(n)?;
-                    let mut p = load_policy(n, blob.as_deref(), &s)?;
-                    let bar = progress(episodes as u64, "episodes");
-                    all.push(evaluate::evaluate(
-                        &s,
-                        n,
-                        p.as_mut(),
-                        episodes,
-                        seed,
-                        || bar.inc(1),
-                    )?);
-                    bar.finish_and_clear();
-                }
-                emit(&evaluate::compare(&all))?;
-                if let Some(path) = out {
-                    write_json(&path, &all)?;
-                }
-                return Ok(());
+            if name.len() > 1 && trace.is_some() {
+                bail!("--trace takes one --policy");
             }
-            let name = &name[0];
-            let blob = policy_blob(name)?;
-            let mut p = load_policy(name, blob.as_deref(), &s)?;
-            let bar = progress(episodes as u64, "episodes");
-            let e = evaluate::evaluate(&s, name, p.as_mut(), episodes, seed, || bar.inc(1))?;
-            bar.finish_and_clear();
-            emit(&e.table())?;
-            if let Some(path) = out {
-                write_json(&path, &e)?;
+            let mut all = Vec::new();
+            for n in &name {
+                let blob = policy_blob(n)?;
+                let mut p = load_policy(n, blob.as_deref(), &s)?;
+                let bar = progress(episodes as u64, "episodes");
+                all.push(evaluate::evaluate(
+                    &s,
+                    n,
+                    p.as_mut(),
+                    episodes,
+                    seed,
+                    || bar.inc(1),
+                )?);
+                bar.finish_and_clear();
+                if let Some(path) = &trace {
+                    let mut env = aerocharge_core::Env::new(s.clone())?;
+                    let text = evaluate::trace_episode(&mut env, p.as_mut(), seed)?;
+                    std::fs::write(path, text)
+                        .with_context(|| format!("{}: cannot write", path.display()))?;
+                }
             }
-            if let Some(path) = trace {
-                let mut env = aerocharge_core::Env::new(s.clone())?;
-                let text = evaluate::trace_episode(&mut env, p.as_mut(), seed)?;
-                std::fs::write(&path, text)
-                    .with_context(|| format!("{}: cannot write", path.display()))?;
+            match all.as_slice() {
+                [e] => {
+                    emit(&e.table())?;
+                    if let Some(path) = out {
+                        write_json(&path, e)?;
+                    }
+                }
+                _ => {
+                    emit(&evaluate::compare(&all))?;
+                    if let Some(path) = out {
+                        write_json(&path, &all)?;
+                    }
+                }
             }
         }
         Command::Train {
@@ -533,7 +530,7 @@ fn run(cli: Cli) -> Result<()> {
                 train::EVAL_SEED,
                 || {},
             )?;
-            emit(&evaluate::side_by_side(&learned, &base))?;
+            emit(&evaluate::compare(&[learned, base]))?;
         }
         Command::Bridge {
             policy,

@@ -721,7 +721,10 @@ impl Trainer {
         let planned = (cfg.episodes as f64 * self.ck.scenario.slots as f64).max(1.0);
         let episode_seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(k as u64);
         self.env.reset(episode_seed);
-        crate::policy::Policy::reset(&mut self.tour, &self.env, episode_seed);
+        if cfg.warmup == Warmup::Tour && (self.ck.steps as usize) < cfg.learning_starts {
+            // the tour plans its order once per episode, for the warm-up only
+            crate::policy::Policy::reset(&mut self.tour, &self.env, episode_seed);
+        }
         let n = self.ck.scenario.observation_len();
         let mut obs = [0.0f32; OBS_MAX];
         let mut next = [0.0f32; OBS_MAX];

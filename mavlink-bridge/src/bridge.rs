@@ -547,6 +547,12 @@ pub fn landing_limit_s(distance_m: f64, altitude_m: f64) -> f64 {
         + LOITER_S
         + (alt - 10.0).max(0.0) / DESCENT_MPS
         + alt.min(10.0) / LAND_MPS;
+    allowance_s(t)
+}
+
+/// The wait the bridge allows for a manoeuvre that takes `t` s at
+/// ArduCopter's default speeds: twice that, plus 30 s.
+fn allowance_s(t: f64) -> f64 {
     30.0 + 2.0 * t
 }
 
@@ -1196,7 +1202,7 @@ impl<'p> Bridge<'p> {
         let limit = self
             .cfg
             .takeoff_timeout_s
-            .max(30.0 + 2.0 * dh / DESCENT_MPS);
+            .max(allowance_s(dh / DESCENT_MPS));
         let deadline = self.clock.now() + limit;
         let mut held_since: Option<f64> = None;
         let held = self.wait_until(deadline, stop, |b| {
@@ -1249,7 +1255,7 @@ impl<'p> Bridge<'p> {
             .vehicle
             .position
             .map_or(0.0, |(_, p, _)| f64::from((p[0] - n).hypot(p[1] - e)));
-        let limit = self.cfg.takeoff_timeout_s.max(30.0 + 2.0 * d / RETURN_MPS);
+        let limit = self.cfg.takeoff_timeout_s.max(allowance_s(d / RETURN_MPS));
         let deadline = self.clock.now() + limit;
         if !self.wait_until(deadline, stop, near)? {
             return Err(BridgeError::Timeout(format!(

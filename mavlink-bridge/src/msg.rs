@@ -97,24 +97,7 @@ pub fn ack(cmd: MavCmd, result: MavResult) -> MavMessage {
 /// (`type_mask` [`TYPE_MASK_POSITION`]), never an offset frame: re-sending
 /// it any number of times commands the same point.
 pub fn position_target(target: (u8, u8), time_boot_ms: u32, ned: [f32; 3]) -> MavMessage {
-    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
-        time_boot_ms,
-        x: ned[0],
-        y: ned[1],
-        z: ned[2],
-        vx: 0.0,
-        vy: 0.0,
-        vz: 0.0,
-        afx: 0.0,
-        afy: 0.0,
-        afz: 0.0,
-        yaw: 0.0,
-        yaw_rate: 0.0,
-        type_mask: PositionTargetTypemask::from_bits_retain(TYPE_MASK_POSITION),
-        target_system: target.0,
-        target_component: target.1,
-        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-    })
+    local_ned_target(target, time_boot_ms, ned, [0.0; 3], TYPE_MASK_POSITION)
 }
 
 /// An absolute target in `MAV_FRAME_LOCAL_NED` with a velocity
@@ -125,16 +108,36 @@ pub fn position_velocity_target(
     ned: [f32; 3],
     vel: [f32; 3],
 ) -> MavMessage {
-    let MavMessage::SET_POSITION_TARGET_LOCAL_NED(mut d) =
-        position_target(target, time_boot_ms, ned)
-    else {
-        unreachable!("position_target builds SET_POSITION_TARGET_LOCAL_NED")
-    };
-    d.vx = vel[0];
-    d.vy = vel[1];
-    d.vz = vel[2];
-    d.type_mask = PositionTargetTypemask::from_bits_retain(TYPE_MASK_POSITION_VELOCITY);
-    MavMessage::SET_POSITION_TARGET_LOCAL_NED(d)
+    local_ned_target(target, time_boot_ms, ned, vel, TYPE_MASK_POSITION_VELOCITY)
+}
+
+/// `SET_POSITION_TARGET_LOCAL_NED` in `MAV_FRAME_LOCAL_NED`, no
+/// acceleration or yaw.
+fn local_ned_target(
+    target: (u8, u8),
+    time_boot_ms: u32,
+    ned: [f32; 3],
+    vel: [f32; 3],
+    type_mask: u16,
+) -> MavMessage {
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms,
+        x: ned[0],
+        y: ned[1],
+        z: ned[2],
+        vx: vel[0],
+        vy: vel[1],
+        vz: vel[2],
+        afx: 0.0,
+        afy: 0.0,
+        afz: 0.0,
+        yaw: 0.0,
+        yaw_rate: 0.0,
+        type_mask: PositionTargetTypemask::from_bits_retain(type_mask),
+        target_system: target.0,
+        target_component: target.1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
 }
 
 /// `STATUSTEXT` (at most 50 characters; longer text is cut).
@@ -148,9 +151,7 @@ pub fn statustext(severity: MavSeverity, text: &str) -> MavMessage {
 
 /// The text of a STATUSTEXT, up to its first NUL (invalid UTF-8 replaced).
 pub fn statustext_text(d: &STATUSTEXT_DATA) -> String {
-    let bytes: &[u8] = &d.text[..];
-    let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
-    String::from_utf8_lossy(&bytes[..end]).into_owned()
+    String::from_utf8_lossy(until_nul(&d.text[..])).into_owned()
 }
 
 /// `EKF_STATUS_REPORT` with `flags` ([`EKF_READY`] once navigating).
@@ -212,9 +213,13 @@ pub fn undecodable_frame(ids: (u8, u8), heartbeat: &MavMessage) -> Vec<u8> {
 
 /// The name of a NAMED_VALUE_FLOAT, up to its first NUL.
 pub fn value_name(d: &NAMED_VALUE_FLOAT_DATA) -> &str {
-    let bytes: &[u8] = &d.name[..];
+    core::str::from_utf8(until_nul(&d.name[..])).unwrap_or("")
+}
+
+/// A MAVLink char array up to its first NUL (all of it when full).
+fn until_nul(bytes: &[u8]) -> &[u8] {
     let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
-    core::str::from_utf8(&bytes[..end]).unwrap_or("")
+    &bytes[..end]
 }
 
 #[cfg(test)]

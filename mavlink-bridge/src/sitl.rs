@@ -1264,10 +1264,7 @@ impl Sitl {
         } else {
             self.touchdown_at = None;
         }
-        let step = (self.pos[0] - before[0]).hypot(self.pos[1] - before[1]);
-        self.report.distance_m += f64::from(step);
-        let v = self.vel[0].hypot(self.vel[1]);
-        self.report.max_speed_mps = self.report.max_speed_mps.max(v);
+        self.record_motion(before);
     }
 
     /// [`Dynamics::Agile`]: the speed- and acceleration-limited point.
@@ -1346,6 +1343,12 @@ impl Sitl {
                 }
             }
         }
+        self.record_motion(before);
+    }
+
+    /// Adds the horizontal step from `before` to the distance flown and
+    /// keeps the highest horizontal speed.
+    fn record_motion(&mut self, before: [f32; 2]) {
         let step = ((self.pos[0] - before[0]).powi(2) + (self.pos[1] - before[1]).powi(2)).sqrt();
         self.report.distance_m += f64::from(step);
         let v = (self.vel[0] * self.vel[0] + self.vel[1] * self.vel[1]).sqrt();
