@@ -94,28 +94,60 @@ pub fn quantile_huber<T: Real>(
     scale: T,
     grad: &mut [T],
 ) -> f64 {
+    // The inner sum over the `j` targets is the update's hot loop (batch
+    // 256 x 25 quantiles x 115 targets x 5 critics = 3.7 M terms). It runs
+    // branch-free over `LANES` independent accumulators, in a fixed order
+    // (lane l takes targets l, l + LANES, ...; the lanes are summed 0..LANES),
+    // so that the compiler can keep it in vector registers:
+    //   huber(u) = c (|u| - c / 2) with c = min(|u|, 1),
+    //   huber'(u) = clamp(u, -1, 1),
+    //   |tau - 1{u < 0}| = tau, or 1 - tau where u < 0.
+    const LANES: usize = 8;
     let j = y.len() / batch;
     let norm = T::one() / T::c((batch * j) as f64);
+    let (one, half) = (T::one(), T::c(0.5));
     let mut loss = 0.0;
-    grad[..batch * m].iter_mut().for_each(|g| *g = T::zero());
     for b in 0..batch {
+        let row = &y[b * j..(b + 1) * j];
+        let chunks = row.chunks_exact(LANES);
+        let rest = chunks.remainder();
         for q in 0..m {
             let tau = T::c((2 * q + 1) as f64 / (2 * m) as f64);
             let zq = z[b * m + q];
-            let mut g = T::zero();
-            for &yt in &y[b * j..(b + 1) * j] {
-                let u = yt - zq;
-                let w = if u < T::zero() { T::one() - tau } else { tau };
-                let (h, dh) = if u.abs() <= T::one() {
-                    (T::c(0.5) * u * u, u)
-                } else {
-                    (u.abs() - T::c(0.5), u.signum())
-                };
-                loss += (w * h * norm).f64();
-                // du/dz = -1
-                g -= w * dh * norm;
+            let mut lh = [T::zero(); LANES];
+            let mut lg = [T::zero(); LANES];
+            // one chunk of LANES targets, each step a pass over the lanes
+            let block = |yt: &[T; LANES], lh: &mut [T; LANES], lg: &mut [T; LANES]| {
+                let mut u = [T::zero(); LANES];
+                for l in 0..LANES {
+                    u[l] = yt[l] - zq;
+                }
+                for l in 0..LANES {
+                    let w = if u[l] < T::zero() { one - tau } else { tau };
+                    let a = u[l].abs();
+                    let c = a.min(one);
+                    lh[l] += w * (c * (a - half * c));
+                    lg[l] += w * u[l].max(-one).min(one);
+                }
+            };
+            for chunk in chunks.clone() {
+                let yt: &[T; LANES] = chunk.try_into().expect("chunks of LANES");
+                block(yt, &mut lh, &mut lg);
             }
-            grad[b * m + q] = g * scale;
+            if !rest.is_empty() {
+                // the tail in lanes 0..len; the other lanes get u = 0 (no loss, no gradient)
+                let mut yt = [zq; LANES];
+                yt[..rest.len()].copy_from_slice(rest);
+                block(&yt, &mut lh, &mut lg);
+            }
+            let (mut h, mut g) = (T::zero(), T::zero());
+            for l in 0..LANES {
+                h += lh[l];
+                g += lg[l];
+            }
+            loss += (h * norm).f64();
+            // du/dz = -1
+            grad[b * m + q] = -(g * norm) * scale;
         }
     }
     loss * scale.f64()
@@ -395,6 +427,51 @@ mod tests {
         let l = quantile_huber(&[3.0, 3.0], &[2.5], 1, 2, 1.0, &mut g);
         assert!((l - 0.125).abs() < 1e-12);
         assert!((g[0] - 0.375).abs() < 1e-12 && (g[1] - 0.125).abs() < 1e-12);
+    }
+
+    /// The loss as written in the paper, one branch per term: the reference
+    /// the lane-parallel [`quantile_huber`] must match.
+    fn quantile_huber_reference(z: &[f64], y: &[f64], batch: usize, m: usize) -> (f64, Vec<f64>) {
+        let j = y.len() / batch;
+        let norm = 1.0 / (batch * j) as f64;
+        let (mut loss, mut grad) = (0.0, vec![0.0; batch * m]);
+        for b in 0..batch {
+            for q in 0..m {
+                let tau = (2 * q + 1) as f64 / (2 * m) as f64;
+                for &yt in &y[b * j..(b + 1) * j] {
+                    let u = yt - z[b * m + q];
+                    let w = if u < 0.0 { 1.0 - tau } else { tau };
+                    let (h, dh) = if u.abs() <= 1.0 {
+                        (0.5 * u * u, u)
+                    } else {
+                        (u.abs() - 0.5, u.signum())
+                    };
+                    loss += w * h * norm;
+                    grad[b * m + q] -= w * dh * norm;
+                }
+            }
+        }
+        (loss, grad)
+    }
+
+    #[test]
+    fn quantile_huber_matches_the_reference() {
+        // j = 13 and 115 (TQC's): a full chunk plus a tail, and 14 chunks plus 3
+        for (batch, m, j) in [(3, 5, 13), (2, 25, 115), (1, 4, 3)] {
+            let z: Vec<f64> = (0..batch * m)
+                .map(|i| (i as f64 * 0.77).sin() * 3.0)
+                .collect();
+            let y: Vec<f64> = (0..batch * j)
+                .map(|i| (i as f64 * 1.31).cos() * 3.5)
+                .collect();
+            let mut g = vec![0.0; batch * m];
+            let l = quantile_huber(&z, &y, batch, m, 1.0, &mut g);
+            let (lr, gr) = quantile_huber_reference(&z, &y, batch, m);
+            assert!((l - lr).abs() < 1e-12 * lr.abs().max(1.0), "{l} vs {lr}");
+            for (a, b) in g.iter().zip(&gr) {
+                assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+            }
+        }
     }
 
     #[test]
