@@ -1,4 +1,6 @@
-//! Summary statistics over episodes.
+//! Summary statistics: over episodes (mean and t-interval), and across
+//! training seeds (bootstrap interval, interquartile mean, Welch's t-test,
+//! an exact permutation test), as the experiment reports use them.
 
 use serde::Serialize;
 
@@ -65,6 +67,187 @@ pub fn summarize(xs: &[f64]) -> Option<Summary> {
     })
 }
 
+/// Percentile bootstrap confidence interval of the mean: `resamples`
+/// resamples of `xs` with replacement, drawn from a generator seeded with
+/// `seed`, and the `(1 - level) / 2` and `(1 + level) / 2` quantiles of their
+/// means (linear interpolation between order statistics). `None` for an
+/// empty slice; a single value gives the degenerate interval `[x, x]`.
+pub fn bootstrap_ci(xs: &[f64], level: f64, resamples: usize, seed: u64) -> Option<(f64, f64)> {
+    use rand_core::RngCore;
+    let n = xs.len();
+    if n == 0 || resamples == 0 {
+        return None;
+    }
+    let mut rng = aerocharge_core::rng::seeded(seed);
+    let mut means: Vec<f64> = (0..resamples)
+        .map(|_| {
+            let mut sum = 0.0;
+            for _ in 0..n {
+                // Lemire's multiply-shift: unbiased enough for n << 2^32
+                let i = ((rng.next_u32() as u64 * n as u64) >> 32) as usize;
+                sum += xs[i];
+            }
+            sum / n as f64
+        })
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        let h = p * (resamples - 1) as f64;
+        let (lo, frac) = (h.floor() as usize, h - h.floor());
+        let hi = (lo + 1).min(resamples - 1);
+        means[lo] + frac * (means[hi] - means[lo])
+    };
+    Some((q((1.0 - level) / 2.0), q((1.0 + level) / 2.0)))
+}
+
+/// Interquartile mean: the mean of what is left after dropping
+/// `floor(n / 4)` values from each end of the sorted sample (SciPy's
+/// `trim_mean(x, 0.25)`, as rliable reports it). For `n < 4` nothing is
+/// dropped and it is the mean. `None` for an empty slice.
+pub fn iqm(xs: &[f64]) -> Option<f64> {
+    if xs.is_empty() {
+        return None;
+    }
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let k = v.len() / 4;
+    let kept = &v[k..v.len() - k];
+    Some(kept.iter().sum::<f64>() / kept.len() as f64)
+}
+
+/// Welch's two-sample t-test of equal means.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Welch {
+    /// `t = (mean_a - mean_b) / sqrt(s_a^2 / n_a + s_b^2 / n_b)`.
+    pub t: f64,
+    /// Welch-Satterthwaite degrees of freedom.
+    pub df: f64,
+    /// Two-sided p-value, `I_{df / (df + t^2)}(df / 2, 1 / 2)`.
+    pub p: f64,
+}
+
+/// Welch's t-test of `a` against `b`; `None` unless both have at least two
+/// values and not both have zero variance.
+pub fn welch(a: &[f64], b: &[f64]) -> Option<Welch> {
+    let (sa, sb) = (summarize(a)?, summarize(b)?);
+    if sa.n < 2 || sb.n < 2 {
+        return None;
+    }
+    let (va, vb) = (sa.std * sa.std / sa.n as f64, sb.std * sb.std / sb.n as f64);
+    if va + vb == 0.0 {
+        return None;
+    }
+    let t = (sa.mean - sb.mean) / (va + vb).sqrt();
+    let df = (va + vb).powi(2) / (va * va / (sa.n - 1) as f64 + vb * vb / (sb.n - 1) as f64);
+    let p = incomplete_beta(df / 2.0, 0.5, df / (df + t * t)).clamp(0.0, 1.0);
+    Some(Welch { t, df, p })
+}
+
+/// Exact two-sided permutation test of equal means: the fraction of all
+/// `C(n_a + n_b, n_a)` splits of the pooled values whose
+/// `|mean_a - mean_b|` is at least the observed one (the observed split
+/// included, so the smallest possible p is `2 / C(n_a + n_b, n_a)` for
+/// distinct values). `None` for an empty side or more than 20 values.
+pub fn permutation_p(a: &[f64], b: &[f64]) -> Option<f64> {
+    let (na, n) = (a.len(), a.len() + b.len());
+    if a.is_empty() || b.is_empty() || n > 20 {
+        return None;
+    }
+    let pooled: Vec<f64> = a.iter().chain(b).copied().collect();
+    let total: f64 = pooled.iter().sum();
+    let diff = |sum_a: f64| (sum_a / na as f64 - (total - sum_a) / (n - na) as f64).abs();
+    let observed = diff(a.iter().sum());
+    let (mut hits, mut splits) = (0u64, 0u64);
+    for mask in 0u32..(1 << n) {
+        if mask.count_ones() as usize != na {
+            continue;
+        }
+        let sum_a: f64 = (0..n)
+            .filter(|i| mask >> i & 1 == 1)
+            .map(|i| pooled[i])
+            .sum();
+        splits += 1;
+        // a relative tolerance keeps the observed split itself counted
+        if diff(sum_a) >= observed * (1.0 - 1e-12) {
+            hits += 1;
+        }
+    }
+    Some(hits as f64 / splits as f64)
+}
+
+/// `ln Gamma(x)` for `x > 0` (Lanczos, g = 7, 9 terms; about 15 digits).
+fn ln_gamma(x: f64) -> f64 {
+    const G: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // reflection
+        let pi = std::f64::consts::PI;
+        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = G[0];
+    let t = x + 7.5;
+    for (i, g) in G.iter().enumerate().skip(1) {
+        a += g / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// The regularised incomplete beta function `I_x(a, b)` by its continued
+/// fraction (modified Lentz), with the symmetry
+/// `I_x(a, b) = 1 - I_{1-x}(b, a)` where that converges faster.
+pub fn incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let front =
+        (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp();
+    if x > (a + 1.0) / (a + b + 2.0) {
+        return 1.0 - incomplete_beta(b, a, 1.0 - x);
+    }
+    const TINY: f64 = 1e-300;
+    let (mut c, mut d) = (1.0, 1.0 - (a + b) * x / (a + 1.0));
+    if d.abs() < TINY {
+        d = TINY;
+    }
+    d = 1.0 / d;
+    let mut f = d;
+    for m in 1..300 {
+        let m = m as f64;
+        for num in [
+            m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m)),
+            -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0)),
+        ] {
+            d = 1.0 + num * d;
+            if d.abs() < TINY {
+                d = TINY;
+            }
+            c = 1.0 + num / c;
+            if c.abs() < TINY {
+                c = TINY;
+            }
+            d = 1.0 / d;
+            f *= c * d;
+        }
+        if (c * d - 1.0).abs() < 1e-15 {
+            break;
+        }
+    }
+    front * f / a
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -87,5 +270,69 @@ mod tests {
         // t_{0.975, 60} = 2.000, t_{0.975, 120} = 1.980
         assert!((t975(60) - 2.000).abs() < 2e-3);
         assert!((t975(120) - 1.980).abs() < 1e-3);
+    }
+
+    #[test]
+    fn incomplete_beta_known_values() {
+        // I_x(1, 1) = x; I_x(a, 1) = x^a; I_0.5(a, a) = 0.5
+        assert!((incomplete_beta(1.0, 1.0, 0.3) - 0.3).abs() < 1e-13);
+        assert!((incomplete_beta(2.5, 1.0, 0.4) - 0.4f64.powf(2.5)).abs() < 1e-13);
+        assert!((incomplete_beta(3.7, 3.7, 0.5) - 0.5).abs() < 1e-13);
+    }
+
+    #[test]
+    fn welch_against_published_t_tables() {
+        // two-sided p of t with df: the t-distribution's tables
+        // (t = 2.776, df = 4: 0.05; t = 2.228, df = 10: 0.05; t = 1.0, df = 1: 0.5)
+        for (t, df, p) in [
+            (2.776_445, 4.0, 0.05),
+            (2.228_139, 10.0, 0.05),
+            (1.0, 1.0, 0.5),
+        ] {
+            let got = incomplete_beta(df / 2.0, 0.5, df / (df + t * t));
+            assert!((got - p).abs() < 1e-5, "t {t} df {df}: {got}");
+        }
+        // a = 1..5, b = 3..7: means 3 and 5, variances 2.5 each: t = -2, df = 8,
+        // p = 0.08052 (R: t.test(1:5, 3:7)$p.value)
+        let w = welch(&[1.0, 2.0, 3.0, 4.0, 5.0], &[3.0, 4.0, 5.0, 6.0, 7.0]).unwrap();
+        assert!((w.t + 2.0).abs() < 1e-12 && (w.df - 8.0).abs() < 1e-12);
+        assert!((w.p - 0.080_516).abs() < 1e-5, "{}", w.p);
+        assert!(welch(&[1.0], &[2.0, 3.0]).is_none());
+        assert!(welch(&[1.0, 1.0], &[2.0, 2.0]).is_none());
+    }
+
+    #[test]
+    fn permutation_exact() {
+        // 3 vs 3 fully separated: only the observed split and its mirror
+        // reach the observed |difference|: p = 2 / 20
+        let p = permutation_p(&[10.0, 11.0, 12.0], &[1.0, 2.0, 3.0]).unwrap();
+        assert!((p - 0.1).abs() < 1e-12);
+        // identical samples: every split is at least as extreme
+        assert_eq!(permutation_p(&[1.0, 1.0], &[1.0, 1.0]), Some(1.0));
+        assert!(permutation_p(&[], &[1.0]).is_none());
+    }
+
+    #[test]
+    fn bootstrap_and_iqm() {
+        let xs = [1.0, 2.0, 3.0, 4.0, 100.0];
+        let (lo, hi) = bootstrap_ci(&xs, 0.95, 10_000, 1).unwrap();
+        let mean = 22.0;
+        assert!(
+            lo < mean && mean < hi && lo >= 1.0 && hi <= 100.0,
+            "{lo} {hi}"
+        );
+        // seeded: the same interval twice, another seed another one
+        assert_eq!(bootstrap_ci(&xs, 0.95, 10_000, 1), Some((lo, hi)));
+        // (a sample whose resample means rarely tie, so the seed shows)
+        let ys = [1.13, 2.71, 3.14, 4.47, 100.9, 7.77, 0.31];
+        assert_ne!(
+            bootstrap_ci(&ys, 0.95, 10_000, 1),
+            bootstrap_ci(&ys, 0.95, 10_000, 2)
+        );
+        assert_eq!(bootstrap_ci(&[7.0], 0.95, 100, 0), Some((7.0, 7.0)));
+        // n = 5 drops one from each end: mean of 2, 3, 4
+        assert_eq!(iqm(&xs), Some(3.0));
+        assert_eq!(iqm(&[1.0, 2.0, 6.0]), Some(3.0));
+        assert_eq!(iqm(&[]), None);
     }
 }
