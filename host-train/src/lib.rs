@@ -12,6 +12,9 @@
 //! - [`evaluate`]: episodes, per-episode metrics and their confidence
 //!   intervals.
 //! - [`bench`]: throughput measurements.
+//! - [`experiment`]: the paper's grid of runs, its statistics and figures.
+//! - [`plot`]: figures (PNG and SVG) with `plotters`.
+//! - [`track`]: flown paths from a policy, a SITL report or a bridge log.
 // `unsafe` is denied everywhere but `nn::matmul`, the checked boundary around
 // `gemm::gemm` (which takes raw pointers).
 #![deny(unsafe_code)]
@@ -20,11 +23,14 @@ pub mod algo;
 pub mod bench;
 pub mod diagnose;
 pub mod evaluate;
+pub mod experiment;
 pub mod export;
 pub mod nn;
+pub mod plot;
 pub mod policy;
 pub mod replay;
 pub mod scenario_file;
 pub mod stats;
 pub mod trace;
+pub mod track;
 pub mod train;

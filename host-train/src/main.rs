@@ -13,6 +13,8 @@ use aerocharge_train::{bench, evaluate, policy, scenario_file, trace, train};
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 
+mod experiment_cli;
+
 #[derive(Parser)]
 #[command(
     name = "aerocharge",
@@ -259,6 +261,16 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The paper's experiments: the grid of runs, its figures (Figs. 3-7) and tables.
+    Experiment {
+        #[command(subcommand)]
+        what: experiment_cli::ExperimentCommand,
+    },
+    /// Figures of single flights.
+    Plot {
+        #[command(subcommand)]
+        what: experiment_cli::PlotCommand,
+    },
     /// Throughput benchmarks.
     Bench {
         #[command(subcommand)]
@@ -331,6 +343,8 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Experiment { what } => experiment_cli::run(what)?,
+        Command::Plot { what } => experiment_cli::run_plot(what)?,
         Command::Scenario { scenario } => {
             let s = scenario_file::load(scenario.as_deref())?;
             emit(&scenario_file::to_toml(&s))?;

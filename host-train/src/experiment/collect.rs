@@ -1,0 +1,531 @@
+//! Merging the finished cells of an experiment: statistics across seeds,
+//! the table, the learning curves, the baselines, and the figures.
+//!
+//! Every number is a cell's final evaluation ([`super::CellResult`],
+//! measured through the kernel on the seeds `FINAL_SEED..`), never a
+//! training-time episode; the curves of Figs. 3 and 6 are the training
+//! returns from each cell's `metrics.csv`, as the paper plots them.
+//!
+//! Across the seeds of a cell: the mean, a 95 % percentile bootstrap
+//! interval of it (10 000 resamples, seeded with [`BOOTSTRAP_SEED`]) and the
+//! interquartile mean. The baselines are deterministic given the episode
+//! seed, so theirs are over the evaluation episodes instead.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::Serialize;
+
+use super::{
+    cell_scenario, cell_state, display_name, io_err, read_result, CellResult, CellState,
+    ExperimentError, FinalMetrics, Manifest, ABLATION, ALGORITHMS, BASELINES, FINAL_SEED, MAIN_N,
+    SWEEP_N,
+};
+use crate::evaluate::{evaluate, EpisodeRecord};
+use crate::stats::{bootstrap_ci, iqm, permutation_p, summarize, welch, Welch};
+
+/// Seed of every bootstrap resampling.
+pub const BOOTSTRAP_SEED: u64 = 0xB007;
+
+/// Bootstrap resamples.
+pub const RESAMPLES: usize = 10_000;
+
+/// The paper's reported gain of SAC-PPV over SAC in `f1` (Section VI).
+pub const PAPER_GAIN_PERCENT: f64 = 10.80;
+
+/// A statistic over seeds (or, for a baseline, over episodes).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Stat {
+    /// Values summarised.
+    pub n: usize,
+    /// Mean.
+    pub mean: f64,
+    /// Lower end of the 95 % bootstrap interval of the mean.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+    /// Interquartile mean.
+    pub iqm: f64,
+}
+
+impl Stat {
+    /// The statistics of `xs` (at least one value).
+    pub fn of(xs: &[f64]) -> Stat {
+        let mean = xs.iter().sum::<f64>() / xs.len().max(1) as f64;
+        let (lo, hi) = bootstrap_ci(xs, 0.95, RESAMPLES, BOOTSTRAP_SEED).unwrap_or((mean, mean));
+        Stat {
+            n: xs.len(),
+            mean,
+            lo,
+            hi,
+            iqm: iqm(xs).unwrap_or(mean),
+        }
+    }
+}
+
+/// The reported metrics, in table order: field name, column title, unit.
+pub const METRICS: [(&str, &str, &str); 6] = [
+    ("f1", "f1", "bit"),
+    ("f2", "f2", "J"),
+    ("f1_over_f2", "f1/f2", "bit/J"),
+    ("final_jain", "Jain", ""),
+    ("lost_bits", "data lost", "bit"),
+    ("episode_return", "return", ""),
+];
+
+fn metric(m: &FinalMetrics, name: &str) -> f64 {
+    match name {
+        "f1" => m.f1,
+        "f2" => m.f2,
+        "f1_over_f2" => m.f1_over_f2,
+        "final_jain" => m.final_jain,
+        "lost_bits" => m.lost_bits,
+        "episode_return" => m.episode_return,
+        _ => f64::NAN,
+    }
+}
+
+fn episode_metric(e: &EpisodeRecord, name: &str) -> f64 {
+    match name {
+        "f1" => e.f1,
+        "f2" => e.f2,
+        "f1_over_f2" => e.f1_over_f2,
+        "final_jain" => e.final_jain,
+        "lost_bits" => e.lost_bits,
+        "episode_return" => e.episode_return,
+        _ => f64::NAN,
+    }
+}
+
+/// One row of the table: a variant (or baseline) at one `N`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Row {
+    /// Variant or baseline name.
+    pub variant: String,
+    /// Number of BLSs.
+    pub n: usize,
+    /// Trained seeds (0 for a baseline).
+    pub seeds: usize,
+    /// One [`Stat`] per entry of [`METRICS`].
+    pub stats: Vec<Stat>,
+}
+
+impl Row {
+    /// The statistic of `metric`.
+    pub fn get(&self, name: &str) -> Option<&Stat> {
+        METRICS
+            .iter()
+            .position(|m| m.0 == name)
+            .and_then(|i| self.stats.get(i))
+    }
+}
+
+/// The SAC-PPV against SAC comparison in `f1` at `N = 20`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Gain {
+    /// `100 (mean f1 of SAC-PPV / mean f1 of SAC - 1)`, %.
+    pub percent: f64,
+    /// The paper's figure, %.
+    pub paper_percent: f64,
+    /// Welch's t-test over the seeds (`None` with fewer than two each).
+    pub welch: Option<Welch>,
+    /// The exact permutation test's two-sided p.
+    pub permutation_p: Option<f64>,
+    /// "significant at 5 %" or "not significant at 5 %" (by Welch's p).
+    pub verdict: String,
+}
+
+/// One training curve: per-episode mean over seeds with its 95 % band.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Curve {
+    /// Variant.
+    pub variant: String,
+    /// Seeds averaged.
+    pub seeds: usize,
+    /// `(episode, mean, lo, hi)` of the smoothed training return.
+    pub points: Vec<(f64, f64, f64, f64)>,
+}
+
+/// Everything merged from a directory.
+#[derive(Clone, Debug, Serialize)]
+pub struct Collected {
+    /// The grid.
+    pub manifest: Manifest,
+    /// Finished cells.
+    pub results: Vec<CellResult>,
+    /// Cells not finished yet (ids).
+    pub missing: Vec<String>,
+    /// Rows: every variant at every `N` it has, then the baselines.
+    pub rows: Vec<Row>,
+    /// SAC-PPV against SAC.
+    pub gain: Option<Gain>,
+    /// Curves of Fig. 3 (the five algorithms at `N = 20`).
+    pub fig3: Vec<Curve>,
+    /// Curves of Fig. 6 (the ablation).
+    pub fig6: Vec<Curve>,
+}
+
+/// Merges the finished cells of `dir` and evaluates the baselines.
+pub fn collect(dir: &Path) -> Result<Collected, ExperimentError> {
+    let manifest = Manifest::read(dir)?;
+    let mut results = Vec::new();
+    let mut missing = Vec::new();
+    for c in &manifest.cells {
+        if cell_state(dir, c) == CellState::Finished {
+            results.push(read_result(dir, c)?);
+        } else {
+            missing.push(c.id());
+        }
+    }
+    let mut rows = Vec::new();
+    let mut variants: Vec<&str> = ALGORITHMS.to_vec();
+    variants.extend(ABLATION.iter().filter(|v| !ALGORITHMS.contains(v)));
+    for n in SWEEP_N {
+        for v in &variants {
+            let of: Vec<&CellResult> = results
+                .iter()
+                .filter(|r| r.cell.variant == *v && r.cell.n == n)
+                .collect();
+            if of.is_empty() {
+                continue;
+            }
+            let stats = METRICS
+                .iter()
+                .map(|(name, ..)| {
+                    Stat::of(&of.iter().map(|r| metric(&r.mean, name)).collect::<Vec<_>>())
+                })
+                .collect();
+            rows.push(Row {
+                variant: (*v).to_owned(),
+                n,
+                seeds: of.len(),
+                stats,
+            });
+        }
+        for b in BASELINES {
+            rows.push(baseline_row(&manifest, b, n)?);
+        }
+    }
+    let f1_of = |v: &str| -> Vec<f64> {
+        results
+            .iter()
+            .filter(|r| r.cell.variant == v && r.cell.n == MAIN_N)
+            .map(|r| r.mean.f1)
+            .collect()
+    };
+    let (ppv, sac) = (f1_of("sac-ppv"), f1_of("sac"));
+    let gain = if ppv.is_empty() || sac.is_empty() {
+        None
+    } else {
+        let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+        let w = welch(&ppv, &sac);
+        let verdict = match w {
+            Some(w) if w.p < 0.05 => "significant at 5 %",
+            Some(_) => "not significant at 5 %",
+            None => "not significant at 5 % (too few seeds to test)",
+        };
+        Some(Gain {
+            percent: 100.0 * (mean(&ppv) / mean(&sac) - 1.0),
+            paper_percent: PAPER_GAIN_PERCENT,
+            welch: w,
+            permutation_p: permutation_p(&ppv, &sac),
+            verdict: verdict.into(),
+        })
+    };
+    let curves = |vs: &[&str]| -> Result<Vec<Curve>, ExperimentError> {
+        let mut out = Vec::new();
+        for v in vs {
+            let dirs: Vec<_> = results
+                .iter()
+                .filter(|r| r.cell.variant == *v && r.cell.n == MAIN_N)
+                .map(|r| Manifest::cell_dir(dir, &r.cell))
+                .collect();
+            if !dirs.is_empty() {
+                out.push(curve(v, &dirs, manifest.spec.smooth)?);
+            }
+        }
+        Ok(out)
+    };
+    let fig3 = curves(&ALGORITHMS)?;
+    let fig6 = curves(&ABLATION)?;
+    Ok(Collected {
+        manifest,
+        results,
+        missing,
+        rows,
+        gain,
+        fig3,
+        fig6,
+    })
+}
+
+/// A baseline at `n` BLSs over the final evaluation's episodes.
+fn baseline_row(m: &Manifest, name: &str, n: usize) -> Result<Row, ExperimentError> {
+    let s = cell_scenario(&m.scenario, m.setup, n);
+    let mut p = crate::policy::baseline(name).expect("tour and greedy exist");
+    let e = evaluate(
+        &s,
+        name,
+        p.as_mut(),
+        m.spec.final_episodes,
+        FINAL_SEED,
+        || {},
+    )
+    .map_err(|e| ExperimentError::Invalid {
+        what: format!("baseline {name} at N = {n}: {e}"),
+    })?;
+    let stats = METRICS
+        .iter()
+        .map(|(metric, ..)| {
+            Stat::of(
+                &e.episodes
+                    .iter()
+                    .map(|r| episode_metric(r, metric))
+                    .collect::<Vec<_>>(),
+            )
+        })
+        .collect();
+    Ok(Row {
+        variant: name.to_owned(),
+        n,
+        seeds: 0,
+        stats,
+    })
+}
+
+/// The training return per episode of the runs in `dirs`, each smoothed by
+/// a trailing moving mean of `window` episodes, then averaged across runs
+/// with a 95 % t-interval band (over episodes that every run has).
+fn curve(
+    variant: &str,
+    dirs: &[std::path::PathBuf],
+    window: usize,
+) -> Result<Curve, ExperimentError> {
+    let mut runs = Vec::new();
+    for d in dirs {
+        let path = d.join("metrics.csv");
+        let mut r = csv::Reader::from_path(&path).map_err(|e| io_err(&path, e))?;
+        let col = r
+            .headers()
+            .map_err(|e| io_err(&path, e))?
+            .iter()
+            .position(|h| h == "return")
+            .ok_or_else(|| io_err(&path, "no `return` column"))?;
+        let mut ys = Vec::new();
+        for rec in r.records() {
+            let rec = rec.map_err(|e| io_err(&path, e))?;
+            let y: f64 = rec
+                .get(col)
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| io_err(&path, "a `return` that is not a number"))?;
+            ys.push(y);
+        }
+        runs.push(smooth(&ys, window));
+    }
+    let len = runs.iter().map(Vec::len).min().unwrap_or(0);
+    let points = (0..len)
+        .map(|k| {
+            let xs: Vec<f64> = runs.iter().map(|r| r[k]).collect();
+            let s = summarize(&xs).expect("at least one run");
+            ((k + 1) as f64, s.mean, s.mean - s.ci95, s.mean + s.ci95)
+        })
+        .collect();
+    Ok(Curve {
+        variant: variant.to_owned(),
+        seeds: runs.len(),
+        points,
+    })
+}
+
+/// Trailing moving mean: element `k` is the mean of `ys[k + 1 - w ..= k]`
+/// (fewer at the start).
+pub fn smooth(ys: &[f64], window: usize) -> Vec<f64> {
+    let w = window.max(1);
+    let mut sum = 0.0;
+    let mut out = Vec::with_capacity(ys.len());
+    for (k, y) in ys.iter().enumerate() {
+        sum += y;
+        if k >= w {
+            sum -= ys[k - w];
+        }
+        out.push(sum / (k + 1).min(w) as f64);
+    }
+    out
+}
+
+impl Collected {
+    /// The rows at `n`.
+    pub fn rows_at(&self, n: usize) -> impl Iterator<Item = &Row> {
+        self.rows.iter().filter(move |r| r.n == n)
+    }
+
+    /// The table as CSV: one row per variant and `N`, for each metric its
+    /// mean, interval and IQM.
+    pub fn table_csv(&self) -> String {
+        let mut out = String::from("variant,n,seeds");
+        for (m, ..) in METRICS {
+            let _ = write!(out, ",{m}_mean,{m}_lo,{m}_hi,{m}_iqm");
+        }
+        out.push('\n');
+        for r in &self.rows {
+            let _ = write!(out, "{},{},{}", r.variant, r.n, r.seeds);
+            for s in &r.stats {
+                let _ = write!(out, ",{},{},{},{}", s.mean, s.lo, s.hi, s.iqm);
+            }
+            out.push('\n');
+        }
+        out
+    }
+
+    /// One row per finished cell: its final means and cost.
+    pub fn cells_csv(&self) -> String {
+        let mut out = String::from(
+            "cell,variant,n,seed,episodes,steps,train_wall_s,eval_episodes,f1,f2,f1_over_f2,final_jain,lost_bits,episode_return,total_data_bits\n",
+        );
+        for r in &self.results {
+            let m = &r.mean;
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{},{:.1},{},{},{},{},{},{},{},{}",
+                r.cell.id(),
+                r.cell.variant,
+                r.cell.n,
+                r.cell.seed,
+                r.episodes,
+                r.steps,
+                r.train_wall_s,
+                r.eval_episodes,
+                m.f1,
+                m.f2,
+                m.f1_over_f2,
+                m.final_jain,
+                m.lost_bits,
+                m.episode_return,
+                m.total_data_bits
+            );
+        }
+        out
+    }
+
+    /// The table at `N = 20` and the SAC-PPV comparison, as Markdown.
+    pub fn table_md(&self) -> String {
+        let m = &self.manifest;
+        let mut out = format!(
+            "Final evaluation at N = {MAIN_N}: each trained cell's `policy.bin` through the kernel on {} episodes (seeds {FINAL_SEED}..{}); \
+             mean across seeds [95 % percentile bootstrap interval, {RESAMPLES} resamples] and interquartile mean (IQM). \
+             `tour` and `greedy` are not trained: their interval is over the episodes.\n\n",
+            m.spec.final_episodes,
+            FINAL_SEED + m.spec.final_episodes as u64 - 1,
+        );
+        out += "| variant | seeds |";
+        for (_, title, unit) in METRICS {
+            if unit.is_empty() {
+                let _ = write!(out, " {title} |");
+            } else {
+                let _ = write!(out, " {title} ({unit}) |");
+            }
+        }
+        out += "\n|---|---|";
+        for _ in METRICS {
+            out += "---|";
+        }
+        out.push('\n');
+        for r in self.rows_at(MAIN_N) {
+            let _ = write!(out, "| {} | {} |", display_name(&r.variant), r.seeds);
+            for s in &r.stats {
+                let _ = write!(
+                    out,
+                    " {} [{}, {}] (IQM {}) |",
+                    fmt(s.mean),
+                    fmt(s.lo),
+                    fmt(s.hi),
+                    fmt(s.iqm)
+                );
+            }
+            out.push('\n');
+        }
+        if let Some(g) = &self.gain {
+            out.push('\n');
+            out += &self.gain_sentence(g);
+            out.push('\n');
+        }
+        if !self.missing.is_empty() {
+            let _ = writeln!(
+                out,
+                "\nNot finished ({} of {} cells): {}.",
+                self.missing.len(),
+                m.cells.len(),
+                self.missing.join(", ")
+            );
+        }
+        out
+    }
+
+    /// The SAC-PPV against SAC sentence.
+    pub fn gain_sentence(&self, g: &Gain) -> String {
+        let test = match (&g.welch, g.permutation_p) {
+            (Some(w), Some(p)) => format!(
+                "Welch's t = {:.2}, df = {:.1}, p = {:.3}; exact permutation p = {:.3}",
+                w.t, w.df, w.p, p
+            ),
+            (Some(w), None) => format!("Welch's t = {:.2}, df = {:.1}, p = {:.3}", w.t, w.df, w.p),
+            (None, _) => "too few seeds for a test".into(),
+        };
+        format!(
+            "SAC-PPV against SAC in f1 at N = {MAIN_N}: {:+.2} % (the paper: +{:.2} %); {test}: {}.",
+            g.percent, g.paper_percent, g.verdict
+        )
+    }
+
+    /// Writes `table.csv`, `table.md`, `cells.csv` and `results.json` into `dir`.
+    pub fn write_tables(&self, dir: &Path) -> Result<(), ExperimentError> {
+        for (name, text) in [
+            ("table.csv", self.table_csv()),
+            ("table.md", self.table_md()),
+            ("cells.csv", self.cells_csv()),
+            (
+                "results.json",
+                serde_json::to_string_pretty(self).expect("results serialise"),
+            ),
+        ] {
+            let path = dir.join(name);
+            std::fs::write(&path, text).map_err(|e| io_err(&path, e))?;
+        }
+        Ok(())
+    }
+}
+
+/// Four significant digits, without exponent for the table's ranges.
+fn fmt(x: f64) -> String {
+    let a = x.abs();
+    if a >= 1000.0 {
+        format!("{x:.0}")
+    } else if a >= 10.0 {
+        format!("{x:.1}")
+    } else if a >= 1.0 {
+        format!("{x:.3}")
+    } else {
+        format!("{x:.4}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn smoothing_by_hand() {
+        assert_eq!(smooth(&[1.0, 3.0, 5.0, 7.0], 2), vec![1.0, 2.0, 4.0, 6.0]);
+        assert_eq!(smooth(&[1.0, 3.0], 1), vec![1.0, 3.0]);
+        assert_eq!(smooth(&[2.0, 4.0, 6.0], 10), vec![2.0, 3.0, 4.0]);
+    }
+
+    #[test]
+    fn stat_of_seeds() {
+        let s = Stat::of(&[1.0, 2.0, 3.0]);
+        assert_eq!((s.n, s.mean, s.iqm), (3, 2.0, 2.0));
+        assert!(s.lo >= 1.0 && s.lo < 2.0 && s.hi > 2.0 && s.hi <= 3.0);
+        let one = Stat::of(&[5.0]);
+        assert_eq!((one.lo, one.hi), (5.0, 5.0));
+    }
+}

@@ -1,0 +1,728 @@
+//! The paper's experiments (Section VI) as one grid of training runs.
+//!
+//! `aerocharge experiment paper --budget B --out DIR` lays out every cell
+//! of the grid as its own run directory under `DIR/runs/` (the format of
+//! [`crate::train`]), trains what is missing, measures each finished
+//! policy through the kernel on the fixed evaluation seeds, and draws the
+//! figures and tables ([`collect`], [`crate::plot`]). A second call on the
+//! same `DIR` resumes a cell from its checkpoint and never redoes a
+//! finished one.
+//!
+//! | figure | cells |
+//! |---|---|
+//! | Fig. 3, 4 | SAC-PPV, SAC, TD3, TQC, PPO at `N = 20`, `seeds` seeds |
+//! | Fig. 6 | SAC, SAC+PFAM, SAC+PER, SAC+VRC, SAC-PPV at `N = 20`, `seeds` seeds |
+//! | Fig. 5 | the five algorithms at `N = 10, 20, 30, 40`, `sweep_seeds` seeds |
+//! | Fig. 7 | the first SAC-PPV cell's policy and the tour, one evaluation episode |
+//!
+//! Cells shared by two figures run once. `DIR/experiment.json` holds the
+//! grid's [`Manifest`]; `DIR/runs/<cell>/final.json` marks a finished cell
+//! with its [`CellResult`].
+
+pub mod collect;
+pub mod figures;
+pub mod slurm;
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use aerocharge_core::{ObservationMode, RewardMode, Scenario};
+use serde::{Deserialize, Serialize};
+
+use crate::evaluate::{evaluate, EpisodeRecord};
+use crate::export::KernelPolicy;
+use crate::train::{Checkpoint, TrainConfig, TrainError, Trainer, Warmup};
+
+/// First seed of the final evaluation: episodes `0..final_episodes`, the
+/// seeds `aerocharge evaluate` uses by default, and disjoint from the
+/// training episodes and from the periodic evaluations (`EVAL_SEED..`)
+/// that pick `policy-best.bin`.
+pub const FINAL_SEED: u64 = 0;
+
+/// The five algorithms of Figs. 3-5, in the paper's order.
+pub const ALGORITHMS: [&str; 5] = ["sac-ppv", "sac", "td3", "tqc", "ppo"];
+
+/// The ablation of Fig. 6.
+pub const ABLATION: [&str; 5] = ["sac", "sac+pfam", "sac+per", "sac+vrc", "sac-ppv"];
+
+/// The number of BLSs of Fig. 5.
+pub const SWEEP_N: [usize; 4] = [10, 20, 30, 40];
+
+/// `N` of Figs. 3, 4 and 6.
+pub const MAIN_N: usize = 20;
+
+/// The non-learned reference policies of Fig. 4 and the table.
+pub const BASELINES: [&str; 2] = ["tour", "greedy"];
+
+/// The paper's name of a variant (`sac+pfam` is `SAC+PFAM`).
+pub fn display_name(variant: &str) -> String {
+    match variant {
+        "tour" | "greedy" => variant.to_owned(),
+        _ => variant.to_uppercase(),
+    }
+}
+
+/// How much of the paper's grid to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Budget {
+    /// Every figure and table from a few episodes per cell: the pipeline
+    /// end to end in minutes (tested in CI).
+    Smoke,
+    /// What two cores finish in a session (see [`Budget::spec`]).
+    Standard,
+    /// The paper's grid: 12 000 episodes, 256-256 networks, 5 seeds.
+    Full,
+}
+
+/// What the agent sees and is paid, and how the replay buffer starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Setup {
+    /// The project's training recipe (docs/learning.md): the `ego`
+    /// observation, the `slot-ratio` reward, and for the off-policy
+    /// algorithms the replay buffer seeded with the `tour` (30 % uniform
+    /// actions). Metrics (f1, f2, ...) are the paper's either way.
+    Recipe,
+    /// The paper's MDP as specified: its observation, the running-ratio
+    /// reward of Eq. 18, and uniform random warm-up actions.
+    Paper,
+}
+
+/// The per-cell sizes of a budget.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BudgetSpec {
+    /// Training episodes per cell.
+    pub episodes: usize,
+    /// Hidden widths of every network.
+    pub hidden: Vec<usize>,
+    /// Seeds per cell of Figs. 3, 4 and 6.
+    pub seeds: usize,
+    /// Seeds per cell of the N sweep (Fig. 5).
+    pub sweep_seeds: usize,
+    /// Warm-up steps before learning starts (off-policy algorithms).
+    pub learning_starts: usize,
+    /// Periodic evaluation every this many episodes (the curves' `eval.csv`).
+    pub eval_every: usize,
+    /// Episodes per periodic evaluation.
+    pub eval_episodes: usize,
+    /// Episodes of the final evaluation of each cell (seeds `FINAL_SEED..`).
+    pub final_episodes: usize,
+    /// Moving-average window of the training curves, episodes.
+    pub smooth: usize,
+}
+
+impl Budget {
+    /// The sizes of this budget.
+    ///
+    /// `standard` was sized from the learning curves of docs/learning.md
+    /// (the recipe's SAC reaches 90 % of its 1 500-episode score by
+    /// episode 350 and 95 % by about 1 000) and this machine's speed with
+    /// two cells at once at 64-64 (env steps/s: TD3 2 300, SAC 1 400,
+    /// SAC-PPV 1 050, TQC 290): 1 000 episodes, 64-64, 3 seeds, 1 seed per
+    /// cell of the N sweep, about 75-80 minutes with `--jobs 2`.
+    pub fn spec(self) -> BudgetSpec {
+        match self {
+            Budget::Smoke => BudgetSpec {
+                episodes: 4,
+                hidden: vec![32, 32],
+                seeds: 2,
+                sweep_seeds: 1,
+                learning_starts: 400,
+                eval_every: 2,
+                eval_episodes: 2,
+                final_episodes: 10,
+                smooth: 2,
+            },
+            Budget::Standard => BudgetSpec {
+                episodes: 1_000,
+                hidden: vec![64, 64],
+                seeds: 3,
+                sweep_seeds: 1,
+                learning_starts: 20_000,
+                eval_every: 50,
+                eval_episodes: 5,
+                final_episodes: 100,
+                smooth: 25,
+            },
+            Budget::Full => BudgetSpec {
+                episodes: 12_000,
+                hidden: vec![256, 256],
+                seeds: 5,
+                sweep_seeds: 5,
+                learning_starts: 20_000,
+                eval_every: 100,
+                eval_episodes: 10,
+                final_episodes: 100,
+                smooth: 100,
+            },
+        }
+    }
+}
+
+/// One training run of the grid.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Cell {
+    /// `sac-ppv`, `sac`, `sac+pfam`, ..., `td3`, `tqc`, `ppo`.
+    pub variant: String,
+    /// Number of BLSs.
+    pub n: usize,
+    /// Training seed.
+    pub seed: u64,
+}
+
+impl Cell {
+    /// Its directory name under `runs/`: `n20-sac+pfam-s0`.
+    pub fn id(&self) -> String {
+        format!("n{}-{}-s{}", self.n, self.variant, self.seed)
+    }
+}
+
+/// The grid as laid out in `DIR/experiment.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Budget name.
+    pub budget: Budget,
+    /// Setup.
+    pub setup: Setup,
+    /// The sizes in force (seeds overridden by `--seeds` where given).
+    pub spec: BudgetSpec,
+    /// The base scenario (its `n_sensors` is replaced per cell).
+    pub scenario: Scenario,
+    /// Every cell, longest first.
+    pub cells: Vec<Cell>,
+}
+
+/// What a finished cell measured: its policy (`policy.bin`, the last
+/// trained actor) through the kernel on `final_episodes` episodes from
+/// [`FINAL_SEED`], and what its training cost.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CellResult {
+    /// The cell.
+    pub cell: Cell,
+    /// Training episodes.
+    pub episodes: usize,
+    /// Environment steps.
+    pub steps: u64,
+    /// Training wall time, s.
+    pub train_wall_s: f64,
+    /// Final-evaluation episodes.
+    pub eval_episodes: usize,
+    /// Mean over those episodes of each metric.
+    pub mean: FinalMetrics,
+}
+
+/// Episode means of the metrics the table reports.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FinalMetrics {
+    /// Fair data `f1`, bit.
+    pub f1: f64,
+    /// UAV energy `f2`, J.
+    pub f2: f64,
+    /// `f1 / f2`, bit/J.
+    pub f1_over_f2: f64,
+    /// Cumulative Jain's index at the episode's end.
+    pub final_jain: f64,
+    /// Data lost to buffer overflow, bit.
+    pub lost_bits: f64,
+    /// Undiscounted return.
+    pub episode_return: f64,
+    /// Data collected, bit.
+    pub total_data_bits: f64,
+}
+
+impl FinalMetrics {
+    /// Means over `episodes`.
+    pub fn of(episodes: &[EpisodeRecord]) -> FinalMetrics {
+        let k = episodes.len().max(1) as f64;
+        let mean = |f: fn(&EpisodeRecord) -> f64| episodes.iter().map(f).sum::<f64>() / k;
+        FinalMetrics {
+            f1: mean(|e| e.f1),
+            f2: mean(|e| e.f2),
+            f1_over_f2: mean(|e| e.f1_over_f2),
+            final_jain: mean(|e| e.final_jain),
+            lost_bits: mean(|e| e.lost_bits),
+            episode_return: mean(|e| e.episode_return),
+            total_data_bits: mean(|e| e.total_data_bits),
+        }
+    }
+}
+
+/// Why an experiment stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// A cell's training or evaluation failed.
+    #[error("cell {cell}: {source}")]
+    Cell {
+        /// The cell's id.
+        cell: String,
+        /// What failed.
+        source: TrainError,
+    },
+    /// A file could not be read, written or parsed.
+    #[error("{path}: {message}")]
+    Io {
+        /// File.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// `DIR` holds another experiment.
+    #[error(
+        "{dir}: holds a {found} experiment; give another --out or the same budget, setup and seeds"
+    )]
+    Mismatch {
+        /// The directory.
+        dir: PathBuf,
+        /// What it holds.
+        found: String,
+    },
+    /// A value out of range.
+    #[error("{what}")]
+    Invalid {
+        /// What and the allowed range.
+        what: String,
+    },
+    /// A figure could not be drawn.
+    #[error("figure {file}: {message}")]
+    Plot {
+        /// The figure's file.
+        file: PathBuf,
+        /// What the drawing backend said.
+        message: String,
+    },
+}
+
+pub(crate) fn io_err(path: &Path, e: impl std::fmt::Display) -> ExperimentError {
+    ExperimentError::Io {
+        path: path.to_owned(),
+        message: e.to_string(),
+    }
+}
+
+/// The scenario of a cell with `n` BLSs under `setup`: the BLSs are drawn
+/// from the base scenario's `placement_seed` (an explicit `sensors` list
+/// applies only where its length is `n`).
+pub fn cell_scenario(base: &Scenario, setup: Setup, n: usize) -> Scenario {
+    let mut s = base.clone();
+    if s.n_sensors != n {
+        s.n_sensors = n;
+        s.sensors.clear();
+    }
+    if setup == Setup::Recipe {
+        s.observation = ObservationMode::Ego;
+        s.reward = RewardMode::SlotRatio;
+    }
+    s
+}
+
+/// The training config of `variant` under `spec` and `setup`, one thread.
+pub fn cell_config(
+    variant: &str,
+    seed: u64,
+    spec: &BudgetSpec,
+    setup: Setup,
+) -> Result<TrainConfig, ExperimentError> {
+    let mut parts = variant.split('+');
+    let base = parts.next().unwrap_or_default();
+    let mut cfg = TrainConfig::preset(base).ok_or_else(|| ExperimentError::Invalid {
+        what: format!("variant `{variant}`: unknown algorithm `{base}`"),
+    })?;
+    for extra in parts {
+        match (base, extra) {
+            ("sac", "pfam") => cfg.sac.pfam = true,
+            ("sac", "per") => cfg.per = true,
+            ("sac", "vrc") => cfg.sac.vrc = true,
+            _ => {
+                return Err(ExperimentError::Invalid {
+                    what: format!(
+                        "variant `{variant}`: `+{extra}` applies to sac only (pfam, per, vrc)"
+                    ),
+                })
+            }
+        }
+    }
+    cfg.seed = seed;
+    cfg.episodes = spec.episodes;
+    cfg.set_hidden(spec.hidden.clone());
+    cfg.eval_every = spec.eval_every;
+    cfg.eval_episodes = spec.eval_episodes;
+    cfg.checkpoint_every = spec.eval_every.max(10);
+    cfg.threads = 1;
+    if cfg.algo != crate::train::Algo::Ppo {
+        cfg.learning_starts = spec.learning_starts;
+        if setup == Setup::Recipe {
+            cfg.warmup = Warmup::Tour;
+            cfg.warmup_epsilon = 0.3;
+        }
+    }
+    Ok(cfg)
+}
+
+/// Relative cost of a variant's cell, to start the longest first (measured
+/// updates per second at 64-64: TQC about a fifth of SAC, PPO's epochs a
+/// fraction of one update per step).
+fn cost(variant: &str, n: usize) -> f64 {
+    let algo = match variant.split('+').next().unwrap_or_default() {
+        "tqc" => 5.0,
+        "sac-ppv" => 1.6,
+        "sac" => 1.0 + 0.3 * variant.matches('+').count() as f64,
+        "td3" => 0.7,
+        _ => 0.4,
+    };
+    algo * (1.0 + n as f64 / 40.0)
+}
+
+/// Every cell of the grid, without duplicates, most expensive first.
+pub fn grid(spec: &BudgetSpec) -> Vec<Cell> {
+    let mut cells: Vec<Cell> = Vec::new();
+    let mut add = |variant: &str, n: usize, seeds: usize| {
+        for seed in 0..seeds as u64 {
+            let c = Cell {
+                variant: variant.to_owned(),
+                n,
+                seed,
+            };
+            if !cells.contains(&c) {
+                cells.push(c);
+            }
+        }
+    };
+    for v in ALGORITHMS {
+        add(v, MAIN_N, spec.seeds);
+    }
+    for v in ABLATION {
+        add(v, MAIN_N, spec.seeds);
+    }
+    for n in SWEEP_N {
+        for v in ALGORITHMS {
+            add(v, n, spec.sweep_seeds);
+        }
+    }
+    // stable: equal costs keep the order above
+    cells.sort_by(|a, b| cost(&b.variant, b.n).total_cmp(&cost(&a.variant, a.n)));
+    cells
+}
+
+impl Manifest {
+    /// The grid of `budget` under `setup` on `scenario`; `seeds` replaces
+    /// the budget's seeds per cell (and caps the sweep's).
+    pub fn new(
+        budget: Budget,
+        setup: Setup,
+        scenario: Scenario,
+        seeds: Option<usize>,
+    ) -> Result<Manifest, ExperimentError> {
+        let mut spec = budget.spec();
+        if let Some(k) = seeds {
+            if !(1..=100).contains(&k) {
+                return Err(ExperimentError::Invalid {
+                    what: format!("--seeds {k}: allowed 1..=100"),
+                });
+            }
+            spec.seeds = k;
+            spec.sweep_seeds = spec.sweep_seeds.min(k);
+        }
+        scenario.validate().map_err(|e| ExperimentError::Invalid {
+            what: e.to_string(),
+        })?;
+        let cells = grid(&spec);
+        // every cell's config and scenario is valid before anything runs
+        for c in &cells {
+            let cfg = cell_config(&c.variant, c.seed, &spec, setup)?;
+            cfg.validate().map_err(|e| ExperimentError::Invalid {
+                what: format!("cell {}: {e}", c.id()),
+            })?;
+            cell_scenario(&scenario, setup, c.n)
+                .validate()
+                .map_err(|e| ExperimentError::Invalid {
+                    what: format!("cell {}: {e}", c.id()),
+                })?;
+        }
+        Ok(Manifest {
+            budget,
+            setup,
+            spec,
+            scenario,
+            cells,
+        })
+    }
+
+    /// Writes `DIR/experiment.json`, or checks that the one there is this
+    /// grid (a resumed experiment).
+    pub fn open(&self, dir: &Path) -> Result<(), ExperimentError> {
+        let path = dir.join("experiment.json");
+        if path.exists() {
+            let found = Manifest::read(dir)?;
+            if found != *self {
+                return Err(ExperimentError::Mismatch {
+                    dir: dir.to_owned(),
+                    found: format!(
+                        "{:?}/{:?} ({} seeds, {} cells)",
+                        found.budget,
+                        found.setup,
+                        found.spec.seeds,
+                        found.cells.len()
+                    )
+                    .to_lowercase(),
+                });
+            }
+            return Ok(());
+        }
+        std::fs::create_dir_all(dir.join("runs")).map_err(|e| io_err(dir, e))?;
+        let text = serde_json::to_string_pretty(self).expect("a manifest serialises");
+        std::fs::write(&path, text).map_err(|e| io_err(&path, e))
+    }
+
+    /// Reads `DIR/experiment.json`.
+    pub fn read(dir: &Path) -> Result<Manifest, ExperimentError> {
+        let path = dir.join("experiment.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
+        serde_json::from_str(&text).map_err(|e| io_err(&path, e))
+    }
+
+    /// The run directory of `cell`.
+    pub fn cell_dir(dir: &Path, cell: &Cell) -> PathBuf {
+        dir.join("runs").join(cell.id())
+    }
+}
+
+/// Where a cell stands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CellState {
+    /// `final.json` is there.
+    Finished,
+    /// A checkpoint is there: training resumes from it.
+    Started,
+    /// Nothing yet.
+    New,
+}
+
+/// The state of `cell` in `dir`.
+pub fn cell_state(dir: &Path, cell: &Cell) -> CellState {
+    let d = Manifest::cell_dir(dir, cell);
+    if d.join("final.json").is_file() {
+        CellState::Finished
+    } else if d.join("checkpoint.bin").is_file() {
+        CellState::Started
+    } else {
+        CellState::New
+    }
+}
+
+/// Reads a finished cell's `final.json`.
+pub fn read_result(dir: &Path, cell: &Cell) -> Result<CellResult, ExperimentError> {
+    let path = Manifest::cell_dir(dir, cell).join("final.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
+    serde_json::from_str(&text).map_err(|e| io_err(&path, e))
+}
+
+/// Trains `cell` to the end (resuming its checkpoint if there is one),
+/// measures its `policy.bin` through the kernel and writes `final.json`;
+/// the checkpoint (replay buffer included) is removed once the result is
+/// written unless `keep_checkpoint`. `tick` is called after every episode.
+pub fn run_cell(
+    dir: &Path,
+    m: &Manifest,
+    cell: &Cell,
+    keep_checkpoint: bool,
+    mut tick: impl FnMut(),
+) -> Result<CellResult, ExperimentError> {
+    if cell_state(dir, cell) == CellState::Finished {
+        return read_result(dir, cell);
+    }
+    let wrap = |source: TrainError| ExperimentError::Cell {
+        cell: cell.id(),
+        source,
+    };
+    let cdir = Manifest::cell_dir(dir, cell);
+    let mut t = if cell_state(dir, cell) == CellState::Started {
+        Trainer::resume(&cdir, None).map_err(wrap)?
+    } else {
+        let cfg = cell_config(&cell.variant, cell.seed, &m.spec, m.setup)?;
+        Trainer::new(cfg, cell_scenario(&m.scenario, m.setup, cell.n), &cdir).map_err(wrap)?
+    };
+    while !t.finished() {
+        t.episode().map_err(wrap)?;
+        tick();
+    }
+    let result = measure(&cdir, cell, &t.ck, m.spec.final_episodes)?;
+    let path = cdir.join("final.json");
+    let tmp = cdir.join("final.json.tmp");
+    let text = serde_json::to_string_pretty(&result).expect("a result serialises");
+    std::fs::write(&tmp, text).map_err(|e| io_err(&tmp, e))?;
+    std::fs::rename(&tmp, &path).map_err(|e| io_err(&path, e))?;
+    if !keep_checkpoint {
+        let ck = cdir.join("checkpoint.bin");
+        std::fs::remove_file(&ck).map_err(|e| io_err(&ck, e))?;
+    }
+    Ok(result)
+}
+
+/// The final evaluation of a trained cell: `policy.bin` read back from
+/// disk, run through the kernel for `episodes` episodes from
+/// [`FINAL_SEED`].
+fn measure(
+    cdir: &Path,
+    cell: &Cell,
+    ck: &Checkpoint,
+    episodes: usize,
+) -> Result<CellResult, ExperimentError> {
+    let path = cdir.join("policy.bin");
+    let blob = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
+    let wrap = |source: TrainError| ExperimentError::Cell {
+        cell: cell.id(),
+        source,
+    };
+    let mut p = KernelPolicy::new(&blob, &ck.scenario).map_err(|e| wrap(e.into()))?;
+    let e = evaluate(
+        &ck.scenario,
+        &cell.id(),
+        &mut p,
+        episodes,
+        FINAL_SEED,
+        || {},
+    )
+    .map_err(|e| wrap(e.into()))?;
+    Ok(CellResult {
+        cell: cell.clone(),
+        episodes: ck.episodes_done,
+        steps: ck.steps,
+        train_wall_s: ck.wall_s,
+        eval_episodes: episodes,
+        mean: FinalMetrics::of(&e.episodes),
+    })
+}
+
+/// Runs every unfinished cell of `m` in `dir` on `jobs` worker threads,
+/// longest first. `done(result, finished, total)` is called as each cell
+/// finishes; `tick` after every training episode of any cell.
+pub fn run_grid(
+    dir: &Path,
+    m: &Manifest,
+    jobs: usize,
+    keep_checkpoints: bool,
+    tick: &(dyn Fn() + Sync),
+    done: &(dyn Fn(&CellResult, usize, usize) + Sync),
+) -> Result<(), ExperimentError> {
+    if jobs == 0 {
+        return Err(ExperimentError::Invalid {
+            what: "--jobs 0: allowed 1 or more".into(),
+        });
+    }
+    let todo: Vec<&Cell> = m
+        .cells
+        .iter()
+        .filter(|c| cell_state(dir, c) != CellState::Finished)
+        .collect();
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(m.cells.len() - todo.len());
+    let first_error: Mutex<Option<ExperimentError>> = Mutex::new(None);
+    std::thread::scope(|s| {
+        for _ in 0..jobs.min(todo.len()) {
+            s.spawn(|| loop {
+                if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
+                    return;
+                }
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                let Some(cell) = todo.get(i) else { return };
+                match run_cell(dir, m, cell, keep_checkpoints, tick) {
+                    Ok(r) => {
+                        let k = finished.fetch_add(1, Ordering::SeqCst) + 1;
+                        done(&r, k, m.cells.len());
+                    }
+                    Err(e) => {
+                        if let Ok(mut slot) = first_error.lock() {
+                            slot.get_or_insert(e);
+                        }
+                        return;
+                    }
+                }
+            });
+        }
+    });
+    match first_error.into_inner() {
+        Ok(Some(e)) => Err(e),
+        _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_grid_has_every_figure_once() {
+        let spec = Budget::Standard.spec();
+        let cells = grid(&spec);
+        // 5 algorithms x 3 seeds + 3 new ablation variants x 3 seeds
+        // + 3 more N x 5 algorithms x 1 seed
+        assert_eq!(cells.len(), 15 + 9 + 15);
+        let ids: std::collections::HashSet<String> = cells.iter().map(Cell::id).collect();
+        assert_eq!(ids.len(), cells.len());
+        for v in ALGORITHMS.iter().chain(&ABLATION) {
+            for seed in 0..3 {
+                assert!(ids.contains(&format!("n20-{v}-s{seed}")), "{v} {seed}");
+            }
+        }
+        for n in SWEEP_N {
+            for v in ALGORITHMS {
+                assert!(ids.contains(&format!("n{n}-{v}-s0")));
+            }
+        }
+        // TQC's cells, the dearest, lead
+        assert_eq!(cells[0].variant, "tqc");
+        let full = grid(&Budget::Full.spec());
+        assert_eq!(full.len(), 5 * 5 + 3 * 5 + 3 * 5 * 5);
+    }
+
+    #[test]
+    fn variants_map_to_configs() {
+        let spec = Budget::Smoke.spec();
+        let c = cell_config("sac+pfam", 2, &spec, Setup::Recipe).unwrap();
+        assert_eq!(c.name(), "sac+pfam");
+        assert_eq!((c.seed, c.episodes, c.threads), (2, 4, 1));
+        assert_eq!(c.warmup, Warmup::Tour);
+        assert_eq!(
+            cell_config("sac-ppv", 0, &spec, Setup::Paper)
+                .unwrap()
+                .name(),
+            "sac-ppv"
+        );
+        for v in ALGORITHMS.iter().chain(&ABLATION) {
+            let c = cell_config(v, 0, &spec, Setup::Recipe).unwrap();
+            assert_eq!(c.name(), *v);
+            c.validate().unwrap();
+        }
+        let ppo = cell_config("ppo", 0, &spec, Setup::Recipe).unwrap();
+        assert_eq!(ppo.warmup, Warmup::Uniform);
+        assert!(cell_config("td3+pfam", 0, &spec, Setup::Recipe).is_err());
+        assert!(cell_config("dqn", 0, &spec, Setup::Recipe).is_err());
+    }
+
+    #[test]
+    fn cell_scenarios_redraw_for_n() {
+        let base = Scenario::default();
+        let s = cell_scenario(&base, Setup::Recipe, 40);
+        assert_eq!((s.n_sensors, s.observation), (40, ObservationMode::Ego));
+        s.validate().unwrap();
+        let p = cell_scenario(&base, Setup::Paper, 20);
+        assert_eq!(p, base);
+    }
+
+    #[test]
+    fn manifest_refuses_another_grid_in_the_same_dir() {
+        let dir = std::env::temp_dir().join(format!("aerocharge-exp-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let m = Manifest::new(Budget::Smoke, Setup::Recipe, Scenario::default(), None).unwrap();
+        m.open(&dir).unwrap();
+        m.open(&dir).unwrap();
+        let other =
+            Manifest::new(Budget::Smoke, Setup::Recipe, Scenario::default(), Some(3)).unwrap();
+        let e = other.open(&dir).unwrap_err().to_string();
+        assert!(e.contains("smoke/recipe (2 seeds"), "{e}");
+        assert!(Manifest::new(Budget::Smoke, Setup::Recipe, Scenario::default(), Some(0)).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
