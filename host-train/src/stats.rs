@@ -324,7 +324,7 @@ mod tests {
         // seeded: the same interval twice, another seed another one
         assert_eq!(bootstrap_ci(&xs, 0.95, 10_000, 1), Some((lo, hi)));
         // (a sample whose resample means rarely tie, so the seed shows)
-        let ys = [1.13, 2.71, 3.14, 4.47, 100.9, 7.77, 0.31];
+        let ys = [1.13, 2.77, 3.19, 4.47, 100.9, 7.71, 0.31];
         assert_ne!(
             bootstrap_ci(&ys, 0.95, 10_000, 1),
             bootstrap_ci(&ys, 0.95, 10_000, 2)

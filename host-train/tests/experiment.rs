@@ -1,0 +1,283 @@
+//! `aerocharge experiment` end to end on the `smoke` budget: every figure
+//! and table, resuming without retraining, the Slurm array and `collect`
+//! over cells trained by separate processes.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn aerocharge(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_aerocharge"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn ok(out: &Output) -> String {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    String::from_utf8_lossy(&out.stdout).into_owned() + &err
+}
+
+fn fresh(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("aerocharge-exp-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+const FIGURES: [&str; 5] = [
+    "fig3-training",
+    "fig4-final",
+    "fig5-sweep",
+    "fig6-ablation",
+    "fig7-trajectory",
+];
+
+/// A PNG that decodes to its stated size, and an SVG that parses as XML
+/// with an `<svg>` root.
+fn assert_valid_figures(dir: &Path) {
+    for f in FIGURES {
+        let png = dir.join(format!("{f}.png"));
+        let decoder = png::Decoder::new(std::fs::File::open(&png).expect("png written"));
+        let mut reader = decoder.read_info().expect("a PNG header");
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).expect("PNG pixels decode");
+        assert!(
+            info.width >= 800 && info.height >= 500,
+            "{f}: {}x{}",
+            info.width,
+            info.height
+        );
+        // not a blank page: more than one colour
+        assert!(buf.iter().any(|&b| b != buf[0]), "{f}: blank");
+        let svg = std::fs::read_to_string(dir.join(format!("{f}.svg"))).expect("svg written");
+        let doc = roxmltree::Document::parse(&svg).expect("the SVG parses");
+        assert_eq!(doc.root_element().tag_name().name(), "svg", "{f}");
+        assert!(svg.contains("<text"), "{f}: labelled");
+    }
+}
+
+fn mtimes(dir: &Path) -> Vec<(PathBuf, std::time::SystemTime)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir.join("runs"))
+        .unwrap()
+        .map(|e| {
+            let p = e.unwrap().path().join("metrics.csv");
+            let t = std::fs::metadata(&p).unwrap().modified().unwrap();
+            (p, t)
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn smoke_budget_draws_every_figure_and_resumes_without_training() {
+    let dir = fresh("smoke");
+    let d = dir.to_str().unwrap();
+    let text = ok(&aerocharge(&[
+        "experiment",
+        "paper",
+        "--budget",
+        "smoke",
+        "--jobs",
+        "2",
+        "--out",
+        d,
+    ]));
+    assert!(text.contains("31 cells"), "{text}");
+    assert_valid_figures(&dir);
+    // the table: 8 variants and 2 baselines at N = 20, 5 and 2 at each other N
+    let table = std::fs::read_to_string(dir.join("table.csv")).unwrap();
+    let rows: Vec<&str> = table.lines().skip(1).collect();
+    assert_eq!(rows.len(), 10 + 3 * 7, "{table}");
+    for v in [
+        "sac-ppv", "sac", "td3", "tqc", "ppo", "sac+pfam", "sac+per", "sac+vrc", "tour", "greedy",
+    ] {
+        assert!(
+            rows.iter().any(|r| r.starts_with(&format!("{v},20,"))),
+            "{v}"
+        );
+    }
+    for n in [10, 30, 40] {
+        for v in ["sac-ppv", "sac", "td3", "tqc", "ppo", "tour", "greedy"] {
+            assert!(
+                rows.iter().any(|r| r.starts_with(&format!("{v},{n},"))),
+                "{v} {n}"
+            );
+        }
+    }
+    let md = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    assert!(md.contains("| SAC-PPV | 2 |"), "{md}");
+    assert!(md.contains("(the paper: +10.80 %)"), "{md}");
+    assert!(
+        md.contains("significant at 5 %"),
+        "the verdict sentence: {md}"
+    );
+    let cells = std::fs::read_to_string(dir.join("cells.csv")).unwrap();
+    assert_eq!(cells.lines().count(), 1 + 31);
+    // finished cells keep no checkpoint (their replay buffer)
+    assert!(!dir.join("runs/n20-sac-s0/checkpoint.bin").exists());
+    assert!(dir.join("runs/n20-sac-s0/policy.bin").exists());
+
+    // a second call trains nothing and rewrites no run
+    let before = mtimes(&dir);
+    let text = ok(&aerocharge(&[
+        "experiment",
+        "paper",
+        "--budget",
+        "smoke",
+        "--jobs",
+        "2",
+        "--out",
+        d,
+    ]));
+    assert!(text.contains("0 episodes to train"), "{text}");
+    assert_eq!(mtimes(&dir), before);
+    assert_eq!(
+        std::fs::read_to_string(dir.join("table.csv")).unwrap(),
+        table
+    );
+
+    // another grid in the same directory is refused, naming what is there
+    let out = aerocharge(&[
+        "experiment",
+        "paper",
+        "--budget",
+        "smoke",
+        "--seeds",
+        "3",
+        "--out",
+        d,
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("holds a smoke/recipe (2 seeds"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn slurm_cells_in_separate_processes_collect_to_the_same_table() {
+    let dir = fresh("slurm");
+    let d = dir.to_str().unwrap();
+    let text = ok(&aerocharge(&[
+        "experiment",
+        "paper",
+        "--budget",
+        "smoke",
+        "--emit",
+        "slurm",
+        "--out",
+        d,
+    ]));
+    assert!(text.contains("31 array tasks"), "{text}");
+    let script = std::fs::read_to_string(dir.join("slurm.sh")).unwrap();
+    assert!(script.contains("#SBATCH --array=0-30"), "{script}");
+    assert!(script.contains("#SBATCH --cpus-per-task=1"));
+    assert!(script.contains("#SBATCH --time="));
+    let syntax = Command::new("bash")
+        .arg("-n")
+        .arg(dir.join("slurm.sh"))
+        .output()
+        .unwrap();
+    assert!(
+        syntax.status.success(),
+        "{}",
+        String::from_utf8_lossy(&syntax.stderr)
+    );
+    // collect refuses an unfinished grid
+    let out = aerocharge(&["experiment", "collect", d]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("31 of 31 cells not finished"));
+    // each array task as its own process, as Slurm would run them
+    for i in 0..31 {
+        let out = Command::new("bash")
+            .arg(dir.join("slurm.sh"))
+            .env("AEROCHARGE", env!("CARGO_BIN_EXE_aerocharge"))
+            .env("SLURM_ARRAY_TASK_ID", i.to_string())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "task {i}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let out = aerocharge(&["experiment", "cell", "--dir", d, "--index", "31"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--index 31: allowed 0..=30"));
+    ok(&aerocharge(&["experiment", "collect", d]));
+    assert_valid_figures(&dir);
+    // the same grid in one process
+    let one = fresh("one");
+    ok(&aerocharge(&[
+        "experiment",
+        "paper",
+        "--budget",
+        "smoke",
+        "--jobs",
+        "2",
+        "--out",
+        one.to_str().unwrap(),
+    ]));
+    for f in ["table.csv", "cells.csv"] {
+        let a = std::fs::read_to_string(dir.join(f)).unwrap();
+        let b = std::fs::read_to_string(one.join(f)).unwrap();
+        if f == "cells.csv" {
+            // wall times differ; everything else is the same
+            let strip = |s: &str| -> Vec<String> {
+                s.lines()
+                    .map(|l| {
+                        let mut c: Vec<&str> = l.split(',').collect();
+                        c.remove(6);
+                        c.join(",")
+                    })
+                    .collect()
+            };
+            assert_eq!(strip(&a), strip(&b));
+        } else {
+            assert_eq!(a, b, "{f}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&one);
+}
+
+#[test]
+fn trajectory_plots_from_a_policy_and_bad_input() {
+    let dir = fresh("traj");
+    std::fs::create_dir_all(&dir).unwrap();
+    let stem = dir.join("tour");
+    let text = ok(&aerocharge(&[
+        "plot",
+        "trajectory",
+        "--policy",
+        "tour",
+        "--seed",
+        "2",
+        "--out",
+        stem.to_str().unwrap(),
+    ]));
+    assert!(text.contains("tour.png"), "{text}");
+    assert!(dir.join("tour.png").exists() && dir.join("tour.svg").exists());
+    let out = aerocharge(&[
+        "plot",
+        "trajectory",
+        "--policy",
+        "nope.bin",
+        "--out",
+        stem.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("neither a baseline"));
+    let bad = dir.join("x.txt");
+    std::fs::write(&bad, "x").unwrap();
+    let out = aerocharge(&[
+        "plot",
+        "trajectory",
+        "--track",
+        bad.to_str().unwrap(),
+        "--out",
+        stem.to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&out.stderr)
+        .contains("give a SITL report (.json) or a bridge log (.csv)"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
