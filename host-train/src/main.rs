@@ -298,6 +298,12 @@ enum BenchCommand {
         /// Updates to time per configuration.
         #[arg(long, default_value_t = 300)]
         updates: u64,
+        /// Only these hidden widths (default: 256,256 then 64,64).
+        #[arg(long, value_delimiter = ',')]
+        hidden: Option<Vec<usize>>,
+        /// Only this many threads (default: 1 then 2).
+        #[arg(long)]
+        threads: Option<usize>,
     },
 }
 
@@ -817,7 +823,13 @@ fn run(cli: Cli) -> Result<()> {
             ))?;
         }
         Command::Bench {
-            what: BenchCommand::Train { algo, updates },
+            what:
+                BenchCommand::Train {
+                    algo,
+                    updates,
+                    hidden,
+                    threads,
+                },
         } => {
             let Some(preset) = train::TrainConfig::preset(&algo) else {
                 bail!("--algo `{algo}`: unknown; choose sac-ppv, sac, td3, tqc or ppo");
@@ -832,9 +844,14 @@ fn run(cli: Cli) -> Result<()> {
                 }
                 return Ok(());
             }
-            if algo != "sac-ppv" {
-                for threads in [1, 2] {
-                    for hidden in [vec![256, 256], vec![64, 64]] {
+            let all_threads = threads.is_none() && hidden.is_none();
+            let threads: Vec<usize> = threads.map(|t| vec![t]).unwrap_or(vec![1, 2]);
+            let widths: Vec<Vec<usize>> = hidden
+                .map(|h| vec![h])
+                .unwrap_or(vec![vec![256, 256], vec![64, 64]]);
+            if algo != "sac-ppv" && algo != "sac" {
+                for &threads in &threads {
+                    for hidden in &widths {
                         let mut cfg = train::TrainConfig {
                             threads,
                             ..preset.clone()
@@ -849,15 +866,15 @@ fn run(cli: Cli) -> Result<()> {
                 }
                 return Ok(());
             }
-            for threads in [1, 2] {
-                for hidden in [vec![256, 256], vec![64, 64]] {
+            for &threads in &threads {
+                for hidden in &widths {
                     let cfg = aerocharge_train::algo::sac::SacConfig {
                         hidden: hidden.clone(),
-                        ..Default::default()
+                        ..preset.sac.clone()
                     };
                     let b = bench::sac_updates(&cfg, 42, 256, updates, threads == 2);
                     emitln(&format!(
-                        "sac-ppv {:?} batch 256, {} thread(s){}: {:.1} updates/s, {:.1} GFLOP/s",
+                        "{algo} {:?} batch 256, {} thread(s){}: {:.1} updates/s, {:.1} GFLOP/s",
                         hidden,
                         threads,
                         if threads == 2 {
@@ -869,6 +886,9 @@ fn run(cli: Cli) -> Result<()> {
                         b.gflops
                     ))?;
                 }
+            }
+            if !all_threads || algo != "sac-ppv" {
+                return Ok(());
             }
             for threads in [1, 2] {
                 let b = bench::train_steps("sac-ppv", &[256, 256], 2, threads)?;
