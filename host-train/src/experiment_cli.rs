@@ -116,6 +116,30 @@ fn say(b: &indicatif::ProgressBar, line: &str) {
     }
 }
 
+/// Every 60 s until `stop`: episodes done, their rate and the time left.
+fn heartbeat(b: &indicatif::ProgressBar, stop: &std::sync::atomic::AtomicBool, start: Instant) {
+    let mut last = Instant::now();
+    while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        if last.elapsed().as_secs() < 60 {
+            continue;
+        }
+        last = Instant::now();
+        let (done, total) = (b.position(), b.length().unwrap_or(0));
+        let t = start.elapsed().as_secs_f64();
+        let rate = done as f64 / t.max(1e-9);
+        let left = if rate > 0.0 {
+            format!("{:.0} min left", (total - done) as f64 / rate / 60.0)
+        } else {
+            "time left unknown".into()
+        };
+        eprintln!(
+            "{done}/{total} episodes after {:.0} min ({rate:.1} episodes/s), {left}",
+            t / 60.0
+        );
+    }
+}
+
 fn cell_line(r: &CellResult, k: usize, total: usize) -> String {
     format!(
         "[{k}/{total}] {}: {} episodes in {:.0} s; f1 {:.0} bit, f2 {:.0} J",
@@ -164,7 +188,17 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
             let b = bar(left);
             let tick = || b.inc(1);
             let done = |r: &CellResult, k: usize, total: usize| say(&b, &cell_line(r, k, total));
-            experiment::run_grid(&out, &m, jobs, keep_checkpoints, &tick, &done)?;
+            let stop = std::sync::atomic::AtomicBool::new(false);
+            std::thread::scope(|s| -> Result<()> {
+                // off a terminal (a log file, a batch job) the bar is hidden:
+                // a plain line every minute instead
+                if b.is_hidden() {
+                    s.spawn(|| heartbeat(&b, &stop, start));
+                }
+                let r = experiment::run_grid(&out, &m, jobs, keep_checkpoints, &tick, &done);
+                stop.store(true, std::sync::atomic::Ordering::SeqCst);
+                Ok(r?)
+            })?;
             b.finish_and_clear();
             let wall = start.elapsed().as_secs_f64();
             draw(&out, false)?;

@@ -449,6 +449,7 @@ impl Collected {
             out += &self.gain_sentence(g);
             out.push('\n');
         }
+        out += &self.sweep_md();
         if !self.missing.is_empty() {
             let _ = writeln!(
                 out,
@@ -457,6 +458,44 @@ impl Collected {
                 m.cells.len(),
                 self.missing.join(", ")
             );
+        }
+        out
+    }
+
+    /// Fig. 5's numbers: mean f1 and f2 of every variant at every `N`
+    /// (seeds in brackets where a variant has several).
+    pub fn sweep_md(&self) -> String {
+        let m = &self.manifest;
+        let mut out = format!(
+            "\nAgainst the number of BLSs (Fig. 5; each layout drawn from `placement_seed = {}`): mean f1 (bit) / f2 (J), trained seeds in brackets.\n\n| variant |",
+            m.scenario.placement_seed
+        );
+        for n in SWEEP_N {
+            let _ = write!(out, " N = {n} |");
+        }
+        out += "\n|---|";
+        for _ in SWEEP_N {
+            out += "---|";
+        }
+        out.push('\n');
+        let mut names: Vec<&str> = ALGORITHMS.to_vec();
+        names.extend(BASELINES);
+        for v in names {
+            let _ = write!(out, "| {} |", display_name(v));
+            for n in SWEEP_N {
+                match self.rows.iter().find(|r| r.variant == v && r.n == n) {
+                    Some(r) => {
+                        let (f1, f2) = (r.stats[0].mean, r.stats[1].mean);
+                        if r.seeds > 0 {
+                            let _ = write!(out, " {} / {} ({}) |", fmt(f1), fmt(f2), r.seeds);
+                        } else {
+                            let _ = write!(out, " {} / {} |", fmt(f1), fmt(f2));
+                        }
+                    }
+                    None => out += " - |",
+                }
+            }
+            out.push('\n');
         }
         out
     }
@@ -498,7 +537,9 @@ impl Collected {
 /// Four significant digits, without exponent for the table's ranges.
 fn fmt(x: f64) -> String {
     let a = x.abs();
-    if a >= 1000.0 {
+    if a == 0.0 {
+        "0".into()
+    } else if a >= 1000.0 {
         format!("{x:.0}")
     } else if a >= 10.0 {
         format!("{x:.1}")
