@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The main job on built-in defaults: train a policy for MODEL.md's scenario
+# The main job on built-in defaults: train a policy for docs/model.md's scenario
 # with the project's recipe (policies/recipe.toml: SAC 64-64, the replay
 # buffer seeded with tour demonstrations; policies/recipe-scenario.toml: the
 # `ego` observation and the slot-ratio reward) for 600 episodes (about

@@ -1,10 +1,10 @@
 //! Air-to-ground channel: probabilistic LoS and the expected gain
-//! (paper Eq. 3-6, `MODEL.md` "Air-to-ground channel").
+//! (paper Eq. 3-6, `docs/model.md` "Air-to-ground channel").
 
 use rand_core::RngCore;
 
 /// Al-Hourani et al. (2014) LoS-model coefficients `(a, b)` (the paper's
-/// `C` and `D` in Eq. 5) for the suburban/open environment, `MODEL.md`'s
+/// `C` and `D` in Eq. 5) for the suburban/open environment, `docs/model.md`'s
 /// default (the paper's desert).
 pub const SUBURBAN: (f32, f32) = (4.88, 0.43);
 /// Urban preset `(a, b)`.
@@ -22,7 +22,7 @@ pub fn elevation_deg(z_m: f32, d_m: f32) -> f32 {
 }
 
 /// LoS probability, paper Eq. 5: `P_LoS = 1 / (1 + a exp(-b (theta - a)))`
-/// (the paper's `C` appears twice on purpose, `MODEL.md`).
+/// (the paper's `C` appears twice on purpose, `docs/model.md`).
 #[inline]
 pub fn los_probability(theta_deg: f32, a: f32, b: f32) -> f32 {
     1.0 / (1.0 + a * libm::expf(-b * (theta_deg - a)))

@@ -1,6 +1,6 @@
 //! UAV propulsion and charging energy (paper Eq. 9-11; Zeng, Xu and Zhang,
 //! "Energy minimization for wireless communication with rotary-wing UAV",
-//! 2019; `MODEL.md` "UAV motion and energy").
+//! 2019; `docs/model.md` "UAV motion and energy").
 
 /// Rotary-wing propulsion power model with its constants hoisted.
 ///
@@ -22,7 +22,7 @@ pub struct Propulsion {
     inv_2v0sq: f32,
 }
 
-/// Physical constants of [`Propulsion`] (`MODEL.md` defaults in
+/// Physical constants of [`Propulsion`] (`docs/model.md` defaults in
 /// [`PropulsionParams::DEFAULT`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PropulsionParams {
@@ -45,7 +45,7 @@ pub struct PropulsionParams {
 }
 
 impl PropulsionParams {
-    /// `MODEL.md`'s values (Zeng et al. 2019, Table I).
+    /// `docs/model.md`'s values (Zeng et al. 2019, Table I).
     pub const DEFAULT: PropulsionParams = PropulsionParams {
         p0_w: 79.86,
         pi_w: 88.63,
@@ -116,7 +116,7 @@ impl Propulsion {
     }
 }
 
-/// UAV energy spent on charging in one slot (`MODEL.md`; the paper's
+/// UAV energy spent on charging in one slot (`docs/model.md`; the paper's
 /// undefined `E^C`): `E_C = P_U tau t_d / eta_amp`, J.
 #[inline]
 pub fn charging_energy_j(p_u_w: f32, tau: f32, slot_s: f32, amp_efficiency: f32) -> f32 {

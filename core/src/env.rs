@@ -2,7 +2,7 @@
 //!
 //! One [`Env::step`] is one slot of length `t_d`, in this order:
 //!
-//! 1. **Action** (`MODEL.md` "MDP"): `u` in `[-1, 1]^3` (clamped; non-finite is
+//! 1. **Action** (`docs/model.md` "MDP"): `u` in `[-1, 1]^3` (clamped; non-finite is
 //!    an error) maps to `a_x = max_step u_1`, `a_y = max_step u_2`,
 //!    `P_U = P_min^U + (u_3 + 1) / 2 (P_max^U - P_min^U)`.
 //! 2. **Motion** (Eq. 9, C1-C4): `c_t = c_{t-1} + (a_x, a_y)`, clipped to the
@@ -12,7 +12,7 @@
 //!    flies towards it through the slot at 100 Hz: `c_t` is where it ends.
 //! 3. **Energy** (Eq. 10-11): `E_t = P(v) t_d + P_U tau t_d / eta_amp`, with
 //!    `v` the speed actually flown.
-//! 4. **Arrivals** (`MODEL.md` "Data generation"), then
+//! 4. **Arrivals** (`docs/model.md` "Data generation"), then
 //! 5. **Service**: every BLS within `D_max` of the new position harvests
 //!    (Eq. 1-2) during `tau t_d` and sends `min(backlog, R (1 - tau) t_d)` over
 //!    its `B / N` subchannel (Eq. 6-8), unless `R < R_th` (C6).
@@ -118,7 +118,7 @@ impl SlotInfo {
     };
 }
 
-/// The per-episode metrics `MODEL.md` asks every evaluation to report.
+/// The per-episode metrics `docs/model.md` asks every evaluation to report.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct EpisodeMetrics {
     /// Slots run so far.
@@ -217,7 +217,7 @@ pub struct Env {
 }
 
 /// Maps an action `u` (already clamped to `[-1, 1]^3`) to the displacement
-/// `(a_x, a_y)` in m and the transmit power `P_U` in W (`MODEL.md` "MDP").
+/// `(a_x, a_y)` in m and the transmit power `P_U` in W (`docs/model.md` "MDP").
 #[inline]
 pub fn controls(sc: &Scenario, u: [f32; 3]) -> (f32, f32, f32) {
     (
@@ -550,7 +550,7 @@ impl Env {
         sent
     }
 
-    /// Writes the observation (`MODEL.md` "MDP") into `out` and returns its
+    /// Writes the observation (`docs/model.md` "MDP") into `out` and returns its
     /// length, [`Scenario::observation_len`].
     pub fn observe(&self, out: &mut [f32]) -> Result<usize, EnvError> {
         let n = self.k.n;
@@ -689,7 +689,7 @@ mod tests {
 
     #[test]
     fn full_buffer_slot_above_one_bls_by_hand() {
-        // MODEL.md by hand, d = z_U = 50 m, P_U = 10 W (u_3 = 1), N = 20:
+        // docs/model.md by hand, d = z_U = 50 m, P_U = 10 W (u_3 = 1), N = 20:
         // beta_0 = (0.32787 / 4 pi)^2 = 6.8074e-4; d^2.6 = 26 141
         // P_R = 10 * 6.8074e-4 / 26 141 = 2.6041e-7 W = -35.843 dBm
         // eta(-35.843) = 0.6 - 0.224021 - 0.240887 = 0.135088

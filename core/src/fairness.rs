@@ -1,4 +1,4 @@
-//! Jain's fairness index (paper Eq. 12, `MODEL.md` "Objectives").
+//! Jain's fairness index (paper Eq. 12, `docs/model.md` "Objectives").
 
 /// Jain's index `J(x) = (sum x)^2 / (N sum x^2)` over `xs` (`N = xs.len()`),
 /// with `J = 0` when every value is 0 (and for an empty slice). Rounding can

@@ -5,7 +5,7 @@
 //! and the Markov decision process built on it, after Zhang et al., *Energy
 //! Transfer and Data Collection from Batteryless Sensors in Low-altitude
 //! Wireless Networks* (the paper), with every gap the paper leaves closed by the
-//! project's `MODEL.md`.
+//! project's `docs/model.md`.
 //!
 //! ## Design
 //!

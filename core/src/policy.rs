@@ -23,7 +23,7 @@
 //! address (the firmware aligns its `include_bytes!`) is read as `f32`s
 //! directly; any other placement is read byte-wise, with the same result.
 //!
-//! ## The network (`MODEL.md` "Learning defaults")
+//! ## The network (`docs/model.md` "Learning defaults")
 //!
 //! `h_1 = ReLU(W_1 x + b_1)`, then SimAM on `h_1` where the header's PFAM
 //! mask says so, ... , `y = W_L h_{L-1} + b_L`. The action is
@@ -613,7 +613,7 @@ fn linear_f32(x: &[f32], w: &[f32], b: &[f32], y: &mut [f32]) {
     }
 }
 
-/// SimAM in place over `x` (`x.len() >= 2`), `MODEL.md`'s formula.
+/// SimAM in place over `x` (`x.len() >= 2`), `docs/model.md`'s formula.
 #[inline]
 pub fn simam(x: &mut [f32], lambda: f32) {
     let m = x.len() as f32;

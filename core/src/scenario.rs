@@ -1,4 +1,4 @@
-//! The scenario: every parameter of `MODEL.md` with its default, and the
+//! The scenario: every parameter of `docs/model.md` with its default, and the
 //! validation that every other module relies on.
 //!
 //! A [`Scenario`] is plain data (serde, so the host loads it from TOML with
@@ -16,7 +16,7 @@ use crate::channel;
 use crate::energy::PropulsionParams;
 use crate::N_MAX;
 
-/// How BLSs generate data (`MODEL.md` "Data generation").
+/// How BLSs generate data (`docs/model.md` "Data generation").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TrafficMode {
@@ -28,7 +28,7 @@ pub enum TrafficMode {
     FullBuffer,
 }
 
-/// Which `|h|^2` the uplink uses (`MODEL.md` "Air-to-ground channel").
+/// Which `|h|^2` the uplink uses (`docs/model.md` "Air-to-ground channel").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ChannelMode {
@@ -39,7 +39,7 @@ pub enum ChannelMode {
     Random,
 }
 
-/// Which Jain's index weighs a slot's data in `f1` (`MODEL.md` "Objectives").
+/// Which Jain's index weighs a slot's data in `f1` (`docs/model.md` "Objectives").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum FairnessMode {
@@ -50,7 +50,7 @@ pub enum FairnessMode {
     Cumulative,
 }
 
-/// What the agent observes (`MODEL.md` "MDP").
+/// What the agent observes (`docs/model.md` "MDP").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ObservationMode {
@@ -243,7 +243,7 @@ pub struct Scenario {
     /// Rotor disc area `A`, m^2. Default 0.503.
     pub rotor_area_m2: f32,
 
-    /// Reward weight `xi`, J/bit. Default 1 (see `MODEL.md`).
+    /// Reward weight `xi`, J/bit. Default 1 (see `docs/model.md`).
     pub xi: f32,
     /// Border penalty `r_P` per slot spent pushing against the border.
     /// Default 1.

@@ -1,4 +1,4 @@
-//! Data generation and the BLSs' buffers (`MODEL.md` "Data generation").
+//! Data generation and the BLSs' buffers (`docs/model.md` "Data generation").
 //!
 //! Each slot each BLS gets a request with probability `p_req`; its size is
 //! `Normal(mean, std)` bits with a negative draw counting as 0. A buffer holds

@@ -1,4 +1,4 @@
-//! OFDMA uplink from the BLSs to the UAV (paper Eq. 7-8, C6; `MODEL.md`
+//! OFDMA uplink from the BLSs to the UAV (paper Eq. 7-8, C6; `docs/model.md`
 //! "Uplink, OFDMA").
 
 /// Signal-to-noise ratio in dB of a link: transmit power `p_tx_dbm`, channel

@@ -1,5 +1,5 @@
 //! Wireless power transfer: Friis downlink and nonlinear energy harvesting
-//! (paper Eq. 1-2, `MODEL.md` "WPT" and "Harvest-then-transmit").
+//! (paper Eq. 1-2, `docs/model.md` "WPT" and "Harvest-then-transmit").
 //!
 //! The linear forms ([`received_power_w`], [`Harvester::harvested_w`]) follow
 //! the paper's equations literally; the dB forms ([`path_loss_db`],
@@ -8,19 +8,19 @@
 
 use crate::units::{dbm_to_w, lin_to_db, w_to_dbm};
 
-/// Speed of light, in m/s, as `MODEL.md` rounds it: its wavelength
+/// Speed of light, in m/s, as `docs/model.md` rounds it: its wavelength
 /// `lambda = c / f = 0.32787 m` at 915 MHz implies `c = 3e8` (the exact
 /// 299 792 458 m/s would give 0.32764 m and `beta_0` 0.006 dB lower).
 pub const SPEED_OF_LIGHT: f32 = 3.0e8;
 
-/// Carrier wavelength `lambda = c / f`, in m (`MODEL.md`: 0.32787 m at 915 MHz).
+/// Carrier wavelength `lambda = c / f`, in m (`docs/model.md`: 0.32787 m at 915 MHz).
 #[inline]
 pub fn wavelength_m(carrier_hz: f32) -> f32 {
     SPEED_OF_LIGHT / carrier_hz
 }
 
 /// Reference gain `beta_0 = G_T G_R lambda^2 / (4 pi)^2` (linear), the Friis
-/// constant of Eq. 1 and the reference gain of Eq. 4 (`MODEL.md`: one carrier,
+/// constant of Eq. 1 and the reference gain of Eq. 4 (`docs/model.md`: one carrier,
 /// one antenna pair, so both links share it; -31.67 dB at the defaults).
 #[inline]
 pub fn reference_gain(gain_tx: f32, gain_rx: f32, wavelength_m: f32) -> f32 {
@@ -43,14 +43,14 @@ pub fn received_power_w(p_u_w: f32, beta0: f32, d_m: f32, alpha: f32) -> f32 {
 }
 
 /// The distance at which `P_R` falls to `p_min_w` for a transmit power
-/// `p_u_w`: `d = (P_U beta_0 / P_min)^(1 / alpha)`, in m. `MODEL.md` fixes the
+/// `p_u_w`: `d = (P_U beta_0 / P_min)^(1 / alpha)`, in m. `docs/model.md` fixes the
 /// default `D_max = 72 m` this way (72.2 m at 10 W and -40 dBm).
 #[inline]
 pub fn coverage_distance_m(p_u_w: f32, beta0: f32, alpha: f32, p_min_w: f32) -> f32 {
     libm::powf(p_u_w * beta0 / p_min_w, 1.0 / alpha)
 }
 
-/// The rectifier: paper Eq. 2 with `MODEL.md`'s efficiency polynomial.
+/// The rectifier: paper Eq. 2 with `docs/model.md`'s efficiency polynomial.
 ///
 /// `P_H = 0` below `P_min`; `eta(P_R) P_R` between `P_min` and `P_max`; and
 /// the saturation constant `eta(P_max) P_max` above, where
@@ -78,7 +78,7 @@ impl Harvester {
     }
 
     /// Conversion efficiency `eta(x)` at input power `x` dBm, by Horner's rule,
-    /// clamped to `[0, 1]` (`MODEL.md`: 5 % at -40 dBm, 40 % at -20 dBm,
+    /// clamped to `[0, 1]` (`docs/model.md`: 5 % at -40 dBm, 40 % at -20 dBm,
     /// 60 % at 0 dBm with the defaults).
     #[inline]
     pub fn efficiency(&self, x_dbm: f32) -> f32 {
@@ -123,7 +123,7 @@ impl Harvester {
 }
 
 /// The BLS's uplink transmit power under harvest-then-transmit
-/// (`MODEL.md`): it spends in `(1 - tau) t_d` what it harvested in `tau t_d`,
+/// (`docs/model.md`): it spends in `(1 - tau) t_d` what it harvested in `tau t_d`,
 /// so `p_i = P_H tau / (1 - tau)` (W).
 #[inline]
 pub fn uplink_power_w(p_h_w: f32, tau: f32) -> f32 {

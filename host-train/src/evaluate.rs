@@ -1,5 +1,5 @@
 //! Evaluation: run a policy for K episodes and summarise the per-episode
-//! metrics `MODEL.md` asks for (mean and 95 % confidence interval).
+//! metrics `docs/model.md` asks for (mean and 95 % confidence interval).
 //!
 //! Episode `k` uses seed `seed + k`, so two evaluations with the same seed
 //! see the same arrivals and fades, and policies can be compared pairwise.

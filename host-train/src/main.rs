@@ -30,7 +30,7 @@ struct Cli {
 enum Command {
     /// Print the effective scenario as TOML, every default included.
     Scenario {
-        /// Scenario TOML (missing keys take MODEL.md's defaults).
+        /// Scenario TOML (missing keys take docs/model.md's defaults).
         #[arg(long)]
         scenario: Option<PathBuf>,
     },

@@ -8,7 +8,7 @@
 //! replayed at least once soon. Sampling is stratified (one draw in each of
 //! `B` equal slices of the total), and the importance-sampling weights
 //! `w_i = (N P(i))^-beta` are normalised by the batch's largest weight
-//! (`MODEL.md` "Learning defaults").
+//! (`docs/model.md` "Learning defaults").
 
 use aerocharge_core::rng::{self, Rng};
 use rand_core::RngCore;

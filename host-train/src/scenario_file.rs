@@ -39,7 +39,7 @@ pub enum ScenarioFileError {
     },
 }
 
-/// Reads and validates a scenario; `None` gives the defaults of `MODEL.md`.
+/// Reads and validates a scenario; `None` gives the defaults of `docs/model.md`.
 pub fn load(path: Option<&Path>) -> Result<Scenario, ScenarioFileError> {
     let Some(path) = path else {
         return Ok(Scenario::default());
@@ -116,7 +116,7 @@ pub fn to_toml(scenario: &Scenario) -> String {
     tidy_floats(&mut value);
     let body = toml::to_string(&value).expect("a TOML value always prints");
     format!(
-        "# AeroCharge scenario: every parameter of MODEL.md with its value in force.\n\
+        "# AeroCharge scenario: every parameter of docs/model.md with its value in force.\n\
          # Units are in the key names (m, s, W, dBm, Hz, bit, bps).\n{body}"
     )
 }

@@ -33,7 +33,7 @@
 //! [`BridgeError::Refused`] (arming retries those until its deadline, since
 //! pre-arm checks answer so).
 //!
-//! **Mission**, one policy step per slot of `t_d` (`MODEL.md` "MDP"):
+//! **Mission**, one policy step per slot of `t_d` (`docs/model.md` "MDP"):
 //! drain the link and take the freshest `LOCAL_POSITION_NED` (a sample
 //! older than `stale_s` is never acted on); map NED to the area frame
 //! ([`AreaFrame`]); step the twin of the BLS field ([`Env::step_at`] with

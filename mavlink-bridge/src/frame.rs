@@ -1,6 +1,6 @@
 //! The model's area frame against the vehicle's local NED frame.
 //!
-//! The area (`MODEL.md` "System model") is `[0, w] x [0, h]` with `x` east
+//! The area (`docs/model.md` "System model") is `[0, w] x [0, h]` with `x` east
 //! and `y` north, in metres. The vehicle's `MAV_FRAME_LOCAL_NED` has its
 //! origin where the EKF started (the take-off point, "home"), `x` north,
 //! `y` east and `z` down. With the NED origin at area point `origin`:

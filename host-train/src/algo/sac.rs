@@ -13,7 +13,7 @@
 //! 2. Critics: `J_Q = sum_k (1 / B) sum_i w_i (Q_k(s_i, a_i) - y_i)^2 / 2`.
 //!    The TD error `delta_i = y_i - (Q_1 + Q_2) / 2` (entropy term included)
 //!    gives PER's new priorities `|delta_i| + 1e-6`.
-//! 3. VRC (Naik et al. 2024, `MODEL.md`): `r_bar += eta lr mean_i(delta_i)`,
+//! 3. VRC (Naik et al. 2024, `docs/model.md`): `r_bar += eta lr mean_i(delta_i)`,
 //!    no importance ratio.
 //! 4. Actor: `a~ ~ pi(.|s)` by reparameterisation,
 //!    `J_pi = mean_i(alpha log pi(a~|s) - min_k Q_k(s, a~))`.
@@ -34,7 +34,7 @@ use crate::nn::mlp::{Mlp, MlpCache};
 use crate::nn::Real;
 use crate::replay::Batch;
 
-/// SAC's hyperparameters (`MODEL.md` "Learning defaults").
+/// SAC's hyperparameters (`docs/model.md` "Learning defaults").
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SacConfig {
@@ -55,7 +55,7 @@ pub struct SacConfig {
     /// VRC's step factor `eta`. Default 0.01.
     pub vrc_eta: f64,
     /// The step size `lr` in VRC's `r_bar += eta lr mean(delta)`; unset, the
-    /// critics' learning rate (`MODEL.md`, so `eta lr = 3e-6`, which leaves
+    /// critics' learning rate (`docs/model.md`, so `eta lr = 3e-6`, which leaves
     /// `r_bar` nearly inert: `docs/learning.md`). Default unset.
     #[serde(default)]
     pub vrc_lr: Option<f64>,
@@ -85,7 +85,7 @@ impl Default for SacConfig {
     }
 }
 
-/// Step 3, value-based reward centering (Naik et al. 2024, `MODEL.md`):
+/// Step 3, value-based reward centering (Naik et al. 2024, `docs/model.md`):
 /// `r_bar <- r_bar + eta lr mean(delta_centered)`.
 pub fn vrc_step(r_bar: f64, eta: f64, lr: f64, mean_delta: f64) -> f64 {
     r_bar + eta * lr * mean_delta
@@ -748,7 +748,7 @@ mod tests {
     /// the walk moves one step clockwise with probability 0.7 (else stays),
     /// reward 1 in state 0 and 0.1 elsewhere. The stationary distribution is
     /// uniform, so the average reward is `(1 + 39 * 0.1) / 40 = 0.1225`.
-    /// Tabular TD(0) on centered rewards with `vrc_step` (MODEL.md's eta =
+    /// Tabular TD(0) on centered rewards with `vrc_step` (docs/model.md's eta =
     /// 0.01, gamma = 0.99) drives `r_bar` to it, up to the known offset of
     /// value-based centering in the discounted tabular case:
     /// `r_bar* = r(pi) / (1 + (1 - gamma) / (eta S))` (here 1.025).

@@ -74,7 +74,7 @@ fn sigmoid<T: Real>(x: T) -> T {
 
 /// SimAM forward, row by row (`m` units a row): `y = x sigmoid(e_inv)` with
 /// `e_inv = (x - mu)^2 / (4 (var + lambda)) + 0.5`, `var` over `m - 1`
-/// (`MODEL.md`; Yang et al. 2021). The sigmoids go to `sig` for the
+/// (`docs/model.md`; Yang et al. 2021). The sigmoids go to `sig` for the
 /// backward pass.
 pub fn simam_forward<T: Real>(x: &[T], m: usize, lambda: T, y: &mut [T], sig: &mut [T]) {
     let mf = T::c(m as f64);
