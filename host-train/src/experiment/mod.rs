@@ -351,10 +351,19 @@ pub fn cell_config(
     cfg.checkpoint_every = spec.eval_every.max(10);
     cfg.threads = 1;
     if cfg.algo != crate::train::Algo::Ppo {
-        cfg.learning_starts = spec.learning_starts;
-        if setup == Setup::Recipe {
-            cfg.warmup = Warmup::Tour;
-            cfg.warmup_epsilon = 0.3;
+        match setup {
+            // 20 000 steps of tour demonstrations (docs/learning.md)
+            Setup::Recipe => {
+                cfg.learning_starts = spec.learning_starts;
+                cfg.warmup = Warmup::Tour;
+                cfg.warmup_epsilon = 0.3;
+            }
+            // uniform actions for the trainer's default 5 000 steps (fewer in smoke)
+            Setup::Paper => {
+                cfg.learning_starts = spec
+                    .learning_starts
+                    .min(TrainConfig::default().learning_starts)
+            }
         }
     }
     Ok(cfg)
