@@ -474,6 +474,28 @@ fn bridge_flies_the_sitl_vehicle_through_the_cli() {
     assert_eq!(report["slots_scored"], 10);
     assert_eq!(report["landed"], true);
     assert!(report["metrics"]["f2"].as_f64().unwrap() > 0.0);
+    // both records of the flight draw as a trajectory
+    for (track, stem) in [(&sitl_json, "flown-sitl"), (&log, "flown-bridge")] {
+        let stem = dir.join(stem);
+        let out = aerocharge(&[
+            "plot",
+            "trajectory",
+            "--track",
+            track.to_str().unwrap(),
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--out",
+            stem.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let png = std::fs::read(stem.with_extension("png")).unwrap();
+        assert_eq!(&png[..4], b"\x89PNG");
+        assert!(stem.with_extension("svg").exists());
+    }
 }
 
 #[test]
