@@ -90,7 +90,9 @@ pub fn colour(variant: &str) -> RGBColor {
 /// A tick label: no trailing `.0` on large values, three decimals on small.
 fn tick(v: &f64) -> String {
     let a = v.abs();
-    if a >= 100.0 || *v == v.round() && a >= 1.0 {
+    if a < 1e-12 {
+        "0".into()
+    } else if a >= 100.0 || *v == v.round() && a >= 1.0 {
         format!("{v:.0}")
     } else if a >= 1.0 {
         format!("{v:.1}")
