@@ -7,7 +7,7 @@ use std::time::Instant;
 use aerocharge_train::experiment::{
     self, collect, figures, slurm, Budget, CellResult, Manifest, Setup,
 };
-use aerocharge_train::{bench, plot, policy, scenario_file, track};
+use aerocharge_train::{bench, plot, scenario_file, track};
 use anyhow::{bail, Context, Result};
 use clap::Subcommand;
 
@@ -96,7 +96,9 @@ pub enum PlotCommand {
     },
 }
 
-fn bar(len: u64) -> indicatif::ProgressBar {
+/// A bar over training episodes, with a message slot (`train` and
+/// `experiment`).
+pub fn episode_bar(len: u64) -> indicatif::ProgressBar {
     let b = indicatif::ProgressBar::new(len);
     b.set_style(
         indicatif::ProgressStyle::with_template(
@@ -171,12 +173,7 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
                 return emit_slurm(&m, &out);
             }
             let start = Instant::now();
-            let left: u64 = m
-                .cells
-                .iter()
-                .filter(|c| experiment::cell_state(&out, c) != experiment::CellState::Finished)
-                .count() as u64
-                * m.spec.episodes as u64;
+            let left = m.unfinished(&out).len() as u64 * m.spec.episodes as u64;
             eprintln!(
                 "{} cells ({:?} budget, {:?} setup) in {}: {} episodes to train on {jobs} job(s)",
                 m.cells.len(),
@@ -185,7 +182,7 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
                 out.display(),
                 left
             );
-            let b = bar(left);
+            let b = episode_bar(left);
             let tick = || b.inc(1);
             let done = |r: &CellResult, k: usize, total: usize| say(&b, &cell_line(r, k, total));
             let stop = std::sync::atomic::AtomicBool::new(false);
@@ -217,7 +214,7 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
                     m.cells.len()
                 );
             };
-            let b = bar(m.spec.episodes as u64);
+            let b = episode_bar(m.spec.episodes as u64);
             let r = experiment::run_cell(&dir, &m, cell, keep_checkpoints, || b.inc(1))?;
             b.finish_and_clear();
             println!("{}", cell_line(&r, index + 1, m.cells.len()));
@@ -296,22 +293,8 @@ pub fn run_plot(cmd: PlotCommand) -> Result<()> {
             let s = scenario_file::load(scenario.as_deref())?;
             let t = match (name, file) {
                 (Some(n), _) => {
-                    let blob = match policy::baseline(&n) {
-                        Some(_) => None,
-                        None => Some(std::fs::read(&n).with_context(|| {
-                            format!(
-                                "--policy `{n}`: neither a baseline ({}) nor a readable weight file",
-                                policy::BASELINES.join(", ")
-                            )
-                        })?),
-                    };
-                    let mut p: Box<dyn policy::Policy + '_> = match &blob {
-                        None => policy::baseline(&n).expect("checked above"),
-                        Some(b) => Box::new(
-                            aerocharge_train::export::KernelPolicy::new(b, &s)
-                                .with_context(|| n.clone())?,
-                        ),
-                    };
+                    let blob = crate::policy_blob(&n)?;
+                    let mut p = crate::load_policy(&n, blob.as_deref(), &s)?;
                     track::of_policy(&s, p.as_mut(), seed, &format!("{n}, episode seed {seed}"))?
                 }
                 (None, Some(f)) => {

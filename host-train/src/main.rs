@@ -308,7 +308,7 @@ enum BenchCommand {
 }
 
 /// The weight file behind `--policy NAME`, or `None` for a baseline.
-fn policy_blob(name: &str) -> Result<Option<Vec<u8>>> {
+pub(crate) fn policy_blob(name: &str) -> Result<Option<Vec<u8>>> {
     if policy::baseline(name).is_some() {
         return Ok(None);
     }
@@ -324,7 +324,7 @@ fn policy_blob(name: &str) -> Result<Option<Vec<u8>>> {
 }
 
 /// The policy `name`: a baseline, or the kernel over `blob`.
-fn load_policy<'a>(
+pub(crate) fn load_policy<'a>(
     name: &str,
     blob: Option<&'a [u8]>,
     s: &aerocharge_core::Scenario,
@@ -501,13 +501,7 @@ fn run(cli: Cli) -> Result<()> {
             };
             let dir = resume.or(out).expect("one of them is set");
             let total = t.ck.config.episodes as u64;
-            let bar = indicatif::ProgressBar::new(total);
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{bar:30} {pos}/{len} episodes ({per_sec}, ETA {eta}) {msg}",
-                )
-                .expect("a valid template"),
-            );
+            let bar = experiment_cli::episode_bar(total);
             bar.set_position(t.ck.episodes_done as u64);
             let mut recent = std::collections::VecDeque::new();
             while !t.finished() {

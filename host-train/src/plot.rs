@@ -115,6 +115,20 @@ fn span(lo: f64, hi: f64) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// The ranges of `lines`' points: `(x_min, x_max, lo_min, hi_max)`
+/// (infinite for no points).
+fn bounds(lines: &[Line]) -> (f64, f64, f64, f64) {
+    lines.iter().flat_map(|l| &l.points).fold(
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
+        |(x0, x1, lo, hi), p| (x0.min(p.0), x1.max(p.0), lo.min(p.2), hi.max(p.3)),
+    )
+}
+
 /// One line with a band: `(x, y, lo, hi)`.
 pub struct Line {
     /// Legend name.
@@ -143,10 +157,8 @@ impl Figure for Curves {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
-        let pts = self.lines.iter().flat_map(|l| &l.points);
-        let x_max = pts.clone().map(|p| p.0).fold(1.0, f64::max);
-        let lo = pts.clone().map(|p| p.2).fold(f64::INFINITY, f64::min);
-        let hi = pts.map(|p| p.3).fold(f64::NEG_INFINITY, f64::max);
+        let (_, x_max, lo, hi) = bounds(&self.lines);
+        let x_max = x_max.max(1.0);
         let (lo, hi) = span(lo, hi);
         let mut chart = ChartBuilder::on(root)
             .caption(&self.title, ("sans-serif", 20))
@@ -295,11 +307,7 @@ impl Figure for Sweep {
         let root = root.titled(&self.title, ("sans-serif", 20)).map_err(err)?;
         let areas = root.split_evenly((1, self.panels.len().max(1)));
         for (area, (y_label, lines)) in areas.iter().zip(&self.panels) {
-            let pts = lines.iter().flat_map(|l| &l.points);
-            let x_lo = pts.clone().map(|p| p.0).fold(f64::INFINITY, f64::min);
-            let x_hi = pts.clone().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
-            let lo = pts.clone().map(|p| p.2).fold(f64::INFINITY, f64::min);
-            let hi = pts.map(|p| p.3).fold(f64::NEG_INFINITY, f64::max);
+            let (x_lo, x_hi, lo, hi) = bounds(lines);
             let (x_lo, x_hi) = span(x_lo, x_hi);
             let (lo, hi) = span(lo, hi);
             let mut chart = ChartBuilder::on(area)

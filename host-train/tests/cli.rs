@@ -4,12 +4,8 @@
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
-fn aerocharge(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_aerocharge"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
+mod common;
+use common::aerocharge;
 
 fn tmp(name: &str, content: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("aerocharge-cli-{}", std::process::id()));

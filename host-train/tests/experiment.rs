@@ -5,12 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn aerocharge(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_aerocharge"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
+mod common;
+use common::aerocharge;
 
 fn ok(out: &Output) -> String {
     let err = String::from_utf8_lossy(&out.stderr);

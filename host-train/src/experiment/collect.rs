@@ -21,7 +21,7 @@ use super::{
     ExperimentError, FinalMetrics, Manifest, ABLATION, ALGORITHMS, BASELINES, FINAL_SEED, MAIN_N,
     SWEEP_N,
 };
-use crate::evaluate::{evaluate, EpisodeRecord};
+use crate::evaluate::evaluate;
 use crate::stats::{bootstrap_ci, iqm, permutation_p, summarize, welch, Welch};
 
 /// Seed of every bootstrap resampling.
@@ -81,18 +81,6 @@ fn metric(m: &FinalMetrics, name: &str) -> f64 {
         "final_jain" => m.final_jain,
         "lost_bits" => m.lost_bits,
         "episode_return" => m.episode_return,
-        _ => f64::NAN,
-    }
-}
-
-fn episode_metric(e: &EpisodeRecord, name: &str) -> f64 {
-    match name {
-        "f1" => e.f1,
-        "f2" => e.f2,
-        "f1_over_f2" => e.f1_over_f2,
-        "final_jain" => e.final_jain,
-        "lost_bits" => e.lost_bits,
-        "episode_return" => e.episode_return,
         _ => f64::NAN,
     }
 }
@@ -274,13 +262,19 @@ fn baseline_row(m: &Manifest, name: &str, n: usize) -> Result<Row, ExperimentErr
     .map_err(|e| ExperimentError::Invalid {
         what: format!("baseline {name} at N = {n}: {e}"),
     })?;
+    // each episode as a one-episode mean, so that one lookup serves cells and episodes
+    let per_episode: Vec<FinalMetrics> = e
+        .episodes
+        .iter()
+        .map(|r| FinalMetrics::of(std::slice::from_ref(r)))
+        .collect();
     let stats = METRICS
         .iter()
-        .map(|(metric, ..)| {
+        .map(|(key, ..)| {
             Stat::of(
-                &e.episodes
+                &per_episode
                     .iter()
-                    .map(|r| episode_metric(r, metric))
+                    .map(|f| metric(f, key))
                     .collect::<Vec<_>>(),
             )
         })

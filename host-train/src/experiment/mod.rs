@@ -491,6 +491,14 @@ impl Manifest {
         serde_json::from_str(&text).map_err(|e| io_err(&path, e))
     }
 
+    /// The cells of the grid in `dir` without a result yet, in order.
+    pub fn unfinished(&self, dir: &Path) -> Vec<&Cell> {
+        self.cells
+            .iter()
+            .filter(|c| cell_state(dir, c) != CellState::Finished)
+            .collect()
+    }
+
     /// The run directory of `cell`.
     pub fn cell_dir(dir: &Path, cell: &Cell) -> PathBuf {
         dir.join("runs").join(cell.id())
@@ -538,19 +546,18 @@ pub fn run_cell(
     keep_checkpoint: bool,
     mut tick: impl FnMut(),
 ) -> Result<CellResult, ExperimentError> {
-    if cell_state(dir, cell) == CellState::Finished {
-        return read_result(dir, cell);
-    }
     let wrap = |source: TrainError| ExperimentError::Cell {
         cell: cell.id(),
         source,
     };
     let cdir = Manifest::cell_dir(dir, cell);
-    let mut t = if cell_state(dir, cell) == CellState::Started {
-        Trainer::resume(&cdir, None).map_err(wrap)?
-    } else {
-        let cfg = cell_config(&cell.variant, cell.seed, &m.spec, m.setup)?;
-        Trainer::new(cfg, cell_scenario(&m.scenario, m.setup, cell.n), &cdir).map_err(wrap)?
+    let mut t = match cell_state(dir, cell) {
+        CellState::Finished => return read_result(dir, cell),
+        CellState::Started => Trainer::resume(&cdir, None).map_err(wrap)?,
+        CellState::New => {
+            let cfg = cell_config(&cell.variant, cell.seed, &m.spec, m.setup)?;
+            Trainer::new(cfg, cell_scenario(&m.scenario, m.setup, cell.n), &cdir).map_err(wrap)?
+        }
     };
     while !t.finished() {
         t.episode().map_err(wrap)?;
@@ -620,11 +627,7 @@ pub fn run_grid(
             what: "--jobs 0: allowed 1 or more".into(),
         });
     }
-    let todo: Vec<&Cell> = m
-        .cells
-        .iter()
-        .filter(|c| cell_state(dir, c) != CellState::Finished)
-        .collect();
+    let todo = m.unfinished(dir);
     let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(m.cells.len() - todo.len());
     let first_error: Mutex<Option<ExperimentError>> = Mutex::new(None);
