@@ -1,8 +1,8 @@
 //! Either inference kernel, chosen by the blob's magic: the float kernel
 //! ([`crate::policy`], `b"ACPW"`) or the int8 one ([`crate::qpolicy`],
-//! `b"ACQ8"`). What every consumer of a `policy.bin` (evaluation, the
-//! firmware loop, the MAVLink bridge) flies, so a quantized blob works
-//! wherever a float one does.
+//! `b"ACQ8"`). What evaluation and the MAVLink bridge fly, so a quantized
+//! blob works wherever a float one does there. (`firmware-sim`'s
+//! `Controller` takes the float kernel only, for now.)
 
 use crate::policy::{Header, KernelError, PolicyNet, Scratch, WeightError};
 use crate::qpolicy::{QPolicyNet, QScratch, Q8_MAGIC};

@@ -17,14 +17,14 @@ pub enum EvalError {
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
     /// The policy produced an action the environment refused.
-    #[error("episode {episode}, slot {slot}: {source}")]
+    #[error("episode {episode}, slot {slot}: {error}")]
     Step {
         /// Episode index.
         episode: usize,
         /// Slot about to run (1-based).
         slot: u32,
         /// The environment's refusal.
-        source: EnvError,
+        error: EnvError,
     },
 }
 
@@ -245,10 +245,10 @@ pub fn evaluate(
     let mut records = Vec::with_capacity(episodes);
     for k in 0..episodes {
         let s = seed.wrapping_add(k as u64);
-        let m = run_episode(&mut env, policy, s).map_err(|source| EvalError::Step {
+        let m = run_episode(&mut env, policy, s).map_err(|error| EvalError::Step {
             episode: k,
             slot: env.metrics().slots + 1,
-            source,
+            error,
         })?;
         records.push(EpisodeRecord::new(s, &m));
         tick();

@@ -353,7 +353,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Plot { what } => experiment_cli::run_plot(what)?,
         Command::Scenario { scenario } => {
             let s = scenario_file::load(scenario.as_deref())?;
-            emit(&scenario_file::to_toml(&s))?;
+            emit(&scenario_file::to_toml(&scenario_file::with_drawn_sensors(&s)?))?;
         }
         Command::Trace {
             scenario,

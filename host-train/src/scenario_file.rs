@@ -10,12 +10,12 @@ use aerocharge_core::{Scenario, ScenarioError};
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioFileError {
     /// The file could not be read.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The file is not valid TOML or does not match the scenario's fields.
     #[error("{path}:{line}:{column}: {message}")]
@@ -30,12 +30,12 @@ pub enum ScenarioFileError {
         message: String,
     },
     /// The file parsed but a value is out of range.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Invalid {
         /// The file.
         path: PathBuf,
         /// The first invalid field.
-        source: ScenarioError,
+        error: ScenarioError,
     },
 }
 
@@ -44,9 +44,9 @@ pub fn load(path: Option<&Path>) -> Result<Scenario, ScenarioFileError> {
     let Some(path) = path else {
         return Ok(Scenario::default());
     };
-    let text = std::fs::read_to_string(path).map_err(|source| ScenarioFileError::Io {
+    let text = std::fs::read_to_string(path).map_err(|error| ScenarioFileError::Io {
         path: path.to_owned(),
-        source,
+        error,
     })?;
     parse(&text, path)
 }
@@ -71,7 +71,8 @@ pub fn load(path: Option<&Path>) -> Result<Scenario, ScenarioFileError> {
 /// ```
 pub fn parse(text: &str, path: &Path) -> Result<Scenario, ScenarioFileError> {
     let parse_err = |e: toml::de::Error| {
-        let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
+        let at = e.span().map(|s| s.start).or_else(|| culprit_key(text));
+        let (line, column) = at.map(|at| line_col(text, at)).unwrap_or((0, 0));
         ScenarioFileError::Parse {
             path: path.to_owned(),
             line,
@@ -94,11 +95,28 @@ pub fn parse(text: &str, path: &Path) -> Result<Scenario, ScenarioFileError> {
     };
     scenario
         .validate()
-        .map_err(|source| ScenarioFileError::Invalid {
+        .map_err(|error| ScenarioFileError::Invalid {
             path: path.to_owned(),
-            source,
+            error,
         })?;
     Ok(scenario)
+}
+
+/// Where the first top-level key that the scenario refuses on its own
+/// starts in `text`, for errors the deserializer reports without a span
+/// (an unknown field met through a table, an array of the wrong length).
+fn culprit_key(text: &str) -> Option<usize> {
+    use std::collections::BTreeMap;
+    let keys: BTreeMap<toml::Spanned<String>, toml::Value> = toml::from_str(text).ok()?;
+    let mut keys: Vec<_> = keys.into_iter().collect();
+    keys.sort_by_key(|(k, _)| k.span().start);
+    keys.into_iter().find_map(|(key, value)| {
+        let alone = toml::Table::from_iter([(key.get_ref().clone(), value)]);
+        alone
+            .try_into::<Scenario>()
+            .is_err()
+            .then(|| key.span().start)
+    })
 }
 
 /// 1-based line and column of byte offset `at` in `text`.
@@ -119,6 +137,24 @@ pub fn to_toml(scenario: &Scenario) -> String {
         "# AeroCharge scenario: every parameter of docs/model.md with its value in force.\n\
          # Units are in the key names (m, s, W, dBm, Hz, bit, bps).\n{body}"
     )
+}
+
+/// `scenario` with the BLS positions it flies spelled out: when `sensors` is
+/// empty and the placement is static, the positions drawn from
+/// `placement_seed`. The result gives bit-identical episodes (placement has
+/// a random stream of its own), so its TOML is the effective scenario. A
+/// placement redrawn every episode is left as it is.
+pub fn with_drawn_sensors(scenario: &Scenario) -> Result<Scenario, ScenarioError> {
+    let mut s = scenario.clone();
+    if s.sensors.is_empty() && !s.redraw_sensors {
+        let env = aerocharge_core::Env::new(scenario.clone())?;
+        s.sensors = env
+            .sensors()
+            .iter()
+            .copied()
+            .collect::<heapless::Vec<_, { aerocharge_core::N_MAX }>>();
+    }
+    Ok(s)
 }
 
 fn tidy_floats(v: &mut toml::Value) {
@@ -151,6 +187,52 @@ mod tests {
         );
         assert!(text.contains("traffic = \"bernoulli\""));
         assert_eq!(parse(&text, p()).unwrap(), Scenario::default());
+    }
+
+    #[test]
+    fn drawn_sensors_are_spelled_out_and_fly_the_same() {
+        let s = Scenario::default();
+        let drawn = with_drawn_sensors(&s).unwrap();
+        assert_eq!(drawn.sensors.len(), 20);
+        let printed = parse(&to_toml(&drawn), p()).unwrap();
+        assert_eq!(printed, drawn);
+        let (mut a, mut b) = (
+            aerocharge_core::Env::new(s).unwrap(),
+            aerocharge_core::Env::new(printed).unwrap(),
+        );
+        assert_eq!(a.sensors(), b.sensors());
+        for seed in [0, 7] {
+            a.reset(seed);
+            b.reset(seed);
+            while !a.is_done() {
+                let u = [0.3, -0.7, 0.1];
+                assert_eq!(a.step(u).unwrap(), b.step(u).unwrap());
+            }
+            assert_eq!(a.metrics(), b.metrics());
+        }
+        let redraw = Scenario {
+            redraw_sensors: true,
+            ..Scenario::default()
+        };
+        assert!(with_drawn_sensors(&redraw).unwrap().sensors.is_empty());
+    }
+
+    #[test]
+    fn array_shape_errors_name_their_line() {
+        let e = parse("slots = 10\nsensors = [[1, 2, 3]]\n", p()).unwrap_err();
+        assert!(e.to_string().starts_with("s.toml:2:"), "{e}");
+        let e = parse("a = 1\nsensors = [[1, 2]]\n", p()).unwrap_err();
+        assert!(e.to_string().starts_with("s.toml:1:"), "{e}");
+    }
+
+    #[test]
+    fn chained_reports_say_each_thing_once() {
+        let e = parse("n_sensors = 100000\n", p()).unwrap_err();
+        let chained = format!("{:#}", anyhow::Error::new(e));
+        assert_eq!(
+            chained,
+            "s.toml: scenario field `n_sensors` = 100000: allowed [1, 64]"
+        );
     }
 
     #[test]

@@ -14,12 +14,12 @@ use aerocharge_core::{Env, EpisodeMetrics, Scenario};
 #[derive(Debug, thiserror::Error)]
 pub enum TraceError {
     /// The action file could not be read or the output written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The CSV itself is malformed.
     #[error("{path}:{line}: {message}")]
@@ -118,9 +118,9 @@ pub fn parse_actions(reader: impl Read, path: &Path) -> Result<Vec<[f32; 3]>, Tr
 
 /// Reads an action CSV file.
 pub fn read_actions(path: &Path) -> Result<Vec<[f32; 3]>, TraceError> {
-    let file = std::fs::File::open(path).map_err(|source| TraceError::Io {
+    let file = std::fs::File::open(path).map_err(|error| TraceError::Io {
         path: path.to_owned(),
-        source,
+        error,
     })?;
     parse_actions(std::io::BufReader::new(file), path)
 }
@@ -176,9 +176,9 @@ pub fn run_trace(
     let mut env = Env::new(scenario.clone())?;
     env.reset(seed);
     let n = scenario.n_sensors;
-    let io_err = |source: std::io::Error| TraceError::Io {
+    let io_err = |error: std::io::Error| TraceError::Io {
         path: out_name.to_owned(),
-        source,
+        error,
     };
     let mut w = std::io::BufWriter::new(out);
     writeln!(w, "{}", slot_header(n)).map_err(io_err)?;

@@ -50,6 +50,17 @@ fn scenario_prints_every_default() {
     ] {
         assert!(text.contains(key), "{key} missing:\n{text}");
     }
+    // the BLS positions drawn from placement_seed, not `sensors = []`; the
+    // printed scenario flies the same episodes as the defaults
+    let line = text.lines().find(|l| l.starts_with("sensors = ")).unwrap();
+    assert_eq!(line.matches('[').count(), 21, "{line}");
+    let printed = tmp("printed.toml", &text);
+    let eval = |extra: &[&str]| {
+        let mut args = vec!["evaluate", "--policy", "tour", "--episodes", "2"];
+        args.extend_from_slice(extra);
+        String::from_utf8(aerocharge(&args).stdout).unwrap()
+    };
+    assert_eq!(eval(&[]), eval(&["--scenario", printed.to_str().unwrap()]));
     // and a file overrides
     let f = tmp("s.toml", "n_sensors = 5\nchannel = \"random\"\n");
     let out = aerocharge(&["scenario", "--scenario", f.to_str().unwrap()]);
@@ -73,6 +84,10 @@ fn bad_scenarios_name_file_line_or_field() {
         &aerocharge(&["scenario", "--scenario", f.to_str().unwrap()]),
         "`p_u_min_w` = 0: allowed a finite number > 0",
     );
+    // each thing said once (the cause is not repeated by the chain)
+    let out = aerocharge(&["scenario", "--scenario", "/no/such/file.toml"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.matches("No such file").count(), 1, "{err}");
     let f = tmp("bad3.toml", "n_sensors = 65\n");
     fails_with(
         &aerocharge(&[

@@ -1,7 +1,8 @@
 //! The companion computer: a trained policy flying an autopilot's position
 //! controller over MAVLink.
 //!
-//! **Identity.** System 255, component 190 (a companion / GCS), MAVLink 2
+//! **Identity.** System 255, component 191 (`MAV_COMP_ID_ONBOARD_COMPUTER`:
+//! a companion computer), MAVLink 2
 //! unless MAVLink 1 is allowed, HEARTBEAT (`MAV_TYPE_GCS`) at 1 Hz from
 //! the first moment to the last, whatever else happens.
 //!
@@ -153,8 +154,8 @@ pub struct BridgeConfig {
     pub origin_m: Option<[f32; 2]>,
     /// Our system id [255].
     pub system_id: u8,
-    /// Our component id [190, which MAVLink's common set names
-    /// `MAV_COMP_ID_MISSIONPLANNER`].
+    /// Our component id [191, `MAV_COMP_ID_ONBOARD_COMPUTER` in MAVLink's
+    /// common set: what the bridge is; 190 would be `MISSIONPLANNER`].
     pub component_id: u8,
     /// Mission seconds per wall second [1].
     pub time_scale: f64,
@@ -212,7 +213,7 @@ impl Default for BridgeConfig {
             seed: 0,
             origin_m: None,
             system_id: 255,
-            component_id: 190,
+            component_id: 191,
             time_scale: 1.0,
             setpoint_hz: 20.0,
             telemetry_hz: 20.0,
@@ -313,7 +314,7 @@ pub enum BridgeError {
     Scenario(#[from] ScenarioError),
     /// The policy blob is malformed.
     #[error("policy: {0}")]
-    Weights(#[from] WeightError),
+    Weights(WeightError),
     /// The policy was trained for another observation.
     #[error("policy expects {policy} observation values, the scenario gives {scenario}")]
     Observation {
@@ -323,12 +324,12 @@ pub enum BridgeError {
         scenario: usize,
     },
     /// The connection could not be opened.
-    #[error("cannot open `{address}`: {source}")]
+    #[error("cannot open `{address}`: {error}")]
     Open {
         /// The address.
         address: String,
         /// Why.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// No vehicle heartbeat arrived in time.
     #[error("no vehicle heartbeat within {0} s")]
@@ -367,6 +368,14 @@ pub enum BridgeError {
     /// Writing the CSV log failed.
     #[error("log: {0}")]
     Log(std::io::Error),
+}
+
+// By hand rather than `#[from]`, which would also make the decoder's error
+// the source and print it twice in a chained report (`{:#}`).
+impl From<WeightError> for BridgeError {
+    fn from(e: WeightError) -> Self {
+        Self::Weights(e)
+    }
 }
 
 /// How the mission ended.
@@ -1502,9 +1511,9 @@ fn open(address: &str, cfg: &BridgeConfig) -> Result<Link, BridgeError> {
         (cfg.system_id, cfg.component_id),
         cfg.allow_mavlink1,
     )
-    .map_err(|source| BridgeError::Open {
+    .map_err(|error| BridgeError::Open {
         address: address.to_string(),
-        source,
+        error,
     })?;
     if cfg.allow_mavlink1 {
         link.send_v1();

@@ -155,7 +155,7 @@ mod tests {
         let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
         let port = sock.local_addr().unwrap().port();
         let server = Link::udpin_socket(sock, (1, 1), false).unwrap();
-        let client = Link::open(&format!("udpout:127.0.0.1:{port}"), (255, 190), false).unwrap();
+        let client = Link::open(&format!("udpout:127.0.0.1:{port}"), (255, 191), false).unwrap();
         let raw = UdpSocket::bind("127.0.0.1:0").unwrap();
         raw.connect(("127.0.0.1", port)).unwrap();
         (server, client, raw)

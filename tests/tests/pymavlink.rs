@@ -61,7 +61,7 @@ fn pymavlink_decodes_the_bridge_frames_identically() {
     let target = (1, 1);
     let header = mavlink::MavHeader {
         system_id: 255,
-        component_id: 190,
+        component_id: 191,
         sequence: 17,
     };
     let messages = [
@@ -95,7 +95,7 @@ fn pymavlink_decodes_the_bridge_frames_identically() {
     assert_eq!(decoded.len(), 4, "every frame decodes");
     for d in &decoded {
         assert_eq!(d["_srcSystem"], 255);
-        assert_eq!(d["_srcComponent"], 190);
+        assert_eq!(d["_srcComponent"], 191);
         assert_eq!(d["_v2"], true);
     }
     let hb = &decoded[0];
@@ -217,7 +217,7 @@ fn pymavlink_vehicle_takes_the_bridge_through_the_ardupilot_handshake() {
         );
         assert_eq!(
             (h["_srcSystem"].as_i64(), h["_srcComponent"].as_i64()),
-            (Some(255), Some(190))
+            (Some(255), Some(191))
         );
         assert_eq!(h["_v2"], true);
     }

@@ -253,12 +253,12 @@ impl FinalMetrics {
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
     /// A cell's training or evaluation failed.
-    #[error("cell {cell}: {source}")]
+    #[error("cell {cell}: {error}")]
     Cell {
         /// The cell's id.
         cell: String,
         /// What failed.
-        source: TrainError,
+        error: TrainError,
     },
     /// A file could not be read, written or parsed.
     #[error("{path}: {message}")]
@@ -546,9 +546,9 @@ pub fn run_cell(
     keep_checkpoint: bool,
     mut tick: impl FnMut(),
 ) -> Result<CellResult, ExperimentError> {
-    let wrap = |source: TrainError| ExperimentError::Cell {
+    let wrap = |error: TrainError| ExperimentError::Cell {
         cell: cell.id(),
-        source,
+        error,
     };
     let cdir = Manifest::cell_dir(dir, cell);
     let mut t = match cell_state(dir, cell) {
@@ -587,9 +587,9 @@ fn measure(
 ) -> Result<CellResult, ExperimentError> {
     let path = cdir.join("policy.bin");
     let blob = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
-    let wrap = |source: TrainError| ExperimentError::Cell {
+    let wrap = |error: TrainError| ExperimentError::Cell {
         cell: cell.id(),
-        source,
+        error,
     };
     let mut p = KernelPolicy::new(&blob, &ck.scenario).map_err(|e| wrap(e.into()))?;
     let e = evaluate(
