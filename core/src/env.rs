@@ -145,6 +145,95 @@ pub struct EpisodeMetrics {
     pub border_slots: u32,
 }
 
+/// One of the episode metrics: the one list that evaluation tables, the
+/// training CSVs and the firmware's golden file walk, so that none keeps a
+/// list of names of its own.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Metric {
+    /// [`EpisodeMetrics::f1`].
+    F1,
+    /// [`EpisodeMetrics::f2`].
+    F2,
+    /// [`EpisodeMetrics::f1_over_f2`].
+    F1OverF2,
+    /// [`EpisodeMetrics::total_data_bits`].
+    TotalDataBits,
+    /// [`EpisodeMetrics::final_jain`].
+    FinalJain,
+    /// [`EpisodeMetrics::generated_bits`].
+    GeneratedBits,
+    /// [`EpisodeMetrics::lost_bits`].
+    LostBits,
+    /// [`EpisodeMetrics::backlog_left_bits`].
+    BacklogLeftBits,
+    /// [`EpisodeMetrics::episode_return`].
+    EpisodeReturn,
+    /// [`EpisodeMetrics::border_slots`].
+    BorderSlots,
+}
+
+impl Metric {
+    /// What an evaluation reports, in table order.
+    pub const EVALUATED: [Metric; 9] = [
+        Metric::F1,
+        Metric::F2,
+        Metric::F1OverF2,
+        Metric::TotalDataBits,
+        Metric::FinalJain,
+        Metric::LostBits,
+        Metric::BacklogLeftBits,
+        Metric::EpisodeReturn,
+        Metric::BorderSlots,
+    ];
+
+    /// What the firmware image compares with the host's golden episode,
+    /// in the golden file's order (`f32` each).
+    pub const FIRMWARE_GOLDEN: [Metric; 7] = [
+        Metric::F1,
+        Metric::F2,
+        Metric::TotalDataBits,
+        Metric::FinalJain,
+        Metric::LostBits,
+        Metric::BacklogLeftBits,
+        Metric::EpisodeReturn,
+    ];
+
+    /// The name of the field (and of CSV columns and JSON keys).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Metric::F1 => "f1",
+            Metric::F2 => "f2",
+            Metric::F1OverF2 => "f1_over_f2",
+            Metric::TotalDataBits => "total_data_bits",
+            Metric::FinalJain => "final_jain",
+            Metric::GeneratedBits => "generated_bits",
+            Metric::LostBits => "lost_bits",
+            Metric::BacklogLeftBits => "backlog_left_bits",
+            Metric::EpisodeReturn => "episode_return",
+            Metric::BorderSlots => "border_slots",
+        }
+    }
+}
+
+impl EpisodeMetrics {
+    /// The value of `metric` (`border_slots` as a count in `f32`).
+    pub fn get(&self, metric: Metric) -> f32 {
+        match metric {
+            Metric::F1 => self.f1,
+            Metric::F2 => self.f2,
+            Metric::F1OverF2 => self.f1_over_f2,
+            Metric::TotalDataBits => self.total_data_bits,
+            Metric::FinalJain => self.final_jain,
+            Metric::GeneratedBits => self.generated_bits,
+            Metric::LostBits => self.lost_bits,
+            Metric::BacklogLeftBits => self.backlog_left_bits,
+            Metric::EpisodeReturn => self.episode_return,
+            Metric::BorderSlots => self.border_slots as f32,
+        }
+    }
+}
+
 /// Constants derived once from the scenario (reciprocals and dB offsets
 /// hoisted out of the per-sensor loop).
 #[derive(Clone, Copy, Debug)]
@@ -669,6 +758,36 @@ impl Env {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn metric_names_are_their_serde_names() {
+        let m = EpisodeMetrics {
+            f1: 1.0,
+            f2: 2.0,
+            f1_over_f2: 3.0,
+            total_data_bits: 4.0,
+            final_jain: 5.0,
+            generated_bits: 6.0,
+            lost_bits: 7.0,
+            backlog_left_bits: 8.0,
+            episode_return: 9.0,
+            border_slots: 10,
+            slots: 11,
+        };
+        let all = [Metric::GeneratedBits]
+            .into_iter()
+            .chain(Metric::EVALUATED)
+            .collect::<std::vec::Vec<_>>();
+        let json = serde_json::to_value(m).unwrap();
+        for metric in all {
+            let name = serde_json::to_value(metric).unwrap();
+            assert_eq!(name, metric.name());
+            assert_eq!(json[metric.name()].as_f64().unwrap() as f32, m.get(metric));
+        }
+        for g in Metric::FIRMWARE_GOLDEN {
+            assert!(Metric::EVALUATED.contains(&g));
+        }
+    }
     use proptest::prelude::*;
 
     /// 20 BLSs, BLS 0 right below the UAV's start and the others far away

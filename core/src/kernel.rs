@@ -4,8 +4,10 @@
 //! blob works wherever a float one does there. (`firmware-sim`'s
 //! `Controller` takes the float kernel only, for now.)
 
-use crate::policy::{Header, KernelError, PolicyNet, Scratch, WeightError};
+use crate::ops::KernelError;
+use crate::policy::{PolicyNet, Scratch};
 use crate::qpolicy::{QPolicyNet, QScratch, Q8_MAGIC};
+use crate::weights::{Header, WeightError};
 use crate::ACTION_DIM;
 
 /// A checked policy of either format, borrowing its parameters.

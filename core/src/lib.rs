@@ -47,6 +47,7 @@ pub mod env;
 pub mod fairness;
 pub mod kernel;
 pub mod motion;
+pub mod ops;
 pub mod policy;
 pub mod qpolicy;
 pub mod rng;
@@ -54,9 +55,10 @@ pub mod scenario;
 pub mod traffic;
 pub mod units;
 pub mod uplink;
+pub mod weights;
 pub mod wpt;
 
-pub use env::{Env, EnvError, EpisodeMetrics, SlotInfo, StepOutcome};
+pub use env::{Env, EnvError, EpisodeMetrics, Metric, SlotInfo, StepOutcome};
 pub use scenario::{
     ChannelMode, Environment, FairnessMode, MotionMode, ObservationMode, RewardMode, Scenario,
     ScenarioError, TrafficMode,

@@ -1,16 +1,6 @@
-//! The policy kernel: a hand-written MLP with PFAM (SimAM) that runs a
-//! trained actor straight from its serialized weights, and the weight format.
-//!
-//! ## Weight format (version 1)
-//!
-//! A `postcard` encoding of [`Blob`]: a [`Header`] (magic `b"ACPW"`, format
-//! version, observation mode and size, layer sizes, output head, PFAM
-//! placement and `lambda`, CRC-32 of the parameters), 0-3 padding bytes, and
-//! the parameters as one length-prefixed byte string of little-endian
-//! `f32`s, starting at a multiple of 4 from the blob's start.
-//! For each linear layer `l` with `n_in` inputs and `n_out` outputs:
-//! its weight matrix row by row (`W[o][i]`, one row per output), then its
-//! bias (`n_out` values).
+//! The float policy kernel: a hand-written MLP with PFAM (SimAM) that runs
+//! a trained actor straight from its serialized weights ([`crate::weights`],
+//! magic `b"ACPW"`).
 //!
 //! ## Borrowing, not copying
 //!
@@ -25,270 +15,15 @@
 //!
 //! ## The network (`docs/model.md` "Learning defaults")
 //!
-//! `h_1 = ReLU(W_1 x + b_1)`, then SimAM on `h_1` where the header's PFAM
-//! mask says so, ... , `y = W_L h_{L-1} + b_L`. The action is
-//! `tanh(y[0..3])`: for a Gaussian head `y` is `(mean, log_std)` and the
-//! deterministic action is the squashed mean; a deterministic head (TD3)
-//! outputs the pre-squash action directly.
-//!
-//! SimAM (Yang et al. 2021) over a layer's `M` units: `mu` and
-//! `var = sum (x - mu)^2 / (M - 1)`, `e_inv = (x - mu)^2 / (4 (var + lambda)) + 0.5`,
-//! `x <- x sigmoid(e_inv)`.
+//! `h_1 = ReLU(W_1 x + b_1)`, then SimAM ([`crate::ops::simam`]) on `h_1`
+//! where the header's PFAM mask says so, ... , `y = W_L h_{L-1} + b_L`. The
+//! action is `tanh(y[0..3])`: for a Gaussian head `y` is `(mean, log_std)`
+//! and the deterministic action is the squashed mean; a deterministic head
+//! (TD3) outputs the pre-squash action directly.
 
-use serde::{Deserialize, Serialize};
-
-use crate::checksum::crc32;
-use crate::scenario::{ObservationMode, Scenario};
+use crate::ops::{check_observation, checked_output, hidden_activation, squash, KernelError};
+use crate::weights::{decode_as, le_f32, param_count, Header, WeightError, MAGIC, MAX_WIDTH};
 use crate::ACTION_DIM;
-
-/// The blob's first four bytes.
-pub const MAGIC: [u8; 4] = *b"ACPW";
-/// The format version this kernel reads and writes.
-pub const FORMAT_VERSION: u16 = 1;
-/// Widest layer (inputs included) the kernel accepts; fixes [`Scratch`].
-pub const MAX_WIDTH: usize = 256;
-/// Most linear layers the kernel accepts.
-pub const MAX_LAYERS: usize = 6;
-/// The action a caller should fly when the kernel refuses an observation:
-/// hold position (`u_1 = u_2 = 0`) at the lowest transmit power.
-pub const SAFE_ACTION: [f32; ACTION_DIM] = [0.0, 0.0, -1.0];
-
-/// What the last layer outputs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Head {
-    /// `2 A` values, `(mean, log_std)`; the action is `tanh(mean)`.
-    Gaussian,
-    /// `A` values; the action is `tanh(y)`.
-    Deterministic,
-}
-
-impl Head {
-    /// Outputs of the last layer for an action of `action_dim` values.
-    pub const fn outputs(self, action_dim: usize) -> usize {
-        match self {
-            Head::Gaussian => 2 * action_dim,
-            Head::Deterministic => action_dim,
-        }
-    }
-}
-
-/// The blob's header.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Header {
-    /// [`MAGIC`].
-    pub magic: [u8; 4],
-    /// [`FORMAT_VERSION`].
-    pub version: u16,
-    /// The observation layout the policy was trained on.
-    pub observation: ObservationMode,
-    /// Observation length (the first layer's inputs).
-    pub obs_dim: u16,
-    /// Action length (3).
-    pub action_dim: u8,
-    /// Output head.
-    pub head: Head,
-    /// Layer sizes, input first: `[obs_dim, h_1, ..., outputs]`.
-    pub sizes: heapless::Vec<u16, { MAX_LAYERS + 1 }>,
-    /// Bit `h` set: SimAM after hidden layer `h` (0-based).
-    pub pfam_mask: u8,
-    /// SimAM's `lambda`.
-    pub pfam_lambda: f32,
-    /// CRC-32 of the parameter bytes.
-    pub checksum: u32,
-}
-
-impl Header {
-    /// True when a policy with this header reads `scenario`'s observation:
-    /// the same layout and length.
-    pub fn fits(&self, scenario: &Scenario) -> bool {
-        self.observation == scenario.observation
-            && usize::from(self.obs_dim) == scenario.observation_len()
-    }
-}
-
-/// The whole blob: the header, padding, and the borrowed parameter bytes.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Blob<'a> {
-    /// The header.
-    pub header: Header,
-    /// 0 to 3 zero bytes that put the parameters at a multiple of 4 from
-    /// the blob's start, so a 4-aligned blob has 4-aligned parameters.
-    #[serde(borrow)]
-    pub pad: &'a [u8],
-    /// Little-endian `f32` parameters, layer by layer (`W` rows, then `b`).
-    #[serde(borrow)]
-    pub params: &'a [u8],
-}
-
-/// Why a weight blob was refused.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
-#[non_exhaustive]
-pub enum WeightError {
-    /// The bytes end before the blob does.
-    #[error("weight blob is truncated")]
-    Truncated,
-    /// The bytes are not a blob (postcard could not decode the header).
-    #[error("weight blob is malformed")]
-    Malformed,
-    /// Bytes follow the blob.
-    #[error("{0} bytes follow the weight blob")]
-    TrailingBytes(usize),
-    /// Not an AeroCharge weight blob.
-    #[error("not an AeroCharge weight blob (bad magic)")]
-    BadMagic,
-    /// A format version this kernel does not read.
-    #[error("weight format version {found}, this kernel reads {FORMAT_VERSION}")]
-    UnsupportedVersion {
-        /// The blob's version.
-        found: u16,
-    },
-    /// The header's shape is inconsistent or beyond the kernel's limits.
-    #[error("weight blob shape: {0}")]
-    Shape(&'static str),
-    /// The parameter bytes do not match the layer sizes.
-    #[error("weight blob holds {found} parameter bytes, its layers need {expected}")]
-    ParamLength {
-        /// Bytes the layer sizes need.
-        expected: usize,
-        /// Bytes present.
-        found: usize,
-    },
-    /// The parameters do not match their checksum.
-    #[error("weight checksum mismatch: header {expected:#010x}, data {found:#010x}")]
-    Checksum {
-        /// The header's CRC.
-        expected: u32,
-        /// The data's CRC.
-        found: u32,
-    },
-    /// A parameter is NaN or infinite.
-    #[error("weight parameter {0} is not finite")]
-    NonFinite(usize),
-    /// The output buffer of [`encode`] is too small.
-    #[error("output buffer too small for the weight blob")]
-    BufferTooSmall,
-}
-
-/// Why the kernel refused to act.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
-#[non_exhaustive]
-pub enum KernelError {
-    /// The observation has the wrong length.
-    #[error("observation has {got} values, the policy takes {expected}")]
-    ObservationLength {
-        /// The policy's `obs_dim`.
-        expected: usize,
-        /// Values given.
-        got: usize,
-    },
-    /// An observation value is NaN or infinite.
-    #[error("observation value {0} is not finite")]
-    NonFiniteObservation(usize),
-    /// The network produced a non-finite value (extreme inputs).
-    #[error("the network produced a non-finite output")]
-    NonFiniteOutput,
-}
-
-/// Number of `f32` parameters of an MLP with layer sizes `sizes`.
-pub fn param_count(sizes: &[u16]) -> usize {
-    sizes
-        .windows(2)
-        .map(|w| (w[0] as usize + 1) * w[1] as usize)
-        .sum()
-}
-
-/// Checks a header's shape (everything but the parameters themselves)
-/// against the format's `magic`.
-pub(crate) fn check_shape(h: &Header, magic: [u8; 4]) -> Result<(), WeightError> {
-    if h.magic != magic {
-        return Err(WeightError::BadMagic);
-    }
-    if h.version != FORMAT_VERSION {
-        return Err(WeightError::UnsupportedVersion { found: h.version });
-    }
-    let sizes = &h.sizes;
-    if sizes.len() < 2 {
-        return Err(WeightError::Shape("fewer than one layer"));
-    }
-    if sizes.iter().any(|&s| s == 0 || s as usize > MAX_WIDTH) {
-        return Err(WeightError::Shape("a layer width is 0 or above MAX_WIDTH"));
-    }
-    if sizes[0] != h.obs_dim {
-        return Err(WeightError::Shape("first layer width differs from obs_dim"));
-    }
-    if h.action_dim as usize != ACTION_DIM {
-        return Err(WeightError::Shape("action_dim is not 3"));
-    }
-    if sizes[sizes.len() - 1] as usize != h.head.outputs(ACTION_DIM) {
-        return Err(WeightError::Shape(
-            "last layer width does not match the head",
-        ));
-    }
-    let hidden = sizes.len() - 2;
-    if h.pfam_mask >> hidden != 0 {
-        return Err(WeightError::Shape(
-            "PFAM placed after a layer that is not hidden",
-        ));
-    }
-    for l in 0..hidden {
-        if h.pfam_mask & (1 << l) != 0 && sizes[l + 1] < 2 {
-            return Err(WeightError::Shape("PFAM needs at least 2 units"));
-        }
-    }
-    if h.pfam_mask != 0 && !(h.pfam_lambda.is_finite() && h.pfam_lambda > 0.0) {
-        return Err(WeightError::Shape("PFAM lambda must be finite and > 0"));
-    }
-    Ok(())
-}
-
-/// Writes a blob for `header` (its `checksum` is computed here) and
-/// `params_le` (little-endian `f32` bytes) into `out`; returns the length.
-pub fn encode(header: &Header, params_le: &[u8], out: &mut [u8]) -> Result<usize, WeightError> {
-    encode_as(
-        header,
-        params_le,
-        out,
-        MAGIC,
-        4 * param_count(&header.sizes),
-    )
-}
-
-/// [`encode`] for a format with its own `magic` and parameter length.
-pub(crate) fn encode_as(
-    header: &Header,
-    params_le: &[u8],
-    out: &mut [u8],
-    magic: [u8; 4],
-    expected: usize,
-) -> Result<usize, WeightError> {
-    let mut header = header.clone();
-    header.checksum = crc32(params_le);
-    check_shape(&header, magic)?;
-    if params_le.len() != expected {
-        return Err(WeightError::ParamLength {
-            expected,
-            found: params_le.len(),
-        });
-    }
-    // Choose the padding that puts the parameter bytes at a multiple of 4:
-    // the parameters start right after the blob minus their own length.
-    let zeros = [0u8; 3];
-    for pad in 0..4 {
-        let blob = Blob {
-            header: header.clone(),
-            pad: &zeros[..pad],
-            params: params_le,
-        };
-        let used = postcard::to_slice(&blob, out)
-            .map(|used| used.len())
-            .map_err(|_| WeightError::BufferTooSmall)?;
-        if (used - params_le.len()) % 4 == 0 {
-            return Ok(used);
-        }
-    }
-    // Four consecutive pad lengths cover every residue mod 4.
-    Err(WeightError::Malformed)
-}
 
 /// Activation storage for [`PolicyNet::act`]: the only RAM the kernel uses.
 #[derive(Clone, Debug)]
@@ -321,51 +56,6 @@ pub struct PolicyNet<'a> {
     /// The same parameters as `f32`s, when they are 4-aligned in memory
     /// (and the target is little-endian): the fast path.
     floats: Option<&'a [f32]>,
-}
-
-/// Decodes a blob of the format with `magic` and checks everything but the
-/// parameter values: shape, padding, trailing bytes, length (`param_len`
-/// of the sizes), checksum.
-pub(crate) fn decode_as<'a>(
-    bytes: &'a [u8],
-    magic: [u8; 4],
-    param_len: impl Fn(&[u16]) -> usize,
-) -> Result<Blob<'a>, WeightError> {
-    let (blob, rest): (Blob<'a>, &[u8]) =
-        postcard::take_from_bytes(bytes).map_err(|e| match e {
-            postcard::Error::DeserializeUnexpectedEnd => WeightError::Truncated,
-            _ => WeightError::Malformed,
-        })?;
-    check_shape(&blob.header, magic)?;
-    if blob.pad.len() > 3 {
-        return Err(WeightError::Shape("more than 3 padding bytes"));
-    }
-    if !rest.is_empty() {
-        return Err(WeightError::TrailingBytes(rest.len()));
-    }
-    let expected = param_len(&blob.header.sizes);
-    if blob.params.len() != expected {
-        return Err(WeightError::ParamLength {
-            expected,
-            found: blob.params.len(),
-        });
-    }
-    let found = crc32(blob.params);
-    if found != blob.header.checksum {
-        return Err(WeightError::Checksum {
-            expected: blob.header.checksum,
-            found,
-        });
-    }
-    Ok(blob)
-}
-
-#[inline]
-pub(crate) fn le_f32(c: &[u8]) -> f32 {
-    match c {
-        [a, b, c, d] => f32::from_le_bytes([*a, *b, *c, *d]),
-        _ => 0.0,
-    }
 }
 
 impl<'a> PolicyNet<'a> {
@@ -466,7 +156,7 @@ impl<'a> PolicyNet<'a> {
     }
 
     /// The deterministic action `tanh(mean)` in `[-1, 1]^3` for `obs`.
-    /// Never NaN: a bad observation is an error (fly [`SAFE_ACTION`]).
+    /// Never NaN: a bad observation is an error (fly [`crate::ops::SAFE_ACTION`]).
     pub fn act(
         &self,
         obs: &[f32],
@@ -474,48 +164,6 @@ impl<'a> PolicyNet<'a> {
     ) -> Result<[f32; ACTION_DIM], KernelError> {
         Ok(squash(self.forward(obs, scratch)?))
     }
-}
-
-/// Refuses an observation of the wrong length or with a non-finite value.
-pub(crate) fn check_observation(obs: &[f32], n_in: usize) -> Result<(), KernelError> {
-    if obs.len() != n_in {
-        return Err(KernelError::ObservationLength {
-            expected: n_in,
-            got: obs.len(),
-        });
-    }
-    match obs.iter().position(|x| !x.is_finite()) {
-        Some(i) => Err(KernelError::NonFiniteObservation(i)),
-        None => Ok(()),
-    }
-}
-
-/// What follows each hidden layer: ReLU, then SimAM where PFAM is placed.
-#[inline]
-pub(crate) fn hidden_activation(y: &mut [f32], pfam: bool, lambda: f32) {
-    for v in y.iter_mut() {
-        *v = v.max(0.0);
-    }
-    if pfam {
-        simam(y, lambda);
-    }
-}
-
-/// The last layer's outputs, refused if any is not finite.
-pub(crate) fn checked_output(out: &[f32]) -> Result<&[f32], KernelError> {
-    if out.iter().any(|v| !v.is_finite()) {
-        return Err(KernelError::NonFiniteOutput);
-    }
-    Ok(out)
-}
-
-/// The action head: `tanh` of the first [`ACTION_DIM`] outputs.
-pub(crate) fn squash(y: &[f32]) -> [f32; ACTION_DIM] {
-    let mut u = [0.0f32; ACTION_DIM];
-    for (u, &m) in u.iter_mut().zip(y) {
-        *u = libm::tanhf(m);
-    }
-    u
 }
 
 /// `y = W x + b`, row `o` of `W` from `row(o)` (`x.len()` values) and
@@ -613,58 +261,13 @@ fn linear_f32(x: &[f32], w: &[f32], b: &[f32], y: &mut [f32]) {
     }
 }
 
-/// SimAM in place over `x` (`x.len() >= 2`), `docs/model.md`'s formula.
-#[inline]
-pub fn simam(x: &mut [f32], lambda: f32) {
-    let m = x.len() as f32;
-    let mu = x.iter().sum::<f32>() / m;
-    let var = x.iter().map(|v| (v - mu) * (v - mu)).sum::<f32>() / (m - 1.0);
-    let inv = 1.0 / (4.0 * (var + lambda));
-    for v in x.iter_mut() {
-        let d = *v - mu;
-        let e_inv = d * d * inv + 0.5;
-        *v *= 1.0 / (1.0 + libm::expf(-e_inv));
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::checksum::crc32;
+    use crate::weights::tests::{blob, small};
+    use crate::weights::{encode, Blob, Head};
     use proptest::prelude::*;
-
-    /// A small net: 4 -> 5 -> 5 -> 6 with PFAM after the first hidden layer,
-    /// parameters `p_k = 0.1 sin(k)`.
-    fn small() -> (Header, std::vec::Vec<u8>) {
-        let mut sizes = heapless::Vec::new();
-        for s in [4u16, 5, 5, 6] {
-            sizes.push(s).unwrap();
-        }
-        let h = Header {
-            magic: MAGIC,
-            version: FORMAT_VERSION,
-            observation: ObservationMode::Paper,
-            obs_dim: 4,
-            action_dim: 3,
-            head: Head::Gaussian,
-            sizes,
-            pfam_mask: 1,
-            pfam_lambda: 1e-4,
-            checksum: 0,
-        };
-        let n = param_count(&h.sizes);
-        let params: std::vec::Vec<u8> = (0..n)
-            .flat_map(|k| (0.1 * (k as f32).sin()).to_le_bytes())
-            .collect();
-        (h, params)
-    }
-
-    fn blob() -> std::vec::Vec<u8> {
-        let (h, p) = small();
-        let mut out = std::vec![0u8; 4096];
-        let n = encode(&h, &p, &mut out).unwrap();
-        out.truncate(n);
-        out
-    }
 
     /// Reference forward pass in f64 straight from the formulas.
     fn reference(obs: &[f32]) -> std::vec::Vec<f64> {
@@ -701,23 +304,6 @@ mod tests {
     }
 
     #[test]
-    fn header_fits_only_its_observation() {
-        let (h, _) = small(); // 4 inputs, paper layout: 2 + 2 N with N = 1
-        let one = Scenario {
-            n_sensors: 1,
-            sensors: heapless::Vec::new(),
-            ..Scenario::default()
-        };
-        assert!(h.fits(&one));
-        assert!(!h.fits(&Scenario::default())); // 42 values
-        let extended = Scenario {
-            observation: ObservationMode::Extended,
-            ..one
-        };
-        assert!(!h.fits(&extended));
-    }
-
-    #[test]
     fn matches_reference() {
         let b = blob();
         let net = PolicyNet::from_bytes(&b).unwrap();
@@ -734,31 +320,6 @@ mod tests {
                 assert!((u[j] as f64 - want[j].tanh()).abs() < 1e-6);
             }
         }
-    }
-
-    #[test]
-    fn simam_by_hand() {
-        // x = [0, 1, 2, 3]: mu = 1.5, var = 5/3; lambda = 0
-        // e_inv(0) = 2.25 / (20/3) + 0.5 = 0.8375, sigmoid = 0.69792
-        let mut x = [0.0f32, 1.0, 2.0, 3.0];
-        simam(&mut x, 0.0);
-        assert_eq!(x[0], 0.0);
-        // x = 1: e_inv = 0.25 / 6.6667 + 0.5 = 0.5375, sigmoid = 0.63123
-        assert!((x[1] - 0.631_23).abs() < 1e-5, "{}", x[1]);
-        // x = 3: e_inv = 0.8375, 3 * 0.69792 = 2.09376
-        assert!((x[3] - 2.093_76).abs() < 1e-4, "{}", x[3]);
-    }
-
-    #[test]
-    fn round_trip() {
-        let b = blob();
-        let net = PolicyNet::from_bytes(&b).unwrap();
-        let (h, p) = small();
-        assert_eq!(net.header().sizes, h.sizes);
-        assert_eq!(net.header().checksum, crc32(&p));
-        let (decoded, rest): (Blob, &[u8]) = postcard::take_from_bytes(&b).unwrap();
-        assert!(rest.is_empty());
-        assert_eq!(decoded.params, &p[..]);
     }
 
     #[test]
@@ -907,11 +468,6 @@ mod tests {
     }
 
     proptest! {
-        #[test]
-        fn never_panics_on_any_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
-            let _ = PolicyNet::from_bytes(&bytes);
-        }
-
         #[test]
         fn never_panics_on_mutated_blob(i in 0usize..200, v in any::<u8>()) {
             let mut b = blob();

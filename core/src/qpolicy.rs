@@ -20,10 +20,8 @@
 //! `f32` as in the float kernel. Weights are quantized per output row
 //! (per channel) by `aerocharge quantize` on the host.
 
-use crate::policy::{
-    check_observation, checked_output, decode_as, encode_as, hidden_activation, le_f32, squash,
-    Blob, Header, KernelError, WeightError, MAX_WIDTH,
-};
+use crate::ops::{check_observation, checked_output, hidden_activation, squash, KernelError};
+use crate::weights::{decode_as, encode_as, le_f32, Blob, Header, WeightError, MAX_WIDTH};
 use crate::ACTION_DIM;
 
 /// The int8 blob's first four bytes.
@@ -191,7 +189,8 @@ pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::{simam, Head, FORMAT_VERSION};
+    use crate::ops::simam;
+    use crate::weights::{Head, FORMAT_VERSION};
     use crate::ObservationMode;
 
     /// A 4-5-6 int8 net with PFAM, weights `((k * 37) mod 255) - 127`.

@@ -17,7 +17,9 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
-use aerocharge_core::policy::{PolicyNet, Scratch, WeightError, SAFE_ACTION};
+use aerocharge_core::ops::SAFE_ACTION;
+use aerocharge_core::policy::{PolicyNet, Scratch};
+use aerocharge_core::weights::{FitError, WeightError};
 use aerocharge_core::{Env, EnvError, EpisodeMetrics, Scenario, ScenarioError, OBS_MAX};
 
 /// A monotonic tick source.
@@ -42,13 +44,8 @@ pub enum FirmwareError {
     #[error(transparent)]
     Weights(#[from] WeightError),
     /// The weights were trained for another observation layout or size.
-    #[error("policy takes {policy} observation values, the scenario gives {scenario}")]
-    Observation {
-        /// The policy's `obs_dim`.
-        policy: usize,
-        /// The scenario's observation length.
-        scenario: usize,
-    },
+    #[error(transparent)]
+    Fit(#[from] FitError),
     /// The environment refused a step.
     #[error(transparent)]
     Env(#[from] EnvError),
@@ -94,14 +91,7 @@ impl<'w> Controller<'w> {
     ) -> Result<Self, FirmwareError> {
         scenario.validate()?;
         let net = PolicyNet::from_bytes(weights)?;
-        let dim = scenario.observation_len();
-        let h = net.header();
-        if h.obs_dim as usize != dim || h.observation != scenario.observation {
-            return Err(FirmwareError::Observation {
-                policy: h.obs_dim as usize,
-                scenario: dim,
-            });
-        }
+        net.header().check_fits(&scenario)?;
         Ok(Controller {
             env: Env::new(scenario)?,
             net,
@@ -185,7 +175,7 @@ impl<'w> Controller<'w> {
 mod tests {
     extern crate std;
     use super::*;
-    use aerocharge_core::policy::{encode, param_count, Head, Header, FORMAT_VERSION, MAGIC};
+    use aerocharge_core::weights::{encode, param_count, Head, Header, FORMAT_VERSION, MAGIC};
     use aerocharge_core::ObservationMode;
     use std::vec::Vec;
 
@@ -294,10 +284,11 @@ mod tests {
         let b = blob(10);
         assert!(matches!(
             Controller::new(Scenario::default(), &b, 1, 1),
-            Err(FirmwareError::Observation {
-                policy: 10,
-                scenario: 42
-            })
+            Err(FirmwareError::Fit(FitError {
+                policy_dim: 10,
+                scenario_dim: 42,
+                ..
+            }))
         ));
         let b = blob(42);
         assert!(matches!(

@@ -167,12 +167,88 @@ pub fn train_steps(
     })
 }
 
+/// The training benchmark of `aerocharge bench train`: for `preset`, updates
+/// per second at each width of `widths` and each thread count of `threads`
+/// (SAC with its GFLOP/s), then, for `sac-ppv` on the default grid, end-to-end
+/// steps per second; PPO is timed end to end only. Each result is handed to
+/// `line` as it comes, as one line of text.
+pub fn train_suite(
+    preset: &str,
+    updates: u64,
+    widths: &[Vec<usize>],
+    threads: &[usize],
+    end_to_end: bool,
+    mut line: impl FnMut(String),
+) -> Result<(), crate::train::TrainError> {
+    let cfg =
+        crate::train::TrainConfig::preset(preset).ok_or(crate::train::TrainError::Config {
+            field: "algo",
+            allowed: "sac-ppv, sac, td3, tqc or ppo",
+        })?;
+    use crate::algo::AlgoConfig;
+    match &cfg.algo {
+        AlgoConfig::Ppo(p) => {
+            for &t in threads {
+                let b = train_steps("ppo", &p.hidden, 20, t)?;
+                line(format!(
+                    "ppo {:?} end to end, {t} thread(s): {:.1} env steps/s ({} steps, a {}-step rollout of {} epochs x {} minibatches every {})",
+                    p.hidden, b.steps_per_s, b.steps, p.rollout, p.epochs, p.rollout / p.minibatch.max(1), p.rollout
+                ));
+            }
+        }
+        AlgoConfig::Sac(sac) => {
+            for &t in threads {
+                for hidden in widths {
+                    let c = crate::algo::sac::SacConfig {
+                        hidden: hidden.clone(),
+                        ..sac.clone()
+                    };
+                    let b = sac_updates(&c, 42, 256, updates, t == 2);
+                    let par = if t == 2 { " (critics in parallel)" } else { "" };
+                    line(format!(
+                        "{preset} {hidden:?} batch 256, {t} thread(s){par}: {:.1} updates/s, {:.1} GFLOP/s",
+                        b.updates_per_s, b.gflops
+                    ));
+                }
+            }
+            if end_to_end && preset == "sac-ppv" {
+                for t in [1, 2] {
+                    let b = train_steps("sac-ppv", &[256, 256], 2, t)?;
+                    line(format!(
+                        "training end to end, 256-256, {t} thread(s): {:.1} env steps/s ({} steps, one update each)",
+                        b.steps_per_s, b.steps
+                    ));
+                }
+            }
+        }
+        _ => {
+            for &t in threads {
+                for hidden in widths {
+                    let mut c = crate::train::TrainConfig {
+                        threads: t,
+                        ..cfg.clone()
+                    };
+                    c.set_hidden(hidden.clone());
+                    let b = learner_updates(&c, 42, updates);
+                    line(format!(
+                        "{preset} {hidden:?} batch 256, {t} thread(s): {:.1} updates/s",
+                        b.updates_per_s
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Times `n` updates of the learner `cfg` describes (batch `cfg.batch`) on
 /// random transitions with random IS weights, after five warm-up updates.
 pub fn learner_updates(cfg: &crate::train::TrainConfig, obs_dim: usize, n: u64) -> UpdateBench {
     let mut r = rng::seeded(7);
     let state = cfg.fresh_learner(obs_dim, &mut r);
-    let mut learner = cfg.learner(state, obs_dim);
+    let mut learner = cfg
+        .learner(state, obs_dim)
+        .expect("a fresh learner is of its config's algorithm");
     let batch = cfg.batch;
     let b = random_batch(obs_dim, batch, &mut r);
     let mut r = rng::seeded(8);

@@ -4,7 +4,7 @@
 //! Episode `k` uses seed `seed + k`, so two evaluations with the same seed
 //! see the same arrivals and fades, and policies can be compared pairwise.
 
-use aerocharge_core::{Env, EnvError, EpisodeMetrics, Scenario, ScenarioError};
+use aerocharge_core::{Env, EnvError, EpisodeMetrics, Metric, Scenario, ScenarioError};
 use serde::Serialize;
 
 use crate::policy::Policy;
@@ -54,55 +54,44 @@ pub struct EpisodeRecord {
 }
 
 impl EpisodeRecord {
-    /// Metric names, in table order.
-    pub const METRICS: [&'static str; 9] = [
-        "f1",
-        "f2",
-        "f1_over_f2",
-        "total_data_bits",
-        "final_jain",
-        "lost_bits",
-        "backlog_left_bits",
-        "episode_return",
-        "border_slots",
-    ];
-
     fn new(seed: u64, m: &EpisodeMetrics) -> Self {
+        let g = |k: Metric| m.get(k) as f64;
         EpisodeRecord {
             seed,
-            f1: m.f1 as f64,
-            f2: m.f2 as f64,
-            f1_over_f2: m.f1_over_f2 as f64,
-            total_data_bits: m.total_data_bits as f64,
-            final_jain: m.final_jain as f64,
-            lost_bits: m.lost_bits as f64,
-            backlog_left_bits: m.backlog_left_bits as f64,
-            episode_return: m.episode_return as f64,
-            border_slots: m.border_slots as f64,
+            f1: g(Metric::F1),
+            f2: g(Metric::F2),
+            f1_over_f2: g(Metric::F1OverF2),
+            total_data_bits: g(Metric::TotalDataBits),
+            final_jain: g(Metric::FinalJain),
+            lost_bits: g(Metric::LostBits),
+            backlog_left_bits: g(Metric::BacklogLeftBits),
+            episode_return: g(Metric::EpisodeReturn),
+            border_slots: g(Metric::BorderSlots),
         }
     }
 
-    /// The values in [`EpisodeRecord::METRICS`] order.
-    pub fn values(&self) -> [f64; 9] {
-        [
-            self.f1,
-            self.f2,
-            self.f1_over_f2,
-            self.total_data_bits,
-            self.final_jain,
-            self.lost_bits,
-            self.backlog_left_bits,
-            self.episode_return,
-            self.border_slots,
-        ]
+    /// The value of one of [`Metric::EVALUATED`] (NaN for any other).
+    pub fn get(&self, metric: Metric) -> f64 {
+        match metric {
+            Metric::F1 => self.f1,
+            Metric::F2 => self.f2,
+            Metric::F1OverF2 => self.f1_over_f2,
+            Metric::TotalDataBits => self.total_data_bits,
+            Metric::FinalJain => self.final_jain,
+            Metric::LostBits => self.lost_bits,
+            Metric::BacklogLeftBits => self.backlog_left_bits,
+            Metric::EpisodeReturn => self.episode_return,
+            Metric::BorderSlots => self.border_slots,
+            Metric::GeneratedBits => f64::NAN,
+        }
     }
 }
 
 /// A metric's summary over the episodes.
 #[derive(Clone, Debug, Serialize)]
 pub struct MetricSummary {
-    /// Metric name.
-    pub metric: &'static str,
+    /// The metric (serialised by its name).
+    pub metric: Metric,
     /// Its statistics.
     #[serde(flatten)]
     pub summary: Summary,
@@ -115,7 +104,7 @@ pub struct Evaluation {
     pub policy: String,
     /// First episode seed.
     pub seed: u64,
-    /// Summaries in [`EpisodeRecord::METRICS`] order.
+    /// Summaries in [`Metric::EVALUATED`] order.
     pub summary: Vec<MetricSummary>,
     /// Per-episode records.
     pub episodes: Vec<EpisodeRecord>,
@@ -123,7 +112,7 @@ pub struct Evaluation {
 
 impl Evaluation {
     /// The summary of `metric`.
-    pub fn get(&self, metric: &str) -> Option<&Summary> {
+    pub fn get(&self, metric: Metric) -> Option<&Summary> {
         self.summary
             .iter()
             .find(|m| m.metric == metric)
@@ -149,7 +138,12 @@ impl Evaluation {
             let s = &m.summary;
             out += &format!(
                 "{:<18} {:>14.4} {:>12.4} {:>12.4} {:>14.4} {:>14.4}\n",
-                m.metric, s.mean, s.ci95, s.std, s.min, s.max
+                m.metric.name(),
+                s.mean,
+                s.ci95,
+                s.std,
+                s.min,
+                s.max
             );
         }
         out
@@ -176,7 +170,7 @@ pub fn compare(evals: &[Evaluation]) -> String {
     }
     out.push('\n');
     for m in &first.summary {
-        out += &format!("{:<18}", m.metric);
+        out += &format!("{:<18}", m.metric.name());
         for e in evals {
             let cell = e.get(m.metric).map_or("-".to_owned(), |s| {
                 format!("{:.4} +- {:.4}", s.mean, s.ci95)
@@ -253,11 +247,10 @@ pub fn evaluate(
         records.push(EpisodeRecord::new(s, &m));
         tick();
     }
-    let summary = EpisodeRecord::METRICS
-        .iter()
-        .enumerate()
-        .filter_map(|(i, &metric)| {
-            let xs: Vec<f64> = records.iter().map(|r| r.values()[i]).collect();
+    let summary = Metric::EVALUATED
+        .into_iter()
+        .filter_map(|metric| {
+            let xs: Vec<f64> = records.iter().map(|r| r.get(metric)).collect();
             summarize(&xs).map(|summary| MetricSummary { metric, summary })
         })
         .collect();
@@ -293,7 +286,7 @@ mod tests {
         let tour = eval("tour", 5);
         let hover = eval("hover", 5);
         let random = eval("random", 5);
-        let f1 = |e: &Evaluation| e.get("f1").unwrap().mean;
+        let f1 = |e: &Evaluation| e.get(Metric::F1).unwrap().mean;
         assert!(
             f1(&tour) > 2.0 * f1(&random),
             "{} vs {}",
@@ -302,14 +295,14 @@ mod tests {
         );
         assert!(f1(&tour) > f1(&hover));
         // every tour episode visits BLSs: the cumulative Jain's index is well above 1/N
-        assert!(tour.get("final_jain").unwrap().min > 0.3);
+        assert!(tour.get(Metric::FinalJain).unwrap().min > 0.3);
     }
 
     #[test]
     fn summary_matches_records() {
         let e = eval("greedy", 4);
         let mean_f2 = e.episodes.iter().map(|r| r.f2).sum::<f64>() / 4.0;
-        assert!((e.get("f2").unwrap().mean - mean_f2).abs() < 1e-9);
-        assert!(e.table().lines().count() == 2 + EpisodeRecord::METRICS.len());
+        assert!((e.get(Metric::F2).unwrap().mean - mean_f2).abs() < 1e-9);
+        assert!(e.table().lines().count() == 2 + Metric::EVALUATED.len());
     }
 }

@@ -1,10 +1,13 @@
 //! Export of a trained actor into the kernel's weight format
-//! ([`aerocharge_core::policy`]), and the kernel as a [`Policy`].
+//! ([`aerocharge_core::weights`]), and the kernel as a [`Policy`].
 
 use aerocharge_core::kernel::{Kernel, KernelScratch};
-use aerocharge_core::policy::{self, Head, Header, KernelError, PolicyNet, WeightError};
+use aerocharge_core::ops::KernelError;
+use aerocharge_core::policy::PolicyNet;
 use aerocharge_core::qpolicy;
-use aerocharge_core::{Env, ObservationMode, Scenario, OBS_MAX};
+use aerocharge_core::weights::{FitError, Head, Header, WeightError};
+use aerocharge_core::{ops, weights};
+use aerocharge_core::{Env, Metric, ObservationMode, Scenario, OBS_MAX};
 
 use crate::nn::mlp::Mlp;
 use crate::policy::Policy;
@@ -19,17 +22,11 @@ pub enum ExportError {
     #[error(transparent)]
     Weights(#[from] WeightError),
     /// The policy was trained for another observation.
-    #[error("policy takes {policy_mode:?} observations of {policy_dim} values; the scenario gives {scenario_mode:?} with {scenario_dim}")]
-    Observation {
-        /// The blob's mode.
-        policy_mode: ObservationMode,
-        /// The blob's size.
-        policy_dim: usize,
-        /// The scenario's mode.
-        scenario_mode: ObservationMode,
-        /// The scenario's size.
-        scenario_dim: usize,
-    },
+    #[error(transparent)]
+    Fit(#[from] FitError),
+    /// The kernel refused an observation.
+    #[error(transparent)]
+    Kernel(#[from] KernelError),
 }
 
 /// Encodes `actor` (its parameters already in the kernel's layout) as a
@@ -39,7 +36,7 @@ pub fn actor_blob(
     observation: ObservationMode,
     head: Head,
 ) -> Result<Vec<u8>, ExportError> {
-    if actor.sizes.len() > policy::MAX_LAYERS + 1 {
+    if actor.sizes.len() > weights::MAX_LAYERS + 1 {
         return Err(ExportError::Shape(
             "more layers than the kernel's MAX_LAYERS",
         ));
@@ -58,8 +55,8 @@ pub fn actor_blob(
         }
     }
     let header = Header {
-        magic: policy::MAGIC,
-        version: policy::FORMAT_VERSION,
+        magic: weights::MAGIC,
+        version: weights::FORMAT_VERSION,
         observation,
         obs_dim: sizes[0],
         action_dim: aerocharge_core::ACTION_DIM as u8,
@@ -71,7 +68,7 @@ pub fn actor_blob(
     };
     let params: Vec<u8> = actor.params.iter().flat_map(|p| p.to_le_bytes()).collect();
     let mut out = vec![0u8; params.len() + 256];
-    let n = policy::encode(&header, &params, &mut out)?;
+    let n = weights::encode(&header, &params, &mut out)?;
     out.truncate(n);
     Ok(out)
 }
@@ -83,29 +80,15 @@ pub struct KernelPolicy<'a> {
     net: Kernel<'a>,
     scratch: Box<KernelScratch>,
     obs: [f32; OBS_MAX],
-    /// Observations the kernel refused (flown as [`policy::SAFE_ACTION`]).
+    /// Observations the kernel refused (flown as [`ops::SAFE_ACTION`]).
     pub refused: u64,
-}
-
-/// Checks that a policy's observation layout is the scenario's.
-fn check_fits(h: &Header, scenario: &Scenario) -> Result<(), ExportError> {
-    let dim = scenario.observation_len();
-    if !h.fits(scenario) {
-        return Err(ExportError::Observation {
-            policy_mode: h.observation,
-            policy_dim: h.obs_dim as usize,
-            scenario_mode: scenario.observation,
-            scenario_dim: dim,
-        });
-    }
-    Ok(())
 }
 
 impl<'a> KernelPolicy<'a> {
     /// Checks the blob and that it fits `scenario`'s observation.
     pub fn new(bytes: &'a [u8], scenario: &Scenario) -> Result<Self, ExportError> {
         let net = Kernel::from_bytes(bytes)?;
-        check_fits(net.header(), scenario)?;
+        net.header().check_fits(scenario)?;
         Ok(KernelPolicy {
             net,
             scratch: Box::default(),
@@ -137,7 +120,7 @@ impl Policy for KernelPolicy<'_> {
             Ok(u) => u,
             Err(_) => {
                 self.refused += 1;
-                policy::SAFE_ACTION
+                ops::SAFE_ACTION
             }
         }
     }
@@ -148,7 +131,7 @@ impl Policy for KernelPolicy<'_> {
 /// `w_q = round(w / s_w)`; biases stay `f32`.
 pub fn quantize_blob(f32_blob: &[u8]) -> Result<Vec<u8>, ExportError> {
     PolicyNet::from_bytes(f32_blob)?;
-    let (blob, _): (policy::Blob, &[u8]) =
+    let (blob, _): (weights::Blob, &[u8]) =
         postcard::take_from_bytes(f32_blob).map_err(|_| WeightError::Malformed)?;
     let params: Vec<f32> = blob
         .params
@@ -199,6 +182,110 @@ pub fn quantize_blob(f32_blob: &[u8]) -> Result<Vec<u8>, ExportError> {
     let n = qpolicy::encode_q8(&header, &out, &mut buf)?;
     buf.truncate(n);
     Ok(buf)
+}
+
+/// What quantization costs: the int8 blob's size against the float one's,
+/// the action error over uniform observations and along the float policy's
+/// own trajectories, and `f1` of both over the same episodes.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct QuantizeReport {
+    /// Bytes of the int8 blob.
+    pub q8_bytes: usize,
+    /// Bytes of the float blob.
+    pub f32_bytes: usize,
+    /// Observations (and trajectory states) compared.
+    pub samples: usize,
+    /// Largest `|u_f32 - u_q8|` over uniform observations in `[0, 1)`.
+    pub uniform_max: f32,
+    /// Mean of it over the `3 samples` action components.
+    pub uniform_mean: f64,
+    /// Largest error along the float policy's trajectories.
+    pub trajectory_max: f32,
+    /// Mean of that.
+    pub trajectory_mean: f64,
+    /// Episodes of the `f1` comparison.
+    pub episodes: usize,
+    /// Mean `f1` of the float policy, bit.
+    pub f1_f32: f64,
+    /// Mean `f1` of the int8 policy, bit.
+    pub f1_q8: f64,
+}
+
+impl QuantizeReport {
+    /// `f1`'s change from float to int8, %.
+    pub fn f1_change_pct(&self) -> f64 {
+        100.0 * (self.f1_q8 - self.f1_f32) / self.f1_f32.abs().max(1e-9)
+    }
+}
+
+/// Compares the float blob `f32_blob` with its quantization `q8_blob` on
+/// `scenario`: `samples` uniform observations (seeded), `samples` states of
+/// the float policy's episodes (seeds 0, 1, ...), and `f1` over `episodes`
+/// episodes from seed 0.
+pub fn quantize_report(
+    f32_blob: &[u8],
+    q8_blob: &[u8],
+    scenario: &Scenario,
+    samples: usize,
+    episodes: usize,
+) -> Result<QuantizeReport, crate::train::TrainError> {
+    let mut f = KernelPolicy::new(f32_blob, scenario)?;
+    let mut q = KernelPolicy::new(q8_blob, scenario)?;
+    let err = |a: [f32; 3], b: [f32; 3]| (0..3).map(move |j| (a[j] - b[j]).abs());
+    let mut r = aerocharge_core::rng::seeded(1);
+    let dim = scenario.observation_len();
+    let (mut uniform_max, mut uniform_sum) = (0.0f32, 0.0f64);
+    for _ in 0..samples {
+        let obs: Vec<f32> = (0..dim)
+            .map(|_| aerocharge_core::rng::uniform(&mut r))
+            .collect();
+        let (a, b) = (
+            f.act_obs(&obs).map_err(ExportError::from)?,
+            q.act_obs(&obs).map_err(ExportError::from)?,
+        );
+        for e in err(a, b) {
+            uniform_max = uniform_max.max(e);
+            uniform_sum += e as f64;
+        }
+    }
+    let (mut trajectory_max, mut trajectory_sum, mut n) = (0.0f32, 0.0f64, 0usize);
+    let mut env = Env::new(scenario.clone()).map_err(crate::train::TrainError::Scenario)?;
+    let mut obs = [0.0f32; OBS_MAX];
+    let mut seed = 0;
+    while n < samples {
+        env.reset(seed);
+        seed += 1;
+        while !env.is_done() && n < samples {
+            let k = env.observe(&mut obs).expect("OBS_MAX fits every layout");
+            let (a, b) = (
+                f.act_obs(&obs[..k]).map_err(ExportError::from)?,
+                q.act_obs(&obs[..k]).map_err(ExportError::from)?,
+            );
+            for e in err(a, b) {
+                trajectory_max = trajectory_max.max(e);
+                trajectory_sum += e as f64;
+            }
+            n += 1;
+            env.step(a).expect("kernel actions are finite");
+        }
+    }
+    let f1 = |p: &mut KernelPolicy, name: &str| -> Result<f64, crate::train::TrainError> {
+        let e = crate::evaluate::evaluate(scenario, name, p, episodes, 0, || {})?;
+        Ok(e.get(Metric::F1).map_or(f64::NAN, |s| s.mean))
+    };
+    let per = (3 * samples.max(1)) as f64;
+    Ok(QuantizeReport {
+        q8_bytes: q8_blob.len(),
+        f32_bytes: f32_blob.len(),
+        samples,
+        uniform_max,
+        uniform_mean: uniform_sum / per,
+        trajectory_max,
+        trajectory_mean: trajectory_sum / per,
+        episodes,
+        f1_f32: f1(&mut f, "f32")?,
+        f1_q8: f1(&mut q, "int8")?,
+    })
 }
 
 #[cfg(test)]

@@ -21,6 +21,7 @@
 
 pub mod algo;
 pub mod bench;
+pub mod csv_row;
 pub mod diagnose;
 pub mod evaluate;
 pub mod experiment;

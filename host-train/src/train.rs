@@ -24,14 +24,16 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use aerocharge_core::rng::{self, Rng};
-use aerocharge_core::{Env, Scenario, OBS_MAX};
+use aerocharge_core::{Env, Metric, Scenario, OBS_MAX};
 use serde::{Deserialize, Serialize};
 
+use crate::algo::common::ConfigError;
 use crate::algo::ppo::{Ppo, PpoConfig, Rollout};
 use crate::algo::sac::{Sac, SacConfig};
 use crate::algo::td3::{Td3, Td3Config};
 use crate::algo::tqc::{Tqc, TqcConfig};
-use crate::algo::{Learner, LearnerState};
+use crate::algo::{Algo, AlgoConfig, Learner, LearnerState};
+use crate::csv_row::{display, fixed3};
 use crate::evaluate::{evaluate, Evaluation};
 use crate::export::{actor_blob, KernelPolicy};
 use crate::replay::{Batch, PrioritizedReplay, ReplayBuffer};
@@ -53,6 +55,78 @@ pub const SATURATED: f32 = 0.95;
 pub const EVAL_HEADER: &str =
     "episode,steps,return_mean,f1_mean,f1_ci95,f2_mean,f1_over_f2_mean,final_jain_mean";
 
+/// One row of `metrics.csv` (its columns: [`METRICS_HEADER`]).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct MetricsRow {
+    /// Episode index (0-based).
+    pub episode: usize,
+    /// Environment steps after it.
+    pub steps: u64,
+    /// Undiscounted return (unscaled).
+    #[serde(rename = "return", serialize_with = "display")]
+    pub episode_return: f32,
+    /// `f1`, bit.
+    #[serde(serialize_with = "display")]
+    pub f1: f32,
+    /// `f2`, J.
+    #[serde(serialize_with = "display")]
+    pub f2: f32,
+    /// `f1 / f2`, bit/J.
+    #[serde(serialize_with = "display")]
+    pub f1_over_f2: f32,
+    /// Cumulative Jain's index at the end.
+    #[serde(serialize_with = "display")]
+    pub final_jain: f32,
+    /// Data lost to overflow, bit.
+    #[serde(serialize_with = "display")]
+    pub lost_bits: f32,
+    /// SAC/TQC temperature (NaN where there is none).
+    #[serde(serialize_with = "display")]
+    pub alpha: f64,
+    /// Mean critic loss over the episode's updates (0 without updates).
+    #[serde(serialize_with = "display")]
+    pub critic_loss: f64,
+    /// VRC's `r_bar` (0 without VRC).
+    #[serde(serialize_with = "display")]
+    pub r_bar: f64,
+    /// Mean `-log pi` of the updates' actions (NaN without updates).
+    #[serde(serialize_with = "display")]
+    pub entropy: f64,
+    /// Fraction of `u_1`, `u_2` beyond [`SATURATED`].
+    #[serde(serialize_with = "display")]
+    pub saturated: f64,
+    /// Wall seconds of the run so far.
+    #[serde(serialize_with = "fixed3")]
+    pub wall_s: f64,
+}
+
+/// One row of `eval.csv` (its columns: [`EVAL_HEADER`]).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct EvalRow {
+    /// Episode index (0-based) after which it ran.
+    pub episode: usize,
+    /// Environment steps then.
+    pub steps: u64,
+    /// Mean return.
+    #[serde(serialize_with = "display")]
+    pub return_mean: f64,
+    /// Mean `f1`, bit.
+    #[serde(serialize_with = "display")]
+    pub f1_mean: f64,
+    /// 95 % CI half-width of that mean.
+    #[serde(serialize_with = "display")]
+    pub f1_ci95: f64,
+    /// Mean `f2`, J.
+    #[serde(serialize_with = "display")]
+    pub f2_mean: f64,
+    /// Mean `f1 / f2`, bit/J.
+    #[serde(serialize_with = "display")]
+    pub f1_over_f2_mean: f64,
+    /// Mean final Jain's index.
+    #[serde(serialize_with = "display")]
+    pub final_jain_mean: f64,
+}
+
 /// What acts during the first `learning_starts` steps.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -67,26 +141,17 @@ pub enum Warmup {
     Tour,
 }
 
-/// Which algorithm.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Algo {
-    /// SAC with the switches in [`TrainConfig`].
-    Sac,
-    /// TD3.
-    Td3,
-    /// TQC.
-    Tqc,
-    /// PPO.
-    Ppo,
-}
-
 /// Everything a training run is configured by.
+///
+/// In TOML (`config.toml`'s `[train]` table) the algorithm is the `algo`
+/// key and its settings the table of that name (`[train.sac]`, ...); a
+/// table of another algorithm is refused ([`load_train_config`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(from = "TrainConfigFile", into = "TrainConfigFile")]
 pub struct TrainConfig {
-    /// Algorithm. Default SAC (with PFAM, PER and VRC on: SAC-PPV).
-    pub algo: Algo,
+    /// Algorithm and its settings. Default SAC with PFAM and VRC on (with
+    /// `per`: SAC-PPV).
+    pub algo: AlgoConfig,
     /// Training episodes. Default 12000 (paper).
     pub episodes: usize,
     /// Run seed. Default 0.
@@ -132,20 +197,119 @@ pub struct TrainConfig {
     /// terms are left out, as in n-step SAC implementations. Not with VRC
     /// (its centering is defined for one step) nor PPO (GAE). Default 1.
     pub n_step: usize,
-    /// The SAC networks and losses.
-    pub sac: SacConfig,
-    /// TD3's.
-    pub td3: Td3Config,
-    /// TQC's.
-    pub tqc: TqcConfig,
-    /// PPO's.
-    pub ppo: PpoConfig,
+}
+
+/// [`TrainConfig`] as it is written: `algo` and one table per algorithm,
+/// every key defaulted. Only the chosen algorithm's table is kept when read;
+/// the others are written with their defaults (and left out of
+/// `config.toml`), so a checkpoint's encoding has one fixed layout.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct TrainConfigFile {
+    algo: Algo,
+    episodes: usize,
+    seed: u64,
+    per: bool,
+    per_alpha: f64,
+    per_beta0: f64,
+    per_eps: f64,
+    buffer: usize,
+    batch: usize,
+    learning_starts: usize,
+    warmup: Warmup,
+    warmup_epsilon: f64,
+    eval_every: usize,
+    eval_episodes: usize,
+    checkpoint_every: usize,
+    threads: usize,
+    reward_scale: f64,
+    updates_per_step: usize,
+    n_step: usize,
+    sac: SacConfig,
+    td3: Td3Config,
+    tqc: TqcConfig,
+    ppo: PpoConfig,
+}
+
+impl Default for TrainConfigFile {
+    fn default() -> Self {
+        TrainConfig::default().into()
+    }
+}
+
+impl From<TrainConfigFile> for TrainConfig {
+    fn from(f: TrainConfigFile) -> Self {
+        let algo = match f.algo {
+            Algo::Sac => AlgoConfig::Sac(f.sac),
+            Algo::Td3 => AlgoConfig::Td3(f.td3),
+            Algo::Tqc => AlgoConfig::Tqc(f.tqc),
+            Algo::Ppo => AlgoConfig::Ppo(f.ppo),
+        };
+        TrainConfig {
+            algo,
+            episodes: f.episodes,
+            seed: f.seed,
+            per: f.per,
+            per_alpha: f.per_alpha,
+            per_beta0: f.per_beta0,
+            per_eps: f.per_eps,
+            buffer: f.buffer,
+            batch: f.batch,
+            learning_starts: f.learning_starts,
+            warmup: f.warmup,
+            warmup_epsilon: f.warmup_epsilon,
+            eval_every: f.eval_every,
+            eval_episodes: f.eval_episodes,
+            checkpoint_every: f.checkpoint_every,
+            threads: f.threads,
+            reward_scale: f.reward_scale,
+            updates_per_step: f.updates_per_step,
+            n_step: f.n_step,
+        }
+    }
+}
+
+impl From<TrainConfig> for TrainConfigFile {
+    fn from(c: TrainConfig) -> Self {
+        let mut f = TrainConfigFile {
+            algo: c.algo.algo(),
+            episodes: c.episodes,
+            seed: c.seed,
+            per: c.per,
+            per_alpha: c.per_alpha,
+            per_beta0: c.per_beta0,
+            per_eps: c.per_eps,
+            buffer: c.buffer,
+            batch: c.batch,
+            learning_starts: c.learning_starts,
+            warmup: c.warmup,
+            warmup_epsilon: c.warmup_epsilon,
+            eval_every: c.eval_every,
+            eval_episodes: c.eval_episodes,
+            checkpoint_every: c.checkpoint_every,
+            threads: c.threads,
+            reward_scale: c.reward_scale,
+            updates_per_step: c.updates_per_step,
+            n_step: c.n_step,
+            sac: SacConfig::default(),
+            td3: Td3Config::default(),
+            tqc: TqcConfig::default(),
+            ppo: PpoConfig::default(),
+        };
+        match c.algo {
+            AlgoConfig::Sac(s) => f.sac = s,
+            AlgoConfig::Td3(s) => f.td3 = s,
+            AlgoConfig::Tqc(s) => f.tqc = s,
+            AlgoConfig::Ppo(s) => f.ppo = s,
+        }
+        f
+    }
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
-            algo: Algo::Sac,
+            algo: AlgoConfig::Sac(SacConfig::default()),
             episodes: 12_000,
             seed: 0,
             per: true,
@@ -164,56 +328,47 @@ impl Default for TrainConfig {
             reward_scale: 1.0,
             updates_per_step: 1,
             n_step: 1,
-            sac: SacConfig::default(),
-            td3: Td3Config::default(),
-            tqc: TqcConfig::default(),
-            ppo: PpoConfig::default(),
         }
     }
 }
 
+/// The algorithm names [`TrainConfig::preset`] takes.
+pub const PRESETS: [&str; 5] = ["sac-ppv", "sac", "td3", "tqc", "ppo"];
+
 impl TrainConfig {
-    /// The paper's variants: `sac-ppv` (PFAM, PER, VRC) or `sac` (none).
+    /// The paper's variants: `sac-ppv` (PFAM, PER, VRC), `sac` (none), and
+    /// the baselines `td3`, `tqc`, `ppo` (without PER).
     pub fn preset(name: &str) -> Option<TrainConfig> {
-        let mut c = TrainConfig::default();
-        match name {
-            "sac-ppv" => {}
-            "sac" | "td3" | "tqc" | "ppo" => {
-                c.per = false;
-                c.sac.pfam = false;
-                c.sac.vrc = false;
-                c.algo = match name {
-                    "td3" => Algo::Td3,
-                    "tqc" => Algo::Tqc,
-                    "ppo" => Algo::Ppo,
-                    _ => Algo::Sac,
-                };
-            }
+        let algo = match name {
+            "sac-ppv" => return Some(TrainConfig::default()),
+            "sac" => AlgoConfig::Sac(SacConfig {
+                pfam: false,
+                vrc: false,
+                ..SacConfig::default()
+            }),
+            "td3" => AlgoConfig::default_for(Algo::Td3),
+            "tqc" => AlgoConfig::default_for(Algo::Tqc),
+            "ppo" => AlgoConfig::default_for(Algo::Ppo),
             _ => return None,
-        }
-        Some(c)
+        };
+        Some(TrainConfig {
+            algo,
+            per: false,
+            ..TrainConfig::default()
+        })
     }
 
     /// The variant's name: `sac-ppv`, `sac`, `sac+pfam+per` and so on,
     /// `td3`, `tqc` (with `+per` where on).
     pub fn name(&self) -> String {
-        match self.algo {
-            Algo::Td3 => {
-                return if self.per {
-                    "td3+per".into()
-                } else {
-                    "td3".into()
-                }
-            }
-            Algo::Tqc => return "tqc".into(),
-            Algo::Ppo => return "ppo".into(),
-            Algo::Sac => {}
-        }
-        let on = [
-            (self.sac.pfam, "pfam"),
-            (self.per, "per"),
-            (self.sac.vrc, "vrc"),
-        ];
+        let sac = match &self.algo {
+            AlgoConfig::Td3(_) if self.per => return "td3+per".into(),
+            AlgoConfig::Td3(_) => return "td3".into(),
+            AlgoConfig::Tqc(_) => return "tqc".into(),
+            AlgoConfig::Ppo(_) => return "ppo".into(),
+            AlgoConfig::Sac(sac) => sac,
+        };
+        let on = [(sac.pfam, "pfam"), (self.per, "per"), (sac.vrc, "vrc")];
         if on.iter().all(|o| o.0) {
             return "sac-ppv".into();
         }
@@ -229,88 +384,67 @@ impl TrainConfig {
 
     /// Fresh networks of the chosen algorithm for observations of `od`.
     pub fn fresh_learner(&self, od: usize, rng: &mut Rng) -> LearnerState {
-        match self.algo {
-            Algo::Sac => LearnerState::Sac(Sac::<f32>::new(self.sac.clone(), od, 3, rng).st),
-            Algo::Td3 => LearnerState::Td3(Td3::<f32>::new(self.td3.clone(), od, 3, rng).st),
-            Algo::Tqc => LearnerState::Tqc(Tqc::<f32>::new(self.tqc.clone(), od, 3, rng).st),
-            Algo::Ppo => LearnerState::Ppo(Ppo::<f32>::new(self.ppo.clone(), od, 3, rng).st),
+        match &self.algo {
+            AlgoConfig::Sac(c) => LearnerState::Sac(Sac::<f32>::new(c.clone(), od, 3, rng).st),
+            AlgoConfig::Td3(c) => LearnerState::Td3(Td3::<f32>::new(c.clone(), od, 3, rng).st),
+            AlgoConfig::Tqc(c) => LearnerState::Tqc(Tqc::<f32>::new(c.clone(), od, 3, rng).st),
+            AlgoConfig::Ppo(c) => LearnerState::Ppo(Ppo::<f32>::new(c.clone(), od, 3, rng).st),
         }
     }
 
-    /// The learner for `state` under this config.
-    pub fn learner(&self, state: LearnerState, od: usize) -> Learner {
+    /// The learner for `state` under this config; `None` when the state is
+    /// another algorithm's.
+    pub fn learner(&self, state: LearnerState, od: usize) -> Option<Learner> {
         // n-step targets bootstrap gamma^n ahead (`n_step`).
         let g = |gamma: f64| gamma.powi(self.n_step as i32);
-        let sac = SacConfig {
-            gamma: g(self.sac.gamma),
-            ..self.sac.clone()
+        let algo = match &self.algo {
+            AlgoConfig::Sac(c) => AlgoConfig::Sac(SacConfig {
+                gamma: g(c.gamma),
+                ..c.clone()
+            }),
+            AlgoConfig::Td3(c) => AlgoConfig::Td3(Td3Config {
+                gamma: g(c.gamma),
+                ..c.clone()
+            }),
+            AlgoConfig::Tqc(c) => AlgoConfig::Tqc(TqcConfig {
+                gamma: g(c.gamma),
+                ..c.clone()
+            }),
+            AlgoConfig::Ppo(c) => AlgoConfig::Ppo(c.clone()),
         };
-        let td3 = Td3Config {
-            gamma: g(self.td3.gamma),
-            ..self.td3.clone()
-        };
-        let tqc = TqcConfig {
-            gamma: g(self.tqc.gamma),
-            ..self.tqc.clone()
-        };
-        Learner::from_state(state, &sac, &td3, &tqc, &self.ppo, od, self.threads > 1)
+        Learner::from_state(state, algo, od, self.threads > 1)
     }
 
-    /// The discount of the chosen off-policy algorithm (per step).
+    /// The discount of the chosen algorithm (per step).
     pub fn gamma(&self) -> f64 {
-        match self.algo {
-            Algo::Sac => self.sac.gamma,
-            Algo::Td3 => self.td3.gamma,
-            Algo::Tqc => self.tqc.gamma,
-            Algo::Ppo => self.ppo.gamma,
-        }
+        self.algo.gamma()
     }
 
     /// Hidden widths of the chosen algorithm.
     pub fn hidden(&self) -> &[usize] {
-        match self.algo {
-            Algo::Sac => &self.sac.hidden,
-            Algo::Td3 => &self.td3.hidden,
-            Algo::Tqc => &self.tqc.hidden,
-            Algo::Ppo => &self.ppo.hidden,
-        }
+        self.algo.hidden()
     }
 
     /// Sets the hidden widths of the chosen algorithm.
     pub fn set_hidden(&mut self, h: Vec<usize>) {
-        match self.algo {
-            Algo::Sac => self.sac.hidden = h,
-            Algo::Td3 => self.td3.hidden = h,
-            Algo::Tqc => self.tqc.hidden = h,
-            Algo::Ppo => self.ppo.hidden = h,
-        }
+        self.algo.set_hidden(h)
     }
 
-    /// Checks the values; the error names the field and the range.
+    /// Checks the values, the algorithm's own included; the error names the
+    /// field and the range.
     pub fn validate(&self) -> Result<(), TrainError> {
         let bad =
             |field: &'static str, allowed: &'static str| Err(TrainError::Config { field, allowed });
-        if self.algo == Algo::Tqc && self.per {
+        let algo = self.algo.algo();
+        if algo == Algo::Tqc && self.per {
             return bad(
                 "per",
                 "false for tqc (its quantile loss has no single TD error)",
             );
         }
-        if self.algo != Algo::Sac && (self.sac.pfam || self.sac.vrc) {
-            return bad("sac.pfam / sac.vrc", "false unless algo = sac");
-        }
-        if self.td3.policy_delay == 0 {
-            return bad("td3.policy_delay", ">= 1");
-        }
-        if self.tqc.n_critics == 0
-            || self.tqc.n_quantiles == 0
-            || self.tqc.drop_per_critic >= self.tqc.n_quantiles
-        {
-            return bad(
-                "tqc",
-                "n_critics >= 1, n_quantiles >= 1, drop_per_critic < n_quantiles",
-            );
-        }
+        self.algo
+            .validate()
+            .map_err(|ConfigError { field, allowed }| TrainError::Config { field, allowed })?;
         if self.episodes == 0 {
             return bad("episodes", ">= 1");
         }
@@ -323,31 +457,18 @@ impl TrainConfig {
         if !(self.per_beta0 >= 0.0 && self.per_beta0 <= 1.0) {
             return bad("per_beta0", "[0, 1]");
         }
-        if !(self.sac.gamma >= 0.0 && self.sac.gamma < 1.0) {
-            return bad("sac.gamma", "[0, 1)");
-        }
-        if !(self.sac.lr > 0.0 && self.sac.lr.is_finite()) {
-            return bad("sac.lr", "finite and > 0");
-        }
-        if self
-            .sac
-            .vrc_lr
-            .is_some_and(|lr| !(lr > 0.0 && lr.is_finite()))
-        {
-            return bad("sac.vrc_lr", "finite and > 0");
-        }
-        if !(self.sac.tau > 0.0 && self.sac.tau <= 1.0) {
-            return bad("sac.tau", "(0, 1]");
+        if !(self.per_eps > 0.0 && self.per_eps.is_finite()) {
+            return bad("per_eps", "finite and > 0");
         }
         if self.hidden().is_empty()
             || self
                 .hidden()
                 .iter()
-                .any(|h| !(2..=aerocharge_core::policy::MAX_WIDTH).contains(h))
+                .any(|h| !(2..=aerocharge_core::weights::MAX_WIDTH).contains(h))
         {
             return bad("hidden", "1..=5 layers of 2..=256 units");
         }
-        if self.hidden().len() + 1 > aerocharge_core::policy::MAX_LAYERS {
+        if self.hidden().len() + 1 > aerocharge_core::weights::MAX_LAYERS {
             return bad("hidden", "1..=5 layers of 2..=256 units");
         }
         if self.eval_every == 0 || self.checkpoint_every == 0 || self.eval_episodes == 0 {
@@ -356,7 +477,7 @@ impl TrainConfig {
         if self.threads == 0 {
             return bad("threads", ">= 1");
         }
-        if self.warmup == Warmup::Tour && self.algo == Algo::Ppo {
+        if self.warmup == Warmup::Tour && algo == Algo::Ppo {
             return bad("warmup", "uniform with algo = ppo (on-policy: no warm-up)");
         }
         if !(self.warmup_epsilon >= 0.0 && self.warmup_epsilon <= 1.0) {
@@ -368,7 +489,8 @@ impl TrainConfig {
         if !(1..=32).contains(&self.n_step) {
             return bad("n_step", "[1, 32]");
         }
-        if self.n_step > 1 && (self.algo == Algo::Ppo || (self.algo == Algo::Sac && self.sac.vrc)) {
+        let vrc = self.algo.sac().is_some_and(|s| s.vrc);
+        if self.n_step > 1 && (algo == Algo::Ppo || vrc) {
             return bad("n_step", "1 with algo = ppo or sac.vrc = true");
         }
         if !(1..=64).contains(&self.updates_per_step) {
@@ -556,13 +678,17 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
     std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
 }
 
-/// Effective config and scenario as one TOML document.
+/// Effective config and scenario as one TOML document; `[train]` holds the
+/// table of the run's algorithm only.
 pub fn config_toml(cfg: &TrainConfig, scenario: &Scenario) -> String {
-    #[derive(Serialize)]
-    struct Both<'a> {
-        train: &'a TrainConfig,
+    let mut train = toml::Table::try_from(cfg).expect("a config always serialises");
+    for other in [Algo::Sac, Algo::Td3, Algo::Tqc, Algo::Ppo] {
+        if other != cfg.algo.algo() {
+            train.remove(other.table());
+        }
     }
-    let train = toml::to_string(&Both { train: cfg }).expect("a config always serialises");
+    let both = toml::Table::from_iter([("train".to_owned(), toml::Value::Table(train))]);
+    let train = toml::to_string(&both).expect("a TOML table always prints");
     let sc = crate::scenario_file::to_toml(scenario);
     let sc_table: String = sc
         .lines()
@@ -574,24 +700,35 @@ pub fn config_toml(cfg: &TrainConfig, scenario: &Scenario) -> String {
 
 /// Reads the `[train]` table of a TOML file (a run's `config.toml` or any
 /// subset of its keys; missing keys take [`TrainConfig::default`], a
-/// `[scenario]` table is ignored here) and validates it.
+/// `[scenario]` table is ignored here) and validates it. A table of an
+/// algorithm other than `algo` is refused: its settings would not be used.
 pub fn load_train_config(path: &Path) -> Result<TrainConfig, TrainError> {
-    #[derive(Deserialize)]
-    struct File {
-        #[serde(default)]
-        train: TrainConfig,
-    }
     let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
     let table: toml::Table = toml::from_str(&text).map_err(|e| io_err(path, e.message()))?;
-    let mut only_train = toml::Table::new();
-    if let Some(t) = table.get("train") {
-        only_train.insert("train".into(), t.clone());
-    }
-    let f: File = only_train
+    let train = match table.get("train") {
+        Some(toml::Value::Table(t)) => t.clone(),
+        Some(_) => return Err(io_err(path, "`train` is not a table")),
+        None => toml::Table::new(),
+    };
+    let cfg: TrainConfig = train
+        .clone()
         .try_into()
         .map_err(|e: toml::de::Error| io_err(path, e.message()))?;
-    f.train.validate()?;
-    Ok(f.train)
+    let chosen = cfg.algo.algo();
+    for other in [Algo::Sac, Algo::Td3, Algo::Tqc, Algo::Ppo] {
+        if other != chosen && train.contains_key(other.table()) {
+            return Err(io_err(
+                path,
+                format!(
+                    "[train.{}] is given but algo = \"{}\": only the chosen algorithm's table is read; remove it",
+                    other.table(),
+                    chosen.table()
+                ),
+            ));
+        }
+    }
+    cfg.validate()?;
+    Ok(cfg)
 }
 
 impl Trainer {
@@ -635,12 +772,16 @@ impl Trainer {
     }
 
     /// Continues the run in `dir` from its checkpoint; `episodes`, if given,
-    /// replaces the planned total.
-    pub fn resume(dir: &Path, episodes: Option<usize>) -> Result<Trainer, TrainError> {
+    /// replaces the planned total, and `threads` the thread count (which
+    /// leaves the results bit-identical). Nothing else of a run changes.
+    pub fn resume(
+        dir: &Path,
+        episodes: Option<usize>,
+        threads: Option<usize>,
+    ) -> Result<Trainer, TrainError> {
         let mut ck = Checkpoint::read(dir)?;
-        if let Some(n) = episodes {
-            ck.config.episodes = n;
-        }
+        ck.config.episodes = episodes.unwrap_or(ck.config.episodes);
+        ck.config.threads = threads.unwrap_or(ck.config.threads);
         ck.config.validate()?;
         Trainer::start(ck, dir)
     }
@@ -650,7 +791,15 @@ impl Trainer {
     fn start(ck: Checkpoint, dir: &Path) -> Result<Trainer, TrainError> {
         let env = Env::new(ck.scenario.clone())?;
         let od = ck.scenario.observation_len();
-        let learner = ck.config.learner(ck.learner.clone(), od);
+        let Some(learner) = ck.config.learner(ck.learner.clone(), od) else {
+            return Err(TrainError::Checkpoint {
+                path: dir.join("checkpoint.bin"),
+                message: format!(
+                    "its learner is not of the config's algorithm `{}`",
+                    ck.config.algo.algo().table()
+                ),
+            });
+        };
         let t = Trainer {
             learner,
             ck,
@@ -660,6 +809,16 @@ impl Trainer {
         };
         t.write_csvs()?;
         Ok(t)
+    }
+
+    /// The last periodic evaluation: after which episode (1-based count)
+    /// and its mean `f1`.
+    pub fn last_eval(&self) -> Option<(usize, f64)> {
+        let row = self.ck.eval_rows.last()?;
+        let mut cols = row.split(',');
+        let episode: usize = cols.next()?.parse().ok()?;
+        let f1 = cols.nth(2)?.parse().ok()?;
+        Some((episode + 1, f1))
     }
 
     /// True when every planned episode ran.
@@ -756,7 +915,7 @@ impl Trainer {
                 r.end.push(out.done);
                 obs = next;
                 self.ck.steps += 1;
-                if r.len() >= cfg.ppo.rollout {
+                if r.len() >= ppo.cfg.rollout {
                     let rollout = std::mem::take(&mut self.ck.rollout);
                     loss_sum += ppo.update(&rollout, &mut self.ck.rng).1;
                     updates += 1;
@@ -844,50 +1003,49 @@ impl Trainer {
             f64::NAN
         };
         let saturated = saturated as f64 / (2 * m.slots) as f64;
-        let row = format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3}",
-            k,
-            self.ck.steps,
-            m.episode_return,
-            m.f1,
-            m.f2,
-            m.f1_over_f2,
-            m.final_jain,
-            m.lost_bits,
-            self.learner.temperature(),
+        let row = crate::csv_row::line(&MetricsRow {
+            episode: k,
+            steps: self.ck.steps,
+            episode_return: m.episode_return,
+            f1: m.f1,
+            f2: m.f2,
+            f1_over_f2: m.f1_over_f2,
+            final_jain: m.final_jain,
+            lost_bits: m.lost_bits,
+            alpha: self.learner.temperature(),
             critic_loss,
-            self.learner.r_bar(),
+            r_bar: self.learner.r_bar(),
             entropy,
             saturated,
-            self.ck.wall_s
-        );
+            wall_s: self.ck.wall_s,
+        });
         self.append("metrics.csv", &row)?;
         self.ck.metrics_rows.push(row);
         let done = self.ck.episodes_done;
         if done % cfg.eval_every == 0 || done == cfg.episodes {
             let e = self.evaluate(cfg.eval_episodes)?;
-            let g = |name: &str| e.get(name).map_or(f64::NAN, |s| s.mean);
-            let row = format!(
-                "{},{},{},{},{},{},{},{}",
-                k,
-                self.ck.steps,
-                g("episode_return"),
-                g("f1"),
-                e.get("f1").map_or(f64::NAN, |s| s.ci95),
-                g("f2"),
-                g("f1_over_f2"),
-                g("final_jain")
-            );
+            let g = |k: Metric| e.get(k).map_or(f64::NAN, |s| s.mean);
+            let f1_ci95 = e.get(Metric::F1).map_or(f64::NAN, |s| s.ci95);
+            let row = crate::csv_row::line(&EvalRow {
+                episode: k,
+                steps: self.ck.steps,
+                return_mean: g(Metric::EpisodeReturn),
+                f1_mean: g(Metric::F1),
+                f1_ci95,
+                f2_mean: g(Metric::F2),
+                f1_over_f2_mean: g(Metric::F1OverF2),
+                final_jain_mean: g(Metric::FinalJain),
+            });
             self.append("eval.csv", &row)?;
             self.ck.eval_rows.push(row);
-            let f1 = g("f1");
+            let f1 = g(Metric::F1);
             if self.ck.best.is_none_or(|b| f1 > b.f1_mean) {
                 let best = BestEval {
                     episodes: done,
                     steps: self.ck.steps,
                     f1_mean: f1,
-                    f1_ci95: e.get("f1").map_or(f64::NAN, |s| s.ci95),
-                    f1_over_f2_mean: g("f1_over_f2"),
+                    f1_ci95,
+                    f1_over_f2_mean: g(Metric::F1OverF2),
                 };
                 self.ck.best = Some(best);
                 write_atomic(&self.dir.join("policy-best.bin"), &self.policy_blob()?)?;
@@ -917,7 +1075,60 @@ impl Trainer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use aerocharge_core::policy::Head;
+
+    #[test]
+    fn every_algorithm_is_validated_and_only_its_table_is_read() {
+        // PPO's minibatch of 0 once reached chunks(0) and panicked
+        let mut cfg = TrainConfig::preset("ppo").unwrap();
+        if let AlgoConfig::Ppo(c) = &mut cfg.algo {
+            c.minibatch = 0;
+        }
+        assert_eq!(
+            cfg.validate().unwrap_err().to_string(),
+            "train config field `ppo.minibatch`: allowed 1..=rollout"
+        );
+        let mut cfg = TrainConfig::preset("td3").unwrap();
+        if let AlgoConfig::Td3(c) = &mut cfg.algo {
+            c.gamma = 1.5;
+        }
+        assert!(cfg.validate().unwrap_err().to_string().contains("td3.gamma"));
+        let mut cfg = TrainConfig::preset("tqc").unwrap();
+        if let AlgoConfig::Tqc(c) = &mut cfg.algo {
+            c.drop_per_critic = c.n_quantiles;
+        }
+        assert!(cfg.validate().unwrap_err().to_string().contains("tqc.drop_per_critic"));
+        // config.toml holds the chosen algorithm's table only, and reads back
+        let dir = tmp("tables");
+        std::fs::create_dir_all(&dir).unwrap();
+        let cfg = TrainConfig::preset("td3").unwrap();
+        let text = config_toml(&cfg, &Scenario::default());
+        assert!(text.contains("[train.td3]") && !text.contains("[train.sac]"), "{text}");
+        let path = dir.join("td3.toml");
+        std::fs::write(&path, &text).unwrap();
+        assert_eq!(load_train_config(&path).unwrap(), cfg);
+        // another algorithm's table is refused, not silently dropped
+        std::fs::write(&path, "[train]\nalgo = \"td3\"\n[train.sac]\npfam = false\n").unwrap();
+        let e = load_train_config(&path).unwrap_err().to_string();
+        assert!(e.contains("[train.sac] is given but algo = \"td3\""), "{e}");
+        // and a checkpoint's config round-trips through postcard
+        let bytes = postcard::to_allocvec(&cfg).unwrap();
+        assert_eq!(postcard::from_bytes::<TrainConfig>(&bytes).unwrap(), cfg);
+    }
+
+    #[test]
+    fn csv_headers_are_the_rows_fields() {
+        assert_eq!(
+            crate::csv_row::header(&MetricsRow::default()),
+            METRICS_HEADER
+        );
+        assert_eq!(crate::csv_row::header(&EvalRow::default()), EVAL_HEADER);
+    }
+
+    /// The SAC settings of a SAC config.
+    fn sac(cfg: &mut TrainConfig) -> &mut SacConfig {
+        cfg.algo.sac_mut().expect("a SAC config")
+    }
+    use aerocharge_core::weights::Head;
 
     fn tiny() -> (TrainConfig, Scenario) {
         let mut cfg = TrainConfig::preset("sac-ppv").unwrap();
@@ -928,7 +1139,7 @@ mod tests {
         cfg.eval_every = 3;
         cfg.eval_episodes = 2;
         cfg.checkpoint_every = 3;
-        cfg.sac.hidden = vec![16, 16];
+        sac(&mut cfg).hidden = vec![16, 16];
         cfg.seed = 5;
         let sc = Scenario {
             slots: 20,
@@ -1006,8 +1217,8 @@ mod tests {
     fn tour_only() -> (TrainConfig, Scenario) {
         let (mut cfg, sc) = tiny();
         cfg.per = false;
-        cfg.sac.pfam = false;
-        cfg.sac.vrc = false;
+        sac(&mut cfg).pfam = false;
+        sac(&mut cfg).vrc = false;
         cfg.warmup = Warmup::Tour;
         cfg.warmup_epsilon = 0.0;
         cfg.episodes = 2;
@@ -1062,14 +1273,14 @@ mod tests {
             r.len() - 2,
             "the last n - 1 slots are not stored"
         );
-        let g = cfg.sac.gamma;
+        let g = cfg.gamma();
         for (k, x) in got.iter().enumerate() {
             let want = r[k] as f64 + g * r[k + 1] as f64 + g * g * r[k + 2] as f64;
             assert!((*x as f64 - want).abs() < 1e-5, "{k}: {x} vs {want}");
         }
         // with VRC or PPO, n-step is refused
         let mut bad = cfg.clone();
-        bad.sac.vrc = true;
+        sac(&mut bad).vrc = true;
         assert!(bad.validate().unwrap_err().to_string().contains("n_step"));
     }
 
@@ -1115,7 +1326,7 @@ mod tests {
         let mut p = KernelPolicy::new(&blob, &sc).unwrap();
         let e = evaluate(&sc, "best", &mut p, cfg.eval_episodes, EVAL_SEED, || {}).unwrap();
         assert_eq!(
-            e.get("f1").unwrap().mean,
+            e.get(Metric::F1).unwrap().mean,
             max,
             "the saved actor is the evaluated one"
         );
@@ -1125,8 +1336,8 @@ mod tests {
     fn a_run_config_loads_back_and_new_fields_are_checked() {
         let (mut cfg, sc) = tiny();
         cfg.n_step = 1;
-        cfg.sac.target_entropy = Some(-1.5);
-        cfg.sac.vrc_lr = Some(0.1);
+        sac(&mut cfg).target_entropy = Some(-1.5);
+        sac(&mut cfg).vrc_lr = Some(0.1);
         cfg.warmup = Warmup::Tour;
         let dir = tmp("cfg");
         std::fs::create_dir_all(&dir).unwrap();
@@ -1179,7 +1390,7 @@ mod tests {
         }
         drop(t);
         assert_eq!(metrics(&part).len(), 5);
-        let mut t = Trainer::resume(&part, None).unwrap();
+        let mut t = Trainer::resume(&part, None, None).unwrap();
         assert_eq!(t.ck.episodes_done, 3);
         assert_eq!(
             metrics(&part).len(),
@@ -1199,7 +1410,7 @@ mod tests {
     #[test]
     fn bad_config_and_checkpoint_are_errors() {
         let (mut cfg, sc) = tiny();
-        cfg.sac.gamma = 1.0;
+        sac(&mut cfg).gamma = 1.0;
         let e = Trainer::new(cfg, sc, &tmp("bad")).err().unwrap();
         assert_eq!(
             e.to_string(),
@@ -1209,26 +1420,24 @@ mod tests {
         std::fs::create_dir_all(&d).unwrap();
         std::fs::write(d.join("checkpoint.bin"), b"not a checkpoint").unwrap();
         assert!(matches!(
-            Trainer::resume(&d, None),
+            Trainer::resume(&d, None, None),
             Err(TrainError::Checkpoint { .. })
         ));
         assert!(matches!(
-            Trainer::resume(&tmp("missing"), None),
+            Trainer::resume(&tmp("missing"), None, None),
             Err(TrainError::Io { .. })
         ));
         // an older layout is named by its version (varint 1 leads it)
         std::fs::write(d.join("checkpoint.bin"), [1u8, 0, 0, 0]).unwrap();
-        let e = Trainer::resume(&d, None).err().unwrap().to_string();
+        let e = Trainer::resume(&d, None, None).err().unwrap().to_string();
         assert!(
             e.ends_with("not a readable checkpoint (version 1, expected 2)"),
             "{e}"
         );
         // PPO has no warm-up to act the tour in
         let (mut cfg, _) = tiny();
-        cfg.algo = Algo::Ppo;
+        cfg.algo = AlgoConfig::default_for(Algo::Ppo);
         cfg.per = false;
-        cfg.sac.pfam = false;
-        cfg.sac.vrc = false;
         cfg.warmup = Warmup::Tour;
         assert!(cfg.validate().unwrap_err().to_string().contains("warmup"));
     }
@@ -1246,17 +1455,17 @@ mod tests {
             cfg.eval_episodes = base.eval_episodes;
             cfg.checkpoint_every = base.checkpoint_every;
             cfg.set_hidden(vec![16, 16]);
-            if algo == "tqc" {
-                cfg.tqc.n_critics = 2;
-                cfg.tqc.n_quantiles = 5;
-                cfg.tqc.drop_per_critic = 1;
+            if let AlgoConfig::Tqc(c) = &mut cfg.algo {
+                c.n_critics = 2;
+                c.n_quantiles = 5;
+                c.drop_per_critic = 1;
             }
-            if algo == "ppo" {
+            if let AlgoConfig::Ppo(c) = &mut cfg.algo {
                 // rollouts of 30 steps over 20-slot episodes: the checkpoint
                 // after episode 3 holds half a rollout, which resume continues
-                cfg.ppo.rollout = 30;
-                cfg.ppo.minibatch = 8;
-                cfg.ppo.epochs = 2;
+                c.rollout = 30;
+                c.minibatch = 8;
+                c.epochs = 2;
             }
             let (full, part) = (tmp(&format!("{algo}-full")), tmp(&format!("{algo}-part")));
             run(&cfg, &sc, &full);
@@ -1265,7 +1474,7 @@ mod tests {
                 t.episode().unwrap();
             }
             drop(t);
-            let mut t = Trainer::resume(&part, None).unwrap();
+            let mut t = Trainer::resume(&part, None, None).unwrap();
             while !t.finished() {
                 t.episode().unwrap();
             }

@@ -26,6 +26,19 @@ fn fails_with(out: &Output, needle: &str) {
     assert!(!err.contains("panicked"), "{err}");
 }
 
+/// Asserts a usage error from clap (exit code 2) that names `needle` and,
+/// for a bad choice, lists the choices `choices`.
+fn usage_error(out: &Output, needle: &str, choices: &[&str]) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(err.contains(needle), "`{needle}` not in {err}");
+    for c in choices {
+        assert!(err.contains(c), "choice `{c}` not listed in {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+}
+
 /// Asserts a clean failure whose last stderr line is the error containing
 /// `needle` (commands that show progress on stderr first: the bridge).
 fn fails_last_with(out: &Output, needle: &str) {
@@ -166,9 +179,10 @@ fn evaluate_writes_json_and_rejects_unknown_policy() {
         &aerocharge(&["evaluate", "--policy", "sac"]),
         "neither a baseline",
     );
-    fails_with(
+    usage_error(
         &aerocharge(&["evaluate", "--policy", "tour", "--episodes", "0"]),
-        "--episodes",
+        "invalid value '0' for '--episodes",
+        &[],
     );
 }
 
@@ -317,6 +331,20 @@ fn train_then_evaluate_through_the_kernel() {
         ]),
         "truncated",
     );
+    // --resume refuses what it would otherwise ignore
+    let d = dir.to_str().unwrap();
+    for extra in [
+        &["--hidden", "8,8"][..],
+        &["--pfam"][..],
+        &["--seed", "3"][..],
+        &["--algo", "td3"][..],
+        &["--scenario", "s.toml"][..],
+        &["--learning-starts", "5"][..],
+    ] {
+        let mut args = vec!["train", "--resume", d];
+        args.extend_from_slice(extra);
+        usage_error(&aerocharge(&args), "cannot be used with", &[extra[0]]);
+    }
     // resume a finished run with more episodes
     let out = aerocharge(&[
         "train",
@@ -357,10 +385,44 @@ fn sitl_and_bridge_reject_bad_settings() {
         &aerocharge(&["sitl", "--listen", "127.0.0.1:0", "--origin", "60,north"]),
         "`north` is not a number",
     );
-    fails_with(
+    usage_error(
         &aerocharge(&["sitl", "--listen", "127.0.0.1:0", "--flavour", "inav"]),
-        "unknown autopilot `inav`",
+        "invalid value 'inav' for '--flavour",
+        &["ardupilot", "px4"],
     );
+    // an alias of the old parser still works: arducopter is ardupilot
+    // (refused here for the drop rate, after the flavour was accepted)
+    fails_with(
+        &aerocharge(&[
+            "sitl",
+            "--listen",
+            "127.0.0.1:0",
+            "--flavour",
+            "arducopter",
+            "--drop",
+            "2",
+        ]),
+        "sitl setting `drop` = 2",
+    );
+    for (cmd, flag, bad, choices) in [
+        ("bridge", "--end", "hover", &["rtl", "land"][..]),
+        ("bridge", "--autopilot", "inav", &["ardupilot", "px4"][..]),
+        ("bridge", "--on-signal", "panic", &["rtl", "land", "loiter"][..]),
+        ("sitl", "--dynamics", "plane", &["copter", "agile"][..]),
+        ("train", "--algo", "dqn", &["sac-ppv", "sac", "td3", "tqc", "ppo"][..]),
+    ] {
+        let mut args = vec![cmd, flag, bad];
+        args.extend_from_slice(match cmd {
+            "bridge" => &["--policy", "p.bin", "--connect", "udpout:127.0.0.1:9"][..],
+            "sitl" => &["--listen", "127.0.0.1:0"][..],
+            _ => &["--out", "/tmp/never"][..],
+        });
+        usage_error(
+            &aerocharge(&args),
+            &format!("invalid value '{bad}' for '{flag}"),
+            choices,
+        );
+    }
     let bogus = tmp("bogus.bin", "not a policy");
     let b = bogus.to_str().unwrap();
     fails_with(

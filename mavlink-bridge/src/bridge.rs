@@ -80,7 +80,8 @@ use std::time::{Duration, Instant};
 
 use aerocharge_core::env::controls;
 use aerocharge_core::kernel::{Kernel, KernelScratch};
-use aerocharge_core::policy::{WeightError, SAFE_ACTION};
+use aerocharge_core::ops::SAFE_ACTION;
+use aerocharge_core::weights::{FitError, WeightError};
 use aerocharge_core::{Env, Scenario, ScenarioError, OBS_MAX};
 
 use crate::autopilot::Autopilot;
@@ -316,13 +317,8 @@ pub enum BridgeError {
     #[error("policy: {0}")]
     Weights(WeightError),
     /// The policy was trained for another observation.
-    #[error("policy expects {policy} observation values, the scenario gives {scenario}")]
-    Observation {
-        /// The policy's input size.
-        policy: usize,
-        /// The scenario's observation length.
-        scenario: usize,
-    },
+    #[error(transparent)]
+    Fit(#[from] FitError),
     /// The connection could not be opened.
     #[error("cannot open `{address}`: {error}")]
     Open {
@@ -659,12 +655,7 @@ impl<'p> Bridge<'p> {
     ) -> Result<Bridge<'p>, BridgeError> {
         cfg.validate()?;
         let kernel = Kernel::from_bytes(policy)?;
-        if !kernel.header().fits(&cfg.scenario) {
-            return Err(BridgeError::Observation {
-                policy: kernel.header().obs_dim as usize,
-                scenario: cfg.scenario.observation_len(),
-            });
-        }
+        kernel.header().check_fits(&cfg.scenario)?;
         let link = open(address, &cfg)?;
         let mut log = log.map(csv_log::CsvLog);
         if let Some(l) = log.as_mut() {

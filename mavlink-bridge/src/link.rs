@@ -145,9 +145,30 @@ impl Link {
     }
 }
 
+/// The rust-mavlink address to listen on for `listen`: a bare `HOST:PORT`
+/// means `udpin:HOST:PORT` (what a SITL's port is given as); anything with
+/// a rust-mavlink scheme is kept as it is.
+pub fn listen_address(listen: &str) -> String {
+    let scheme = listen.split(':').next().unwrap_or("");
+    match scheme {
+        "udpin" | "udpout" | "udpbcast" | "tcpin" | "tcpout" | "serial" => listen.to_owned(),
+        _ => format!("udpin:{listen}"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bare_host_port_listens_on_udp() {
+        assert_eq!(listen_address("127.0.0.1:14550"), "udpin:127.0.0.1:14550");
+        assert_eq!(listen_address("tcpin:0.0.0.0:5760"), "tcpin:0.0.0.0:5760");
+        assert_eq!(
+            listen_address("udpout:10.0.0.2:14550"),
+            "udpout:10.0.0.2:14550"
+        );
+    }
     use crate::msg;
     use std::time::{Duration, Instant};
 

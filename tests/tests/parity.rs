@@ -1,8 +1,9 @@
 //! Host-vs-kernel parity: the trainer's actor (gemm, f32) and the no_std
 //! kernel reading the exported `policy.bin` agree on 1000 observations.
 
-use aerocharge_core::policy::{Head, PolicyNet, Scratch};
+use aerocharge_core::policy::{PolicyNet, Scratch};
 use aerocharge_core::rng;
+use aerocharge_core::weights::Head;
 use aerocharge_core::ObservationMode;
 use aerocharge_train::algo::sac::{Sac, SacConfig};
 use aerocharge_train::export::actor_blob;

@@ -15,7 +15,7 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
-use aerocharge_core::policy::Head;
+use aerocharge_core::weights::Head;
 use aerocharge_core::{rng, ObservationMode, Scenario};
 use aerocharge_mavlink_bridge::bridge::Outcome;
 use aerocharge_mavlink_bridge::dialect::{MavCmd, MavMessage};

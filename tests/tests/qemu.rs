@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use aerocharge_core::policy::Head;
+use aerocharge_core::weights::Head;
 use aerocharge_core::{rng, Scenario};
 use aerocharge_firmware_sim::{Clock, Controller};
 use aerocharge_train::algo::sac::{Sac, SacConfig};
@@ -77,16 +77,8 @@ fn golden(dir: &Path) {
     let m = c.run_episode(SEED, &mut Zero).unwrap();
     g.extend_from_slice(&SEED.to_le_bytes());
     g.extend_from_slice(&sc.slots.to_le_bytes());
-    for v in [
-        m.f1,
-        m.f2,
-        m.total_data_bits,
-        m.final_jain,
-        m.lost_bits,
-        m.backlog_left_bits,
-        m.episode_return,
-    ] {
-        g.extend_from_slice(&v.to_le_bytes());
+    for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
+        g.extend_from_slice(&m.get(metric).to_le_bytes());
     }
     std::fs::write(dir.join("golden.bin"), &g).unwrap();
 }

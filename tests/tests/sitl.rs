@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-use aerocharge_core::policy::Head;
+use aerocharge_core::weights::Head;
 use aerocharge_core::{MotionMode, ObservationMode, Scenario};
 use aerocharge_mavlink_bridge::bridge::{BridgeEvent, EventKind, Outcome, SignalAction};
 use aerocharge_mavlink_bridge::sitl::Dynamics;
@@ -509,9 +509,9 @@ fn a_policy_for_another_observation_is_refused_before_connecting() {
         ..BridgeConfig::default()
     };
     match Bridge::connect(cfg, policy(), "udpout:127.0.0.1:9", None) {
-        Err(e @ BridgeError::Observation { .. }) => assert_eq!(
+        Err(e @ BridgeError::Fit(_)) => assert_eq!(
             e.to_string(),
-            "policy expects 42 observation values, the scenario gives 22"
+            "policy takes Paper observations of 42 values; the scenario gives Paper with 22"
         ),
         Err(e) => panic!("wrong error: {e}"),
         Ok(_) => panic!("a 42-input policy accepted for 10 BLSs"),

@@ -275,7 +275,7 @@ fn main() -> ! {
         t.check("golden episode", false);
         finish(&t)
     };
-    let mut want = [0.0f32; 7];
+    let mut want = [0.0f32; aerocharge_core::Metric::FIRMWARE_GOLDEN.len()];
     for w in want.iter_mut() {
         *w = r.f32().unwrap_or(f32::NAN);
     }
@@ -290,15 +290,7 @@ fn main() -> ! {
     };
     match c.run_episode(seed, &mut clock) {
         Ok(m) => {
-            let got = [
-                m.f1,
-                m.f2,
-                m.total_data_bits,
-                m.final_jain,
-                m.lost_bits,
-                m.backlog_left_bits,
-                m.episode_return,
-            ];
+            let got = aerocharge_core::Metric::FIRMWARE_GOLDEN.map(|k| m.get(k));
             let exact = got
                 .iter()
                 .zip(&want)

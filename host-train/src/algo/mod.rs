@@ -1,27 +1,133 @@
 //! The learning algorithms, one file each, readable top to bottom.
 //!
 //! - [`sac`]: SAC (Haarnoja et al. 2018) with the three SAC-PPV switches:
-//!   PFAM in the actor, PER, and value-based reward centering (VRC).
+//!   PFAM in the actor, PER, and value-based reward centering (VRC);
+//! - [`td3`]: TD3 (Fujimoto et al. 2018);
+//! - [`tqc`]: TQC (Kuznetsov et al. 2020);
+//! - [`ppo`]: PPO (Schulman et al. 2017), on-policy;
+//! - [`common`]: the pieces several of them use.
 
+pub mod common;
 pub mod ppo;
 pub mod sac;
 pub mod td3;
 pub mod tqc;
 
-/// Concatenates `a` (`batch x na`) and `b` (`batch x nb`) row by row into
-/// `out` (`batch x (na + nb)`): the critic's `(s, a)` input.
-pub fn concat_rows<T: Copy>(
-    a: &[T],
-    na: usize,
-    b: &[T],
-    nb: usize,
-    batch: usize,
-    out: &mut Vec<T>,
-) {
-    out.clear();
-    for r in 0..batch {
-        out.extend_from_slice(&a[r * na..(r + 1) * na]);
-        out.extend_from_slice(&b[r * nb..(r + 1) * nb]);
+/// Which algorithm (the names of `config.toml`'s `algo` key).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algo {
+    /// SAC with the switches in [`sac::SacConfig`] and `TrainConfig::per`.
+    Sac,
+    /// TD3.
+    Td3,
+    /// TQC.
+    Tqc,
+    /// PPO.
+    Ppo,
+}
+
+impl Algo {
+    /// The name of the algorithm's table in `config.toml`.
+    pub fn table(self) -> &'static str {
+        match self {
+            Algo::Sac => "sac",
+            Algo::Td3 => "td3",
+            Algo::Tqc => "tqc",
+            Algo::Ppo => "ppo",
+        }
+    }
+}
+
+/// The algorithm with its own settings: a run carries the settings of the
+/// algorithm it trains and no other.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AlgoConfig {
+    /// SAC, and SAC-PPV with its switches on.
+    Sac(sac::SacConfig),
+    /// TD3.
+    Td3(td3::Td3Config),
+    /// TQC.
+    Tqc(tqc::TqcConfig),
+    /// PPO.
+    Ppo(ppo::PpoConfig),
+}
+
+impl AlgoConfig {
+    /// Which algorithm.
+    pub fn algo(&self) -> Algo {
+        match self {
+            AlgoConfig::Sac(_) => Algo::Sac,
+            AlgoConfig::Td3(_) => Algo::Td3,
+            AlgoConfig::Tqc(_) => Algo::Tqc,
+            AlgoConfig::Ppo(_) => Algo::Ppo,
+        }
+    }
+
+    /// The algorithm's defaults.
+    pub fn default_for(algo: Algo) -> AlgoConfig {
+        match algo {
+            Algo::Sac => AlgoConfig::Sac(sac::SacConfig::default()),
+            Algo::Td3 => AlgoConfig::Td3(td3::Td3Config::default()),
+            Algo::Tqc => AlgoConfig::Tqc(tqc::TqcConfig::default()),
+            Algo::Ppo => AlgoConfig::Ppo(ppo::PpoConfig::default()),
+        }
+    }
+
+    /// The SAC settings, when the algorithm is SAC.
+    pub fn sac(&self) -> Option<&sac::SacConfig> {
+        match self {
+            AlgoConfig::Sac(c) => Some(c),
+            _ => None,
+        }
+    }
+
+    /// [`AlgoConfig::sac`], mutable.
+    pub fn sac_mut(&mut self) -> Option<&mut sac::SacConfig> {
+        match self {
+            AlgoConfig::Sac(c) => Some(c),
+            _ => None,
+        }
+    }
+
+    /// The discount (per step).
+    pub fn gamma(&self) -> f64 {
+        match self {
+            AlgoConfig::Sac(c) => c.gamma,
+            AlgoConfig::Td3(c) => c.gamma,
+            AlgoConfig::Tqc(c) => c.gamma,
+            AlgoConfig::Ppo(c) => c.gamma,
+        }
+    }
+
+    /// Hidden widths.
+    pub fn hidden(&self) -> &[usize] {
+        match self {
+            AlgoConfig::Sac(c) => &c.hidden,
+            AlgoConfig::Td3(c) => &c.hidden,
+            AlgoConfig::Tqc(c) => &c.hidden,
+            AlgoConfig::Ppo(c) => &c.hidden,
+        }
+    }
+
+    /// Sets the hidden widths.
+    pub fn set_hidden(&mut self, h: Vec<usize>) {
+        match self {
+            AlgoConfig::Sac(c) => c.hidden = h,
+            AlgoConfig::Td3(c) => c.hidden = h,
+            AlgoConfig::Tqc(c) => c.hidden = h,
+            AlgoConfig::Ppo(c) => c.hidden = h,
+        }
+    }
+
+    /// Checks every field of the algorithm's settings.
+    pub fn validate(&self) -> Result<(), common::ConfigError> {
+        match self {
+            AlgoConfig::Sac(c) => c.validate(),
+            AlgoConfig::Td3(c) => c.validate(),
+            AlgoConfig::Tqc(c) => c.validate(),
+            AlgoConfig::Ppo(c) => c.validate(),
+        }
     }
 }
 
@@ -125,8 +231,8 @@ pub(crate) mod toy {
     }
 }
 
-use aerocharge_core::policy::Head;
 use aerocharge_core::rng::Rng;
+use aerocharge_core::weights::Head;
 use serde::{Deserialize, Serialize};
 
 use crate::nn::mlp::Mlp;
@@ -169,41 +275,33 @@ pub struct Stats {
 }
 
 impl Learner {
-    /// Rebuilds a learner from its state and configs.
-    #[allow(clippy::too_many_arguments)]
+    /// Rebuilds a learner from its state and its algorithm's settings;
+    /// `None` when the two are of different algorithms.
     pub fn from_state(
         st: LearnerState,
-        sac_cfg: &sac::SacConfig,
-        td3_cfg: &td3::Td3Config,
-        tqc_cfg: &tqc::TqcConfig,
-        ppo_cfg: &ppo::PpoConfig,
+        cfg: AlgoConfig,
         obs_dim: usize,
         parallel: bool,
-    ) -> Learner {
-        match st {
-            LearnerState::Ppo(s) => Learner::Ppo(Box::new(ppo::Ppo::from_state(
-                ppo_cfg.clone(),
-                s,
-                obs_dim,
-                3,
-            ))),
-            LearnerState::Sac(s) => {
-                let mut l = sac::Sac::from_state(sac_cfg.clone(), s, obs_dim, 3);
+    ) -> Option<Learner> {
+        Some(match (st, cfg) {
+            (LearnerState::Ppo(s), AlgoConfig::Ppo(c)) => {
+                Learner::Ppo(Box::new(ppo::Ppo::from_state(c, s, obs_dim, 3)))
+            }
+            (LearnerState::Sac(s), AlgoConfig::Sac(c)) => {
+                let mut l = sac::Sac::from_state(c, s, obs_dim, 3);
                 l.set_parallel(parallel);
                 Learner::Sac(Box::new(l))
             }
-            LearnerState::Td3(s) => {
-                let mut l = td3::Td3::from_state(td3_cfg.clone(), s, obs_dim, 3);
+            (LearnerState::Td3(s), AlgoConfig::Td3(c)) => {
+                let mut l = td3::Td3::from_state(c, s, obs_dim, 3);
                 l.set_parallel(parallel);
                 Learner::Td3(Box::new(l))
             }
-            LearnerState::Tqc(s) => Learner::Tqc(Box::new(tqc::Tqc::from_state(
-                tqc_cfg.clone(),
-                s,
-                obs_dim,
-                3,
-            ))),
-        }
+            (LearnerState::Tqc(s), AlgoConfig::Tqc(c)) => {
+                Learner::Tqc(Box::new(tqc::Tqc::from_state(c, s, obs_dim, 3)))
+            }
+            _ => return None,
+        })
     }
 
     /// The state to checkpoint.

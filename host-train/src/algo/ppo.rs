@@ -19,7 +19,7 @@
 use aerocharge_core::rng::{self, Rng};
 use serde::{Deserialize, Serialize};
 
-use super::sac::to_t;
+use super::common::{check_common, require, to_t, ConfigError};
 use crate::nn::adam::Adam;
 use crate::nn::gaussian::{LOG_STD_MAX, LOG_STD_MIN};
 use crate::nn::mlp::{Mlp, MlpCache};
@@ -49,6 +49,38 @@ pub struct PpoConfig {
     pub vf_coef: f64,
     /// Gradient-norm clip over all parameters. Default 0.5.
     pub max_grad_norm: f64,
+}
+
+impl PpoConfig {
+    /// Checks every field; the error names it (`table.key`) and its range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check_common(["ppo.lr", "ppo.gamma", ""], self.lr, self.gamma, None)?;
+        let finite_pos = |x: f64| x > 0.0 && x.is_finite();
+        require(
+            (0.0..=1.0).contains(&self.gae_lambda),
+            "ppo.gae_lambda",
+            "[0, 1]",
+        )?;
+        require(finite_pos(self.clip), "ppo.clip", "finite and > 0")?;
+        require(self.rollout >= 1, "ppo.rollout", ">= 1")?;
+        require(self.epochs >= 1, "ppo.epochs", ">= 1")?;
+        // chunks(minibatch) of the rollout: 0 would panic
+        require(
+            (1..=self.rollout).contains(&self.minibatch),
+            "ppo.minibatch",
+            "1..=rollout",
+        )?;
+        require(
+            self.vf_coef >= 0.0 && self.vf_coef.is_finite(),
+            "ppo.vf_coef",
+            "finite and >= 0",
+        )?;
+        require(
+            finite_pos(self.max_grad_norm),
+            "ppo.max_grad_norm",
+            "finite and > 0",
+        )
+    }
 }
 
 impl Default for PpoConfig {

@@ -27,7 +27,10 @@
 use aerocharge_core::rng::{self, Rng};
 use serde::{Deserialize, Serialize};
 
-use super::concat_rows;
+use super::common::{
+    both, check_common, concat_rows, explore_gaussian, load_batch, q_forward, require, to_t,
+    ConfigError,
+};
 use crate::nn::adam::Adam;
 use crate::nn::gaussian::{self, HeadCache};
 use crate::nn::mlp::{Mlp, MlpCache};
@@ -65,6 +68,44 @@ pub struct SacConfig {
     pub target_entropy: Option<f64>,
     /// Initial `log alpha`. Default 0 (alpha = 1).
     pub init_log_alpha: f64,
+}
+
+impl SacConfig {
+    /// Checks every field; the error names it (`table.key`) and its range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check_common(
+            ["sac.lr", "sac.gamma", "sac.tau"],
+            self.lr,
+            self.gamma,
+            Some(self.tau),
+        )?;
+        let finite_pos = |x: f64| x > 0.0 && x.is_finite();
+        require(
+            finite_pos(self.pfam_lambda),
+            "sac.pfam_lambda",
+            "finite and > 0",
+        )?;
+        require(
+            self.vrc_eta >= 0.0 && self.vrc_eta.is_finite(),
+            "sac.vrc_eta",
+            "finite and >= 0",
+        )?;
+        require(
+            self.vrc_lr.is_none_or(finite_pos),
+            "sac.vrc_lr",
+            "finite and > 0",
+        )?;
+        require(
+            self.target_entropy.is_none_or(f64::is_finite),
+            "sac.target_entropy",
+            "a finite number",
+        )?;
+        require(
+            self.init_log_alpha.is_finite(),
+            "sac.init_log_alpha",
+            "a finite number",
+        )
+    }
 }
 
 impl Default for SacConfig {
@@ -172,32 +213,6 @@ pub struct Sac<T> {
     w: Work<T>,
 }
 
-/// `(a(), b())`, on two threads when `par`.
-pub(crate) fn both<A: Send, B: Send>(
-    par: bool,
-    a: impl FnOnce() -> A + Send,
-    b: impl FnOnce() -> B + Send,
-) -> (A, B) {
-    if par {
-        rayon::join(a, b)
-    } else {
-        (a(), b())
-    }
-}
-
-/// One critic's forward pass on `qin`, the values into `out`.
-pub(crate) fn q_forward<T: Real>(
-    net: &Mlp<T>,
-    qin: &[T],
-    batch: usize,
-    cache: &mut MlpCache<T>,
-    out: &mut Vec<T>,
-) {
-    let q = net.forward(qin, batch, cache);
-    out.clear();
-    out.extend_from_slice(q);
-}
-
 /// One critic's share of `J_Q`: forward, `(1 / B) sum_i w_i (Q - y)^2 / 2`,
 /// and its parameter gradient into `grad`.
 #[allow(clippy::too_many_arguments)]
@@ -224,44 +239,6 @@ fn q_loss_grad<T: Real>(
     grad.resize(net.n_params(), T::zero());
     net.backward(cache, dq, Some(grad), None);
     loss
-}
-
-/// A stochastic action from a tanh-Gaussian actor for one observation
-/// (SAC's and TQC's exploration), with the caller's buffers.
-pub(crate) fn explore_gaussian<T: Real>(
-    actor: &Mlp<T>,
-    obs: &[f32],
-    act_dim: usize,
-    rng: &mut Rng,
-    (x, eps, cache, head): (
-        &mut Vec<T>,
-        &mut Vec<T>,
-        &mut MlpCache<T>,
-        &mut HeadCache<T>,
-    ),
-) -> Vec<f32> {
-    to_t(obs, x);
-    eps.clear();
-    eps.extend((0..act_dim).map(|_| T::c(rng::standard_normal(rng) as f64)));
-    let y = actor.forward(x, 1, cache);
-    gaussian::sample(y, eps, 1, act_dim, head);
-    head.action.iter().map(|a| a.f64() as f32).collect()
-}
-
-/// Copies a minibatch's observations, actions, rewards, next observations
-/// and done flags into the working precision.
-pub(crate) fn load_batch<T: Real>(b: &Batch, dst: [&mut Vec<T>; 5]) {
-    let [obs, act, rew, next_obs, done] = dst;
-    to_t(&b.obs, obs);
-    to_t(&b.act, act);
-    to_t(&b.rew, rew);
-    to_t(&b.next_obs, next_obs);
-    to_t(&b.done, done);
-}
-
-pub(crate) fn to_t<T: Real>(src: &[f32], dst: &mut Vec<T>) {
-    dst.clear();
-    dst.extend(src.iter().map(|&v| T::c(v as f64)));
 }
 
 impl<T: Real> Sac<T> {

@@ -17,8 +17,8 @@
 use aerocharge_core::rng::{self, Rng};
 use serde::{Deserialize, Serialize};
 
-use super::concat_rows;
-use super::sac::{both, load_batch, q_forward, to_t};
+use super::common::concat_rows;
+use super::common::{both, check_common, load_batch, q_forward, require, to_t, ConfigError};
 use crate::nn::adam::Adam;
 use crate::nn::mlp::{Mlp, MlpCache};
 use crate::nn::Real;
@@ -44,6 +44,35 @@ pub struct Td3Config {
     pub policy_delay: u64,
     /// Exploration noise standard deviation. Default 0.1.
     pub exploration_noise: f64,
+}
+
+impl Td3Config {
+    /// Checks every field; the error names it (`table.key`) and its range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check_common(
+            ["td3.lr", "td3.gamma", "td3.tau"],
+            self.lr,
+            self.gamma,
+            Some(self.tau),
+        )?;
+        let finite_nonneg = |x: f64| x >= 0.0 && x.is_finite();
+        require(
+            finite_nonneg(self.policy_noise),
+            "td3.policy_noise",
+            "finite and >= 0",
+        )?;
+        require(
+            finite_nonneg(self.noise_clip),
+            "td3.noise_clip",
+            "finite and >= 0",
+        )?;
+        require(self.policy_delay >= 1, "td3.policy_delay", ">= 1")?;
+        require(
+            finite_nonneg(self.exploration_noise),
+            "td3.exploration_noise",
+            "finite and >= 0",
+        )
+    }
 }
 
 impl Default for Td3Config {

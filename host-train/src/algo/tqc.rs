@@ -16,8 +16,8 @@
 use aerocharge_core::rng::{self, Rng};
 use serde::{Deserialize, Serialize};
 
-use super::concat_rows;
-use super::sac::{explore_gaussian, load_batch, q_forward};
+use super::common::concat_rows;
+use super::common::{check_common, explore_gaussian, load_batch, q_forward, require, ConfigError};
 use crate::nn::adam::Adam;
 use crate::nn::gaussian::{self, HeadCache};
 use crate::nn::mlp::{Mlp, MlpCache};
@@ -44,6 +44,30 @@ pub struct TqcConfig {
     pub drop_per_critic: usize,
     /// Initial `log alpha`. Default 0.
     pub init_log_alpha: f64,
+}
+
+impl TqcConfig {
+    /// Checks every field; the error names it (`table.key`) and its range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check_common(
+            ["tqc.lr", "tqc.gamma", "tqc.tau"],
+            self.lr,
+            self.gamma,
+            Some(self.tau),
+        )?;
+        require(self.n_critics >= 1, "tqc.n_critics", ">= 1")?;
+        require(self.n_quantiles >= 1, "tqc.n_quantiles", ">= 1")?;
+        require(
+            self.drop_per_critic < self.n_quantiles,
+            "tqc.drop_per_critic",
+            "< n_quantiles",
+        )?;
+        require(
+            self.init_log_alpha.is_finite(),
+            "tqc.init_log_alpha",
+            "a finite number",
+        )
+    }
 }
 
 impl Default for TqcConfig {

@@ -14,6 +14,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use aerocharge_core::Metric;
 use serde::Serialize;
 
 use super::{
@@ -63,27 +64,15 @@ impl Stat {
     }
 }
 
-/// The reported metrics, in table order: field name, column title, unit.
-pub const METRICS: [(&str, &str, &str); 6] = [
-    ("f1", "f1", "bit"),
-    ("f2", "f2", "J"),
-    ("f1_over_f2", "f1/f2", "bit/J"),
-    ("final_jain", "Jain", ""),
-    ("lost_bits", "data lost", "bit"),
-    ("episode_return", "return", ""),
+/// The reported metrics, in table order: metric, column title, unit.
+pub const METRICS: [(Metric, &str, &str); 6] = [
+    (Metric::F1, "f1", "bit"),
+    (Metric::F2, "f2", "J"),
+    (Metric::F1OverF2, "f1/f2", "bit/J"),
+    (Metric::FinalJain, "Jain", ""),
+    (Metric::LostBits, "data lost", "bit"),
+    (Metric::EpisodeReturn, "return", ""),
 ];
-
-fn metric(m: &FinalMetrics, name: &str) -> f64 {
-    match name {
-        "f1" => m.f1,
-        "f2" => m.f2,
-        "f1_over_f2" => m.f1_over_f2,
-        "final_jain" => m.final_jain,
-        "lost_bits" => m.lost_bits,
-        "episode_return" => m.episode_return,
-        _ => f64::NAN,
-    }
-}
 
 /// One row of the table: a variant (or baseline) at one `N`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -100,10 +89,10 @@ pub struct Row {
 
 impl Row {
     /// The statistic of `metric`.
-    pub fn get(&self, name: &str) -> Option<&Stat> {
+    pub fn get(&self, metric: Metric) -> Option<&Stat> {
         METRICS
             .iter()
-            .position(|m| m.0 == name)
+            .position(|m| m.0 == metric)
             .and_then(|i| self.stats.get(i))
     }
 }
@@ -179,9 +168,7 @@ pub fn collect(dir: &Path) -> Result<Collected, ExperimentError> {
             }
             let stats = METRICS
                 .iter()
-                .map(|(name, ..)| {
-                    Stat::of(&of.iter().map(|r| metric(&r.mean, name)).collect::<Vec<_>>())
-                })
+                .map(|(k, ..)| Stat::of(&of.iter().map(|r| r.mean.get(*k)).collect::<Vec<_>>()))
                 .collect();
             rows.push(Row {
                 variant: (*v).to_owned(),
@@ -270,14 +257,7 @@ fn baseline_row(m: &Manifest, name: &str, n: usize) -> Result<Row, ExperimentErr
         .collect();
     let stats = METRICS
         .iter()
-        .map(|(key, ..)| {
-            Stat::of(
-                &per_episode
-                    .iter()
-                    .map(|f| metric(f, key))
-                    .collect::<Vec<_>>(),
-            )
-        })
+        .map(|(key, ..)| Stat::of(&per_episode.iter().map(|f| f.get(*key)).collect::<Vec<_>>()))
         .collect();
     Ok(Row {
         variant: name.to_owned(),
@@ -357,7 +337,8 @@ impl Collected {
     /// mean, interval and IQM.
     pub fn table_csv(&self) -> String {
         let mut out = String::from("variant,n,seeds");
-        for (m, ..) in METRICS {
+        for (k, ..) in METRICS {
+            let m = k.name();
             let _ = write!(out, ",{m}_mean,{m}_lo,{m}_hi,{m}_iqm");
         }
         out.push('\n');

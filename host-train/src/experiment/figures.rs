@@ -2,6 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
+use aerocharge_core::Metric;
+
 use super::collect::{Collected, Curve, Row};
 use super::{
     cell_scenario, display_name, ExperimentError, Manifest, ALGORITHMS, BASELINES, FINAL_SEED,
@@ -28,7 +30,7 @@ fn lines(curves: &[Curve]) -> Vec<Line> {
         .collect()
 }
 
-fn bar(r: &Row, metric: &str) -> Option<Bar> {
+fn bar(r: &Row, metric: Metric) -> Option<Bar> {
     let s = r.get(metric)?;
     Some(Bar {
         name: display_name(&r.variant),
@@ -71,7 +73,7 @@ pub fn draw_all(c: &Collected, dir: &Path, out: &Path) -> Result<Vec<PathBuf>, E
         .filter_map(|v| c.rows_at(MAIN_N).find(|r| r.variant == *v))
         .collect();
     if rows.iter().any(|r| r.seeds > 0) {
-        let panel = |metric: &str| {
+        let panel = |metric: Metric| {
             rows.iter()
                 .filter_map(|r| bar(r, metric))
                 .collect::<Vec<_>>()
@@ -82,14 +84,14 @@ pub fn draw_all(c: &Collected, dir: &Path, out: &Path) -> Result<Vec<PathBuf>, E
                 m.spec.final_episodes
             ),
             panels: vec![
-                ("f1, fair data (bit)".into(), panel("f1")),
-                ("f2, UAV energy (J)".into(), panel("f2")),
+                ("f1, fair data (bit)".into(), panel(Metric::F1)),
+                ("f2, UAV energy (J)".into(), panel(Metric::F2)),
             ],
         };
         files.extend(render(&out.join("fig4-final"), &f).map_err(plot_err)?);
     }
     // Fig. 5: return, f2, f1 against N
-    let sweep_line = |v: &str, metric: &str| -> Option<Line> {
+    let sweep_line = |v: &str, metric: Metric| -> Option<Line> {
         let points: Vec<(f64, f64, f64, f64)> = c
             .rows
             .iter()
@@ -102,10 +104,10 @@ pub fn draw_all(c: &Collected, dir: &Path, out: &Path) -> Result<Vec<PathBuf>, E
             points,
         })
     };
-    let panel = |metric: &str| -> Vec<Line> {
+    let panel = |metric: Metric| -> Vec<Line> {
         order.iter().filter_map(|v| sweep_line(v, metric)).collect()
     };
-    if !panel("f1").is_empty() {
+    if !panel(Metric::F1).is_empty() {
         let f = Sweep {
             title: format!(
                 "Fig. 5: against the number of BLSs (trained seeds per point: {} at N = {MAIN_N}, {} elsewhere; error bars: 95 % bootstrap interval)",
@@ -113,9 +115,9 @@ pub fn draw_all(c: &Collected, dir: &Path, out: &Path) -> Result<Vec<PathBuf>, E
             ),
             x_label: "number of BLSs N".into(),
             panels: vec![
-                ("return per episode (the setup's reward)".into(), panel("episode_return")),
-                ("f2, UAV energy (J)".into(), panel("f2")),
-                ("f1, fair data (bit)".into(), panel("f1")),
+                ("return per episode (the setup's reward)".into(), panel(Metric::EpisodeReturn)),
+                ("f2, UAV energy (J)".into(), panel(Metric::F2)),
+                ("f1, fair data (bit)".into(), panel(Metric::F1)),
             ],
         };
         files.extend(render(&out.join("fig5-sweep"), &f).map_err(plot_err)?);

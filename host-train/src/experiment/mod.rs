@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use aerocharge_core::{ObservationMode, RewardMode, Scenario};
+use aerocharge_core::{Metric, ObservationMode, RewardMode, Scenario};
 use serde::{Deserialize, Serialize};
 
 use crate::evaluate::{evaluate, EpisodeRecord};
@@ -233,6 +233,20 @@ pub struct FinalMetrics {
 }
 
 impl FinalMetrics {
+    /// The value of `metric` (NaN for one the table does not keep).
+    pub fn get(&self, metric: Metric) -> f64 {
+        match metric {
+            Metric::F1 => self.f1,
+            Metric::F2 => self.f2,
+            Metric::F1OverF2 => self.f1_over_f2,
+            Metric::FinalJain => self.final_jain,
+            Metric::LostBits => self.lost_bits,
+            Metric::EpisodeReturn => self.episode_return,
+            Metric::TotalDataBits => self.total_data_bits,
+            _ => f64::NAN,
+        }
+    }
+
     /// Means over `episodes`.
     pub fn of(episodes: &[EpisodeRecord]) -> FinalMetrics {
         let k = episodes.len().max(1) as f64;
@@ -331,9 +345,14 @@ pub fn cell_config(
     })?;
     for extra in parts {
         match (base, extra) {
-            ("sac", "pfam") => cfg.sac.pfam = true,
             ("sac", "per") => cfg.per = true,
-            ("sac", "vrc") => cfg.sac.vrc = true,
+            ("sac", "pfam" | "vrc") => {
+                let sac = cfg.algo.sac_mut().expect("the sac preset is SAC");
+                match extra {
+                    "pfam" => sac.pfam = true,
+                    _ => sac.vrc = true,
+                }
+            }
             _ => {
                 return Err(ExperimentError::Invalid {
                     what: format!(
@@ -350,7 +369,7 @@ pub fn cell_config(
     cfg.eval_episodes = spec.eval_episodes;
     cfg.checkpoint_every = spec.eval_every.max(10);
     cfg.threads = 1;
-    if cfg.algo != crate::train::Algo::Ppo {
+    if cfg.algo.algo() != crate::algo::Algo::Ppo {
         match setup {
             // 20 000 steps of tour demonstrations (docs/learning.md)
             Setup::Recipe => {
@@ -553,7 +572,7 @@ pub fn run_cell(
     let cdir = Manifest::cell_dir(dir, cell);
     let mut t = match cell_state(dir, cell) {
         CellState::Finished => return read_result(dir, cell),
-        CellState::Started => Trainer::resume(&cdir, None).map_err(wrap)?,
+        CellState::Started => Trainer::resume(&cdir, None, None).map_err(wrap)?,
         CellState::New => {
             let cfg = cell_config(&cell.variant, cell.seed, &m.spec, m.setup)?;
             Trainer::new(cfg, cell_scenario(&m.scenario, m.setup, cell.n), &cdir).map_err(wrap)?

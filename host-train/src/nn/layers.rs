@@ -202,7 +202,7 @@ mod tests {
         let (mut y, mut sig) = (vec![0.0f32; 16], vec![0.0f32; 16]);
         simam_forward(&x, 16, 1e-4, &mut y, &mut sig);
         let mut k = x.clone();
-        aerocharge_core::policy::simam(&mut k, 1e-4);
+        aerocharge_core::ops::simam(&mut k, 1e-4);
         for (a, b) in y.iter().zip(&k) {
             assert!((a - b).abs() < 1e-6);
         }

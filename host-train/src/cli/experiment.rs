@@ -293,8 +293,8 @@ pub fn run_plot(cmd: PlotCommand) -> Result<()> {
             let s = scenario_file::load(scenario.as_deref())?;
             let t = match (name, file) {
                 (Some(n), _) => {
-                    let blob = crate::policy_blob(&n)?;
-                    let mut p = crate::load_policy(&n, blob.as_deref(), &s)?;
+                    let blob = super::policy_blob(&n)?;
+                    let mut p = super::load_policy(&n, blob.as_deref(), &s)?;
                     track::of_policy(&s, p.as_mut(), seed, &format!("{n}, episode seed {seed}"))?
                 }
                 (None, Some(f)) => {

@@ -1,0 +1,136 @@
+//! What the float and the int8 kernels share: the observation check, the
+//! hidden activation (ReLU, then SimAM where PFAM is placed), the output
+//! check and the `tanh` head, and the kernels' error.
+//!
+//! SimAM (Yang et al. 2021) over a layer's `M` units (`docs/model.md`,
+//! "Learning defaults"): `mu` and `var = sum (x - mu)^2 / (M - 1)`,
+//! `e_inv = (x - mu)^2 / (4 (var + lambda)) + 0.5`, `x <- x sigmoid(e_inv)`.
+
+use crate::ACTION_DIM;
+
+/// The action a caller should fly when the kernel refuses an observation:
+/// hold position (`u_1 = u_2 = 0`) at the lowest transmit power.
+pub const SAFE_ACTION: [f32; ACTION_DIM] = [0.0, 0.0, -1.0];
+
+/// Why the kernel refused to act.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum KernelError {
+    /// The observation has the wrong length.
+    #[error("observation has {got} values, the policy takes {expected}")]
+    ObservationLength {
+        /// The policy's `obs_dim`.
+        expected: usize,
+        /// Values given.
+        got: usize,
+    },
+    /// An observation value is NaN or infinite.
+    #[error("observation value {0} is not finite")]
+    NonFiniteObservation(usize),
+    /// The network produced a non-finite value (extreme inputs).
+    #[error("the network produced a non-finite output")]
+    NonFiniteOutput,
+}
+
+/// Refuses an observation of the wrong length or with a non-finite value.
+pub(crate) fn check_observation(obs: &[f32], n_in: usize) -> Result<(), KernelError> {
+    if obs.len() != n_in {
+        return Err(KernelError::ObservationLength {
+            expected: n_in,
+            got: obs.len(),
+        });
+    }
+    match obs.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(KernelError::NonFiniteObservation(i)),
+        None => Ok(()),
+    }
+}
+
+/// What follows each hidden layer: ReLU, then SimAM where PFAM is placed.
+#[inline]
+pub(crate) fn hidden_activation(y: &mut [f32], pfam: bool, lambda: f32) {
+    for v in y.iter_mut() {
+        *v = v.max(0.0);
+    }
+    if pfam {
+        simam(y, lambda);
+    }
+}
+
+/// The last layer's outputs, refused if any is not finite.
+pub(crate) fn checked_output(out: &[f32]) -> Result<&[f32], KernelError> {
+    if out.iter().any(|v| !v.is_finite()) {
+        return Err(KernelError::NonFiniteOutput);
+    }
+    Ok(out)
+}
+
+/// The action head: `tanh` of the first [`ACTION_DIM`] outputs.
+pub(crate) fn squash(y: &[f32]) -> [f32; ACTION_DIM] {
+    let mut u = [0.0f32; ACTION_DIM];
+    for (u, &m) in u.iter_mut().zip(y) {
+        *u = libm::tanhf(m);
+    }
+    u
+}
+
+/// SimAM in place over `x` (`x.len() >= 2`), `docs/model.md`'s formula.
+#[inline]
+pub fn simam(x: &mut [f32], lambda: f32) {
+    let m = x.len() as f32;
+    let mu = x.iter().sum::<f32>() / m;
+    let var = x.iter().map(|v| (v - mu) * (v - mu)).sum::<f32>() / (m - 1.0);
+    let inv = 1.0 / (4.0 * (var + lambda));
+    for v in x.iter_mut() {
+        let d = *v - mu;
+        let e_inv = d * d * inv + 0.5;
+        *v *= 1.0 / (1.0 + libm::expf(-e_inv));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn simam_by_hand() {
+        // x = [0, 1, 2, 3]: mu = 1.5, var = 5/3; lambda = 0
+        // e_inv(0) = 2.25 / (20/3) + 0.5 = 0.8375, sigmoid = 0.69792
+        let mut x = [0.0f32, 1.0, 2.0, 3.0];
+        simam(&mut x, 0.0);
+        assert_eq!(x[0], 0.0);
+        // x = 1: e_inv = 0.25 / 6.6667 + 0.5 = 0.5375, sigmoid = 0.63123
+        assert!((x[1] - 0.631_23).abs() < 1e-5, "{}", x[1]);
+        // x = 3: e_inv = 0.8375, 3 * 0.69792 = 2.09376
+        assert!((x[3] - 2.093_76).abs() < 1e-4, "{}", x[3]);
+    }
+
+    #[test]
+    fn checks_and_head_by_hand() {
+        assert_eq!(
+            check_observation(&[0.0; 3], 4),
+            Err(KernelError::ObservationLength {
+                expected: 4,
+                got: 3
+            })
+        );
+        assert_eq!(
+            check_observation(&[0.0, f32::INFINITY], 2),
+            Err(KernelError::NonFiniteObservation(1))
+        );
+        assert_eq!(check_observation(&[1.0, -1.0], 2), Ok(()));
+        assert_eq!(
+            checked_output(&[1.0, f32::NAN]),
+            Err(KernelError::NonFiniteOutput)
+        );
+        // tanh of the first three outputs only (a Gaussian head's means)
+        let u = squash(&[0.0, 0.5, -40.0, 9.0, 9.0, 9.0]);
+        assert_eq!(u[0], 0.0);
+        assert!((u[1] - 0.462_117_16).abs() < 1e-7);
+        assert_eq!(u[2], -1.0);
+        // ReLU without SimAM
+        let mut y = [-1.0f32, 0.0, 2.5];
+        hidden_activation(&mut y, false, 1e-4);
+        assert_eq!(y, [0.0, 0.0, 2.5]);
+    }
+}

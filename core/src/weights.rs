@@ -1,0 +1,458 @@
+//! The weight format: what a trained actor is on disk and in flash, shared
+//! by the float kernel ([`crate::policy`]) and the int8 one
+//! ([`crate::qpolicy`]). Encoding, decoding and every check on a blob's
+//! shape live here; the kernels only compute.
+//!
+//! ## Version 1
+//!
+//! A `postcard` encoding of [`Blob`]: a [`Header`] (magic, format version,
+//! observation mode and size, layer sizes, output head, PFAM placement and
+//! `lambda`, CRC-32 of the parameters), 0-3 padding bytes, and the
+//! parameters as one length-prefixed byte string, starting at a multiple of
+//! 4 from the blob's start. The magic names the parameter layout:
+//!
+//! - `b"ACPW"` ([`MAGIC`], float): for each linear layer `l` with `n_in`
+//!   inputs and `n_out` outputs, its weight matrix row by row (`W[o][i]`,
+//!   one row per output), then its bias (`n_out` values), all little-endian
+//!   `f32`;
+//! - `b"ACQ8"` ([`crate::qpolicy::Q8_MAGIC`], int8): see [`crate::qpolicy`].
+//!
+//! The committed blob `core/tests/golden/small-v1.bin` pins the encoding
+//! byte for byte: a change of format fails `golden_v1_blob_is_byte_exact`,
+//! and must come with a new [`FORMAT_VERSION`].
+
+use serde::{Deserialize, Serialize};
+
+use crate::checksum::crc32;
+use crate::scenario::{ObservationMode, Scenario};
+use crate::ACTION_DIM;
+
+/// The blob's first four bytes.
+pub const MAGIC: [u8; 4] = *b"ACPW";
+/// The format version this kernel reads and writes.
+pub const FORMAT_VERSION: u16 = 1;
+/// Widest layer (inputs included) the kernel accepts; fixes [`crate::policy::Scratch`].
+pub const MAX_WIDTH: usize = 256;
+/// Most linear layers the kernel accepts.
+pub const MAX_LAYERS: usize = 6;
+
+/// What the last layer outputs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Head {
+    /// `2 A` values, `(mean, log_std)`; the action is `tanh(mean)`.
+    Gaussian,
+    /// `A` values; the action is `tanh(y)`.
+    Deterministic,
+}
+
+impl Head {
+    /// Outputs of the last layer for an action of `action_dim` values.
+    pub const fn outputs(self, action_dim: usize) -> usize {
+        match self {
+            Head::Gaussian => 2 * action_dim,
+            Head::Deterministic => action_dim,
+        }
+    }
+}
+
+/// The blob's header.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// [`MAGIC`].
+    pub magic: [u8; 4],
+    /// [`FORMAT_VERSION`].
+    pub version: u16,
+    /// The observation layout the policy was trained on.
+    pub observation: ObservationMode,
+    /// Observation length (the first layer's inputs).
+    pub obs_dim: u16,
+    /// Action length (3).
+    pub action_dim: u8,
+    /// Output head.
+    pub head: Head,
+    /// Layer sizes, input first: `[obs_dim, h_1, ..., outputs]`.
+    pub sizes: heapless::Vec<u16, { MAX_LAYERS + 1 }>,
+    /// Bit `h` set: SimAM after hidden layer `h` (0-based).
+    pub pfam_mask: u8,
+    /// SimAM's `lambda`.
+    pub pfam_lambda: f32,
+    /// CRC-32 of the parameter bytes.
+    pub checksum: u32,
+}
+
+impl Header {
+    /// Checks that a policy with this header reads `scenario`'s observation:
+    /// the same layout and length. The one fit check every consumer of a
+    /// blob (evaluation, firmware, bridge) runs.
+    pub fn check_fits(&self, scenario: &Scenario) -> Result<(), FitError> {
+        let err = FitError {
+            policy_mode: self.observation,
+            policy_dim: usize::from(self.obs_dim),
+            scenario_mode: scenario.observation,
+            scenario_dim: scenario.observation_len(),
+        };
+        if err.policy_mode == err.scenario_mode && err.policy_dim == err.scenario_dim {
+            Ok(())
+        } else {
+            Err(err)
+        }
+    }
+}
+
+/// A policy trained for another observation than the scenario's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "policy takes {policy_mode:?} observations of {policy_dim} values; \
+     the scenario gives {scenario_mode:?} with {scenario_dim}"
+)]
+pub struct FitError {
+    /// The blob's observation layout.
+    pub policy_mode: ObservationMode,
+    /// The blob's observation length.
+    pub policy_dim: usize,
+    /// The scenario's layout.
+    pub scenario_mode: ObservationMode,
+    /// The scenario's observation length.
+    pub scenario_dim: usize,
+}
+
+/// The whole blob: the header, padding, and the borrowed parameter bytes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Blob<'a> {
+    /// The header.
+    pub header: Header,
+    /// 0 to 3 zero bytes that put the parameters at a multiple of 4 from
+    /// the blob's start, so a 4-aligned blob has 4-aligned parameters.
+    #[serde(borrow)]
+    pub pad: &'a [u8],
+    /// Little-endian `f32` parameters, layer by layer (`W` rows, then `b`).
+    #[serde(borrow)]
+    pub params: &'a [u8],
+}
+
+/// Why a weight blob was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WeightError {
+    /// The bytes end before the blob does.
+    #[error("weight blob is truncated")]
+    Truncated,
+    /// The bytes are not a blob (postcard could not decode the header).
+    #[error("weight blob is malformed")]
+    Malformed,
+    /// Bytes follow the blob.
+    #[error("{0} bytes follow the weight blob")]
+    TrailingBytes(usize),
+    /// Not an AeroCharge weight blob.
+    #[error("not an AeroCharge weight blob (bad magic)")]
+    BadMagic,
+    /// A format version this kernel does not read.
+    #[error("weight format version {found}, this kernel reads {FORMAT_VERSION}")]
+    UnsupportedVersion {
+        /// The blob's version.
+        found: u16,
+    },
+    /// The header's shape is inconsistent or beyond the kernel's limits.
+    #[error("weight blob shape: {0}")]
+    Shape(&'static str),
+    /// The parameter bytes do not match the layer sizes.
+    #[error("weight blob holds {found} parameter bytes, its layers need {expected}")]
+    ParamLength {
+        /// Bytes the layer sizes need.
+        expected: usize,
+        /// Bytes present.
+        found: usize,
+    },
+    /// The parameters do not match their checksum.
+    #[error("weight checksum mismatch: header {expected:#010x}, data {found:#010x}")]
+    Checksum {
+        /// The header's CRC.
+        expected: u32,
+        /// The data's CRC.
+        found: u32,
+    },
+    /// A parameter is NaN or infinite.
+    #[error("weight parameter {0} is not finite")]
+    NonFinite(usize),
+    /// The output buffer of [`encode`] is too small.
+    #[error("output buffer too small for the weight blob")]
+    BufferTooSmall,
+}
+
+/// Number of `f32` parameters of an MLP with layer sizes `sizes`.
+pub fn param_count(sizes: &[u16]) -> usize {
+    sizes
+        .windows(2)
+        .map(|w| (w[0] as usize + 1) * w[1] as usize)
+        .sum()
+}
+
+/// Checks a header's shape (everything but the parameters themselves)
+/// against the format's `magic`.
+pub(crate) fn check_shape(h: &Header, magic: [u8; 4]) -> Result<(), WeightError> {
+    if h.magic != magic {
+        return Err(WeightError::BadMagic);
+    }
+    if h.version != FORMAT_VERSION {
+        return Err(WeightError::UnsupportedVersion { found: h.version });
+    }
+    let sizes = &h.sizes;
+    if sizes.len() < 2 {
+        return Err(WeightError::Shape("fewer than one layer"));
+    }
+    if sizes.iter().any(|&s| s == 0 || s as usize > MAX_WIDTH) {
+        return Err(WeightError::Shape("a layer width is 0 or above MAX_WIDTH"));
+    }
+    if sizes[0] != h.obs_dim {
+        return Err(WeightError::Shape("first layer width differs from obs_dim"));
+    }
+    if h.action_dim as usize != ACTION_DIM {
+        return Err(WeightError::Shape("action_dim is not 3"));
+    }
+    if sizes[sizes.len() - 1] as usize != h.head.outputs(ACTION_DIM) {
+        return Err(WeightError::Shape(
+            "last layer width does not match the head",
+        ));
+    }
+    let hidden = sizes.len() - 2;
+    if h.pfam_mask >> hidden != 0 {
+        return Err(WeightError::Shape(
+            "PFAM placed after a layer that is not hidden",
+        ));
+    }
+    for l in 0..hidden {
+        if h.pfam_mask & (1 << l) != 0 && sizes[l + 1] < 2 {
+            return Err(WeightError::Shape("PFAM needs at least 2 units"));
+        }
+    }
+    if h.pfam_mask != 0 && !(h.pfam_lambda.is_finite() && h.pfam_lambda > 0.0) {
+        return Err(WeightError::Shape("PFAM lambda must be finite and > 0"));
+    }
+    Ok(())
+}
+
+/// Writes a blob for `header` (its `checksum` is computed here) and
+/// `params_le` (little-endian `f32` bytes) into `out`; returns the length.
+pub fn encode(header: &Header, params_le: &[u8], out: &mut [u8]) -> Result<usize, WeightError> {
+    encode_as(
+        header,
+        params_le,
+        out,
+        MAGIC,
+        4 * param_count(&header.sizes),
+    )
+}
+
+/// [`encode`] for a format with its own `magic` and parameter length.
+pub(crate) fn encode_as(
+    header: &Header,
+    params_le: &[u8],
+    out: &mut [u8],
+    magic: [u8; 4],
+    expected: usize,
+) -> Result<usize, WeightError> {
+    let mut header = header.clone();
+    header.checksum = crc32(params_le);
+    check_shape(&header, magic)?;
+    if params_le.len() != expected {
+        return Err(WeightError::ParamLength {
+            expected,
+            found: params_le.len(),
+        });
+    }
+    // Choose the padding that puts the parameter bytes at a multiple of 4:
+    // the parameters start right after the blob minus their own length.
+    let zeros = [0u8; 3];
+    for pad in 0..4 {
+        let blob = Blob {
+            header: header.clone(),
+            pad: &zeros[..pad],
+            params: params_le,
+        };
+        let used = postcard::to_slice(&blob, out)
+            .map(|used| used.len())
+            .map_err(|_| WeightError::BufferTooSmall)?;
+        if (used - params_le.len()) % 4 == 0 {
+            return Ok(used);
+        }
+    }
+    // Four consecutive pad lengths cover every residue mod 4.
+    Err(WeightError::Malformed)
+}
+
+/// Decodes a blob of the format with `magic` and checks everything but the
+/// parameter values: shape, padding, trailing bytes, length (`param_len`
+/// of the sizes), checksum.
+pub(crate) fn decode_as<'a>(
+    bytes: &'a [u8],
+    magic: [u8; 4],
+    param_len: impl Fn(&[u16]) -> usize,
+) -> Result<Blob<'a>, WeightError> {
+    let (blob, rest): (Blob<'a>, &[u8]) =
+        postcard::take_from_bytes(bytes).map_err(|e| match e {
+            postcard::Error::DeserializeUnexpectedEnd => WeightError::Truncated,
+            _ => WeightError::Malformed,
+        })?;
+    check_shape(&blob.header, magic)?;
+    if blob.pad.len() > 3 {
+        return Err(WeightError::Shape("more than 3 padding bytes"));
+    }
+    if !rest.is_empty() {
+        return Err(WeightError::TrailingBytes(rest.len()));
+    }
+    let expected = param_len(&blob.header.sizes);
+    if blob.params.len() != expected {
+        return Err(WeightError::ParamLength {
+            expected,
+            found: blob.params.len(),
+        });
+    }
+    let found = crc32(blob.params);
+    if found != blob.header.checksum {
+        return Err(WeightError::Checksum {
+            expected: blob.header.checksum,
+            found,
+        });
+    }
+    Ok(blob)
+}
+
+#[inline]
+pub(crate) fn le_f32(c: &[u8]) -> f32 {
+    match c {
+        [a, b, c, d] => f32::from_le_bytes([*a, *b, *c, *d]),
+        _ => 0.0,
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A small net: 4 -> 5 -> 5 -> 6 with PFAM after the first hidden layer,
+    /// parameters `p_k = 0.1 sin(k)`.
+    pub(crate) fn small() -> (Header, std::vec::Vec<u8>) {
+        let mut sizes = heapless::Vec::new();
+        for s in [4u16, 5, 5, 6] {
+            sizes.push(s).unwrap();
+        }
+        let h = Header {
+            magic: MAGIC,
+            version: FORMAT_VERSION,
+            observation: ObservationMode::Paper,
+            obs_dim: 4,
+            action_dim: 3,
+            head: Head::Gaussian,
+            sizes,
+            pfam_mask: 1,
+            pfam_lambda: 1e-4,
+            checksum: 0,
+        };
+        let n = param_count(&h.sizes);
+        let params: std::vec::Vec<u8> = (0..n)
+            .flat_map(|k| (0.1 * (k as f32).sin()).to_le_bytes())
+            .collect();
+        (h, params)
+    }
+
+    /// [`small`] encoded.
+    pub(crate) fn blob() -> std::vec::Vec<u8> {
+        let (h, p) = small();
+        let mut out = std::vec![0u8; 4096];
+        let n = encode(&h, &p, &mut out).unwrap();
+        out.truncate(n);
+        out
+    }
+
+    /// The committed version-1 encoding of [`small`].
+    const GOLDEN_V1: &[u8] = include_bytes!("../tests/golden/small-v1.bin");
+
+    #[test]
+    fn golden_v1_blob_is_byte_exact() {
+        if std::env::var_os("AEROCHARGE_BLESS_GOLDEN").is_some() {
+            // only for a deliberate new format (with a new FORMAT_VERSION)
+            std::fs::write("tests/golden/small-v1.bin", blob()).unwrap();
+            return;
+        }
+        // the encoder writes exactly the committed bytes ...
+        assert_eq!(blob(), GOLDEN_V1, "the v1 encoding changed");
+        // ... whose layout is the documented one: postcard varints and the
+        // magic first, the parameters last and 4-aligned
+        // magic; version 1 and the observation mode (Paper = variant 0) as
+        // varints; obs_dim 4, action_dim 3, head 0 (Gaussian); 4 sizes
+        assert_eq!(
+            &GOLDEN_V1[..14],
+            b"ACPW\x01\x00\x04\x03\x00\x04\x04\x05\x05\x06"
+        );
+        let (h, p) = small();
+        let (decoded, rest): (Blob, &[u8]) = postcard::take_from_bytes(GOLDEN_V1).unwrap();
+        assert!(rest.is_empty());
+        assert_eq!(
+            decoded.header,
+            Header {
+                checksum: crc32(&p),
+                ..h
+            }
+        );
+        assert_eq!(decoded.params, &p[..]);
+        let at = GOLDEN_V1.len() - p.len();
+        assert_eq!(at % 4, 0);
+        assert_eq!(&GOLDEN_V1[at..], &p[..]);
+        // 91 parameters of 4 bytes after a 28-byte header (with padding)
+        assert_eq!(GOLDEN_V1.len(), 28 + 4 * 91);
+    }
+
+    #[test]
+    fn header_fits_only_its_observation() {
+        let (h, _) = small(); // 4 inputs, paper layout: 2 + 2 N with N = 1
+        let one = Scenario {
+            n_sensors: 1,
+            sensors: heapless::Vec::new(),
+            ..Scenario::default()
+        };
+        assert_eq!(h.check_fits(&one), Ok(()));
+        let e = h.check_fits(&Scenario::default()).unwrap_err(); // 42 values
+        assert_eq!(
+            (e.policy_dim, e.scenario_dim, e.scenario_mode),
+            (4, 42, ObservationMode::Paper)
+        );
+        assert_eq!(
+            e.to_string(),
+            "policy takes Paper observations of 4 values; the scenario gives Paper with 42"
+        );
+        let extended = Scenario {
+            observation: ObservationMode::Extended,
+            ..one
+        };
+        let e = h.check_fits(&extended).unwrap_err();
+        assert_eq!(e.scenario_mode, ObservationMode::Extended);
+    }
+
+    #[test]
+    fn round_trip() {
+        let b = blob();
+        let (h, p) = small();
+        let decoded = decode_as(&b, MAGIC, |s| 4 * param_count(s)).unwrap();
+        assert_eq!(decoded.header.sizes, h.sizes);
+        assert_eq!(decoded.header.checksum, crc32(&p));
+        assert_eq!(decoded.params, &p[..]);
+    }
+
+    #[test]
+    fn param_count_by_hand() {
+        // (4 + 1) 5 + (5 + 1) 5 + (5 + 1) 6 = 25 + 30 + 36
+        assert_eq!(param_count(&[4, 5, 5, 6]), 91);
+        assert_eq!(
+            param_count(&[42, 256, 256, 6]),
+            43 * 256 + 257 * 256 + 257 * 6
+        );
+    }
+
+    proptest! {
+        #[test]
+        fn decoding_never_panics_on_any_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
+            let _ = decode_as(&bytes, MAGIC, |s| 4 * param_count(s));
+        }
+    }
+}

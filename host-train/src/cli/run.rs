@@ -1,0 +1,219 @@
+//! `scenario`, `trace`, `evaluate`, `quantize` and `diagnose`: the
+//! subcommands that run episodes of a scenario.
+
+use std::path::{Path, PathBuf};
+
+use aerocharge_train::{evaluate, export, scenario_file, trace, train};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use super::{emit, emitln, load_policy, load_scenario, policy_blob, progress, read, write_json};
+
+/// `scenario`.
+#[derive(Args)]
+pub struct ScenarioArgs {
+    /// Scenario TOML (missing keys take docs/model.md's defaults).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+}
+
+/// Prints the effective scenario, the drawn BLS positions included.
+pub fn scenario(a: ScenarioArgs) -> Result<()> {
+    let s = load_scenario(&a.scenario)?;
+    emit(&scenario_file::to_toml(&scenario_file::with_drawn_sensors(
+        &s,
+    )?))
+}
+
+/// `trace`.
+#[derive(Args)]
+pub struct TraceArgs {
+    /// Scenario TOML.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Action CSV, one row per slot, values in [-1, 1].
+    #[arg(long)]
+    actions: PathBuf,
+    /// Episode seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output CSV (default: stdout).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// Replays an action CSV and writes the per-slot CSV.
+pub fn trace(a: TraceArgs) -> Result<()> {
+    let s = load_scenario(&a.scenario)?;
+    let actions = trace::read_actions(&a.actions)?;
+    let m = match &a.out {
+        Some(path) => {
+            let file = std::fs::File::create(path)
+                .with_context(|| format!("{}: cannot create", path.display()))?;
+            trace::run_trace(&s, &actions, a.seed, file, &a.actions, path)?
+        }
+        None => {
+            let out = std::io::stdout().lock();
+            trace::run_trace(&s, &actions, a.seed, out, &a.actions, Path::new("stdout"))?
+        }
+    };
+    eprintln!(
+        "{} slots: f1 = {:.1} bit, f2 = {:.1} J, f1/f2 = {:.4} bit/J, data = {:.1} bit, jain = {:.4}",
+        m.slots, m.f1, m.f2, m.f1_over_f2, m.total_data_bits, m.final_jain
+    );
+    Ok(())
+}
+
+/// `evaluate`.
+#[derive(Args)]
+pub struct EvaluateArgs {
+    /// Policy: tour, greedy, random, hover, or a weight file (policy.bin, policy-best.bin)
+    /// run through the kernel. Several (`--policy A B ...`) are compared on the same seeds.
+    #[arg(long, num_args = 1.., required = true)]
+    policy: Vec<String>,
+    /// Number of episodes (seeds seed, seed+1, ...).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    episodes: u64,
+    /// Scenario TOML.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// First episode seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Write the summary and every episode as JSON.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Also write the first episode's per-slot CSV (the columns of `trace`).
+    #[arg(long)]
+    trace: Option<PathBuf>,
+}
+
+/// Evaluates one policy, or compares several on the same seeds.
+pub fn evaluate(a: EvaluateArgs) -> Result<()> {
+    let s = load_scenario(&a.scenario)?;
+    if a.policy.len() > 1 && a.trace.is_some() {
+        bail!("--trace takes one --policy");
+    }
+    let episodes = a.episodes as usize;
+    let mut all = Vec::new();
+    for n in &a.policy {
+        let blob = policy_blob(n)?;
+        let mut p = load_policy(n, blob.as_deref(), &s)?;
+        let bar = progress(a.episodes, "episodes");
+        all.push(evaluate::evaluate(
+            &s,
+            n,
+            p.as_mut(),
+            episodes,
+            a.seed,
+            || bar.inc(1),
+        )?);
+        bar.finish_and_clear();
+        if let Some(path) = &a.trace {
+            let mut env = aerocharge_core::Env::new(s.clone())?;
+            let text = evaluate::trace_episode(&mut env, p.as_mut(), a.seed)?;
+            std::fs::write(path, text)
+                .with_context(|| format!("{}: cannot write", path.display()))?;
+        }
+    }
+    match all.as_slice() {
+        [e] => emit(&e.table())?,
+        _ => emit(&evaluate::compare(&all))?,
+    }
+    match (a.out, all.as_slice()) {
+        (Some(path), [e]) => write_json(&path, e),
+        (Some(path), _) => write_json(&path, &all),
+        (None, _) => Ok(()),
+    }
+}
+
+/// `quantize`.
+#[derive(Args)]
+pub struct QuantizeArgs {
+    /// Float weight file (policy.bin).
+    #[arg(long)]
+    policy: PathBuf,
+    /// Int8 weight file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Scenario TOML for the evaluation.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Random observations for the action-error report.
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
+    samples: u64,
+    /// Episodes for the f1 comparison.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    episodes: u64,
+}
+
+/// Quantizes a float blob and reports what it costs.
+pub fn quantize(a: QuantizeArgs) -> Result<()> {
+    let s = load_scenario(&a.scenario)?;
+    let blob = read(&a.policy)?;
+    let q8 = export::quantize_blob(&blob).with_context(|| a.policy.display().to_string())?;
+    std::fs::write(&a.out, &q8).with_context(|| format!("{}: cannot write", a.out.display()))?;
+    let (samples, episodes) = (a.samples as usize, a.episodes as usize);
+    let r = export::quantize_report(&blob, &q8, &s, samples, episodes)?;
+    emitln(&format!(
+        "{}: {} bytes (float {} bytes); action error over {samples} uniform observations: max {:.3e}, mean {:.3e}",
+        a.out.display(),
+        r.q8_bytes,
+        r.f32_bytes,
+        r.uniform_max,
+        r.uniform_mean
+    ))?;
+    emitln(&format!(
+        "action error along the float policy's trajectories ({samples} states): max {:.3e}, mean {:.3e}",
+        r.trajectory_max, r.trajectory_mean
+    ))?;
+    emitln(&format!(
+        "f1 over {episodes} episodes: float {:.1}, int8 {:.1} ({:+.2} %)",
+        r.f1_f32,
+        r.f1_q8,
+        r.f1_change_pct()
+    ))
+}
+
+/// `diagnose`.
+#[derive(Args)]
+pub struct DiagnoseArgs {
+    /// Run directory (its checkpoint.bin).
+    #[arg(long)]
+    run: PathBuf,
+    /// Episodes flown with the exploring policy (evaluation seeds).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    episodes: u64,
+    /// Width of the reported slot ranges.
+    #[arg(long, default_value_t = 25)]
+    bucket: u32,
+    /// Write the report as JSON.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// A SAC run's critic against Monte-Carlo returns.
+pub fn diagnose(a: DiagnoseArgs) -> Result<()> {
+    let ck = train::Checkpoint::read(&a.run)?;
+    let od = ck.scenario.observation_len();
+    let Some(aerocharge_train::algo::Learner::Sac(mut sac)) =
+        ck.config.learner(ck.learner.clone(), od)
+    else {
+        bail!("{}: diagnose reads SAC runs only", a.run.display());
+    };
+    let mut rng = aerocharge_core::rng::seeded(0xD1A6);
+    let rep = aerocharge_train::diagnose::q_against_mc(
+        &mut sac,
+        &ck.scenario,
+        a.episodes as usize,
+        train::EVAL_SEED,
+        ck.config.reward_scale,
+        a.bucket,
+        &mut rng,
+    )?;
+    emit(&rep.table())?;
+    match a.out {
+        Some(path) => write_json(&path, &rep),
+        None => Ok(()),
+    }
+}
