@@ -1091,23 +1091,38 @@ mod tests {
         if let AlgoConfig::Td3(c) = &mut cfg.algo {
             c.gamma = 1.5;
         }
-        assert!(cfg.validate().unwrap_err().to_string().contains("td3.gamma"));
+        assert!(cfg
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("td3.gamma"));
         let mut cfg = TrainConfig::preset("tqc").unwrap();
         if let AlgoConfig::Tqc(c) = &mut cfg.algo {
             c.drop_per_critic = c.n_quantiles;
         }
-        assert!(cfg.validate().unwrap_err().to_string().contains("tqc.drop_per_critic"));
+        assert!(cfg
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("tqc.drop_per_critic"));
         // config.toml holds the chosen algorithm's table only, and reads back
         let dir = tmp("tables");
         std::fs::create_dir_all(&dir).unwrap();
         let cfg = TrainConfig::preset("td3").unwrap();
         let text = config_toml(&cfg, &Scenario::default());
-        assert!(text.contains("[train.td3]") && !text.contains("[train.sac]"), "{text}");
+        assert!(
+            text.contains("[train.td3]") && !text.contains("[train.sac]"),
+            "{text}"
+        );
         let path = dir.join("td3.toml");
         std::fs::write(&path, &text).unwrap();
         assert_eq!(load_train_config(&path).unwrap(), cfg);
         // another algorithm's table is refused, not silently dropped
-        std::fs::write(&path, "[train]\nalgo = \"td3\"\n[train.sac]\npfam = false\n").unwrap();
+        std::fs::write(
+            &path,
+            "[train]\nalgo = \"td3\"\n[train.sac]\npfam = false\n",
+        )
+        .unwrap();
         let e = load_train_config(&path).unwrap_err().to_string();
         assert!(e.contains("[train.sac] is given but algo = \"td3\""), "{e}");
         // and a checkpoint's config round-trips through postcard

@@ -407,9 +407,19 @@ fn sitl_and_bridge_reject_bad_settings() {
     for (cmd, flag, bad, choices) in [
         ("bridge", "--end", "hover", &["rtl", "land"][..]),
         ("bridge", "--autopilot", "inav", &["ardupilot", "px4"][..]),
-        ("bridge", "--on-signal", "panic", &["rtl", "land", "loiter"][..]),
+        (
+            "bridge",
+            "--on-signal",
+            "panic",
+            &["rtl", "land", "loiter"][..],
+        ),
         ("sitl", "--dynamics", "plane", &["copter", "agile"][..]),
-        ("train", "--algo", "dqn", &["sac-ppv", "sac", "td3", "tqc", "ppo"][..]),
+        (
+            "train",
+            "--algo",
+            "dqn",
+            &["sac-ppv", "sac", "td3", "tqc", "ppo"][..],
+        ),
     ] {
         let mut args = vec![cmd, flag, bad];
         args.extend_from_slice(match cmd {

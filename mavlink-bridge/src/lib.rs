@@ -60,7 +60,7 @@ pub mod sitl;
 pub use bridge::{
     Bridge, BridgeConfig, BridgeError, BridgeReport, EndAction, Outcome, SignalAction,
 };
-pub use sitl::{Dynamics, Sitl, SitlConfig, SitlReport};
+pub use sitl::{Dynamics, Sitl, SitlConfig, SitlReport, VehicleEventKind};
 
 pub use autopilot::Autopilot;
 

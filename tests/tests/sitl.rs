@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use aerocharge_core::weights::Head;
 use aerocharge_core::{MotionMode, ObservationMode, Scenario};
-use aerocharge_mavlink_bridge::bridge::{BridgeEvent, EventKind, Outcome, SignalAction};
+use aerocharge_mavlink_bridge::bridge::{BridgeEvent, EventKind, Outcome, SignalAction, Timeout};
 use aerocharge_mavlink_bridge::sitl::Dynamics;
 use aerocharge_mavlink_bridge::{
     Autopilot, Bridge, BridgeConfig, BridgeError, BridgeReport, EndAction, Link, Sitl, SitlConfig,
@@ -570,9 +570,10 @@ fn a_vehicle_that_never_gets_ready_times_out_by_name() {
     b.ready_timeout_s = 8.0;
     let f = fly(s, b, Duration::from_secs(30), Duration::ZERO);
     match f.bridge {
-        Err(BridgeError::Timeout(why)) => {
-            assert_eq!(why, "vehicle not ready within 8 s: no LOCAL_POSITION_NED")
-        }
+        Err(e @ BridgeError::Timeout(Timeout::NotReady { .. })) => assert_eq!(
+            e.to_string(),
+            "vehicle not ready within 8 s: no LOCAL_POSITION_NED"
+        ),
         other => panic!("expected a timeout, got {:?}", other.map(|r| r.outcome)),
     }
 }

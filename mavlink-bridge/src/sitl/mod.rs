@@ -82,400 +82,11 @@ use crate::frame::AreaFrame;
 use crate::link::{Link, LinkStats};
 use crate::msg;
 
-/// How the simulated vehicle moves.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Dynamics {
-    /// ArduCopter's position controller with its default parameters
-    /// ([`CopterParams`]), as a real ArduPilot SITL flew (`docs/mavlink.md`):
-    /// the `ardupilot` flavour's default.
-    Copter,
-    /// An agile point (`max_speed_mps` 30, `max_accel_mps2` 40, `k_p` 6) that
-    /// tracks a slot's step within the slot: the `px4` flavour's default, and
-    /// the explicit option for tests of the link rather than of the vehicle.
-    Agile,
-}
+mod config;
+mod report;
 
-impl std::str::FromStr for Dynamics {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "copter" => Ok(Dynamics::Copter),
-            "agile" => Ok(Dynamics::Agile),
-            _ => Err(format!("`{s}`: choose copter or agile")),
-        }
-    }
-}
-
-/// ArduCopter's parameters (4.x defaults, their names in brackets) that
-/// [`Dynamics::Copter`] follows.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CopterParams {
-    /// Horizontal controller: `WPNAV_SPEED` 10 m/s, `WPNAV_ACCEL` 2.5 m/s^2,
-    /// `PSC_JERK_XY` 5 m/s^3, `PSC_POSXY_P` 1, `PSC_VELXY_P` 2.
-    pub horizontal: CopterLimits,
-    /// Climb rate limit (`WPNAV_SPEED_UP`), m/s [2.5].
-    pub climb_mps: f32,
-    /// Descent rate limit above `land_alt_low_m` (`WPNAV_SPEED_DN`), m/s [1.5].
-    pub descent_mps: f32,
-    /// Vertical acceleration limit (`WPNAV_ACCEL_Z`), m/s^2 [1].
-    pub accel_z_mps2: f32,
-    /// Vertical position gain (`PSC_POSZ_P`), 1/s [1].
-    pub pos_z_gain: f32,
-    /// Final descent rate below `land_alt_low_m` (`LAND_SPEED`), m/s [0.5].
-    pub land_speed_mps: f32,
-    /// Altitude of the slow final descent (`LAND_ALT_LOW`), m [10].
-    pub land_alt_low_m: f32,
-    /// Loiter above home before RTL's descent (`RTL_LOIT_TIME`), s [5].
-    pub rtl_loiter_s: f64,
-    /// Lowest altitude RTL returns at (`RTL_ALT`), m [15].
-    pub rtl_alt_m: f32,
-    /// From NAV_TAKEOFF to the climb (motor spool-up, take-off ramp), s [2].
-    pub takeoff_delay_s: f64,
-    /// From touchdown to the land detector's disarm, s [1].
-    pub disarm_delay_s: f64,
-}
-
-impl Default for CopterParams {
-    fn default() -> Self {
-        CopterParams {
-            horizontal: CopterLimits::ARDUCOPTER,
-            climb_mps: 2.5,
-            descent_mps: 1.5,
-            accel_z_mps2: 1.0,
-            pos_z_gain: 1.0,
-            land_speed_mps: 0.5,
-            land_alt_low_m: 10.0,
-            rtl_loiter_s: 5.0,
-            rtl_alt_m: 15.0,
-            takeoff_delay_s: 2.0,
-            disarm_delay_s: 1.0,
-        }
-    }
-}
-
-/// The simulated vehicle's settings. Defaults in brackets.
-#[derive(Clone, Debug)]
-pub struct SitlConfig {
-    /// Which autopilot to imitate.
-    pub flavour: Autopilot,
-    /// How the vehicle moves [`Dynamics::Copter`; [`SitlConfig::for_flavour`]
-    /// gives PX4 [`Dynamics::Agile`]].
-    pub dynamics: Dynamics,
-    /// The copter's parameters (with [`Dynamics::Copter`]).
-    pub copter: CopterParams,
-    /// Seconds after boot before the EKF navigates on GPS, s [40, as
-    /// ArduPilot SITL's first LOCAL_POSITION_NED at 41.4-41.7 s]: until then
-    /// no position is sent, arming fails its pre-arm check, and STATUSTEXT
-    /// tells the progress ("GPS 1: detected" at a quarter, "EKF3 IMU0 origin
-    /// set" at half, "EKF3 IMU0 is using GPS" at the end). 0 for quick tests.
-    pub ready_delay_s: f64,
-    /// Boot already flying at this altitude (m), armed, in the mission mode,
-    /// ready: a vehicle that a bridge re-attaches to [none].
-    pub start_airborne_m: Option<f32>,
-    /// The BLS field and slot timing [`Scenario::default`].
-    pub scenario: Scenario,
-    /// Episode seed of the BLS field (as `aerocharge evaluate --seed`) [0].
-    pub seed: u64,
-    /// Area coordinates of home, the NED origin, m [the scenario's
-    /// `uav_start_m`].
-    pub origin_m: Option<[f32; 2]>,
-    /// Simulated seconds per wall second [1].
-    pub speedup: f64,
-    /// Probability that a message (either direction) is lost [0].
-    pub drop: f32,
-    /// Probability that line noise follows an outbound message [0]: random
-    /// bytes, frames with unknown message ids, and CRC-valid frames that do
-    /// not decode (an invalid enum), all of which the peer must skip.
-    pub noise: f32,
-    /// Added one-way latency, s [0].
-    pub latency_s: f64,
-    /// Link blackout `[start, end)`, s after the episode start `t0`.
-    pub blackout: Option<(f64, f64)>,
-    /// A "pilot" switches to the hold mode this many seconds after `t0`.
-    pub pilot_takeover_s: Option<f64>,
-    /// Seed of the fault injector [1].
-    pub fault_seed: u64,
-    /// Horizontal speed limit, m/s [30]: the rotary-wing model's speed
-    /// range; one slot of the MDP may ask for up to `sqrt(2) 20 m` per second.
-    pub max_speed_mps: f32,
-    /// Horizontal acceleration limit, m/s^2 [40].
-    pub max_accel_mps2: f32,
-    /// Position-loop gain `k_p`, 1/s [6].
-    pub position_gain: f32,
-    /// Climb rate limit, m/s [5].
-    pub climb_mps: f32,
-    /// Descent rate limit, m/s [3].
-    pub descent_mps: f32,
-    /// Seconds after boot during which pre-arm checks fail [2].
-    pub prearm_s: f64,
-    /// Physics rate, Hz [200].
-    pub physics_hz: f64,
-    /// Give up after this many simulated seconds [1200].
-    pub max_time_s: f64,
-}
-
-impl SitlConfig {
-    /// The defaults for `flavour`: ArduPilot flies [`Dynamics::Copter`], PX4
-    /// (not measured against a real PX4) [`Dynamics::Agile`].
-    pub fn for_flavour(flavour: Autopilot) -> SitlConfig {
-        SitlConfig {
-            flavour,
-            dynamics: match flavour {
-                Autopilot::ArduPilot => Dynamics::Copter,
-                Autopilot::Px4 => Dynamics::Agile,
-            },
-            ..SitlConfig::default()
-        }
-    }
-
-    /// The agile vehicle, ready at once: for tests of the link and the
-    /// bridge's logic rather than of the vehicle's dynamics.
-    pub fn agile(flavour: Autopilot) -> SitlConfig {
-        SitlConfig {
-            flavour,
-            dynamics: Dynamics::Agile,
-            ready_delay_s: 0.0,
-            ..SitlConfig::default()
-        }
-    }
-}
-
-impl Default for SitlConfig {
-    fn default() -> Self {
-        SitlConfig {
-            flavour: Autopilot::ArduPilot,
-            dynamics: Dynamics::Copter,
-            copter: CopterParams::default(),
-            ready_delay_s: 40.0,
-            start_airborne_m: None,
-            scenario: Scenario::default(),
-            seed: 0,
-            origin_m: None,
-            speedup: 1.0,
-            drop: 0.0,
-            noise: 0.0,
-            latency_s: 0.0,
-            blackout: None,
-            pilot_takeover_s: None,
-            fault_seed: 1,
-            max_speed_mps: 30.0,
-            max_accel_mps2: 40.0,
-            position_gain: 6.0,
-            climb_mps: 5.0,
-            descent_mps: 3.0,
-            prearm_s: 2.0,
-            physics_hz: 200.0,
-            max_time_s: 1200.0,
-        }
-    }
-}
-
-/// A setting outside its range.
-#[derive(Debug, thiserror::Error)]
-pub enum SitlError {
-    /// A field of [`SitlConfig`] is out of range.
-    #[error("sitl setting `{field}` = {value}: allowed {allowed}")]
-    Config {
-        /// The field.
-        field: &'static str,
-        /// Its value.
-        value: String,
-        /// What it may be.
-        allowed: &'static str,
-    },
-    /// The scenario does not validate.
-    #[error(transparent)]
-    Scenario(#[from] ScenarioError),
-}
-
-impl SitlConfig {
-    /// Checks every setting, naming the first bad one.
-    pub fn validate(&self) -> Result<(), SitlError> {
-        let bad = |field, value: String, allowed| {
-            Err(SitlError::Config {
-                field,
-                value,
-                allowed,
-            })
-        };
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        if !pos(self.speedup) || self.speedup > 1000.0 {
-            return bad("speedup", self.speedup.to_string(), "in (0, 1000]");
-        }
-        if !(0.0..=1.0).contains(&self.drop) {
-            return bad("drop", self.drop.to_string(), "in [0, 1]");
-        }
-        if !(0.0..=1.0).contains(&self.noise) {
-            return bad("noise", self.noise.to_string(), "in [0, 1]");
-        }
-        if !(self.latency_s.is_finite() && (0.0..=10.0).contains(&self.latency_s)) {
-            return bad("latency_s", self.latency_s.to_string(), "in [0, 10] s");
-        }
-        if let Some((a, b)) = self.blackout {
-            if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b) {
-                return bad("blackout", format!("{a}..{b}"), "T0..T1 with 0 <= T0 < T1");
-            }
-        }
-        if let Some(t) = self.pilot_takeover_s {
-            if !(t.is_finite() && t >= 0.0) {
-                return bad("pilot_takeover_s", t.to_string(), ">= 0");
-            }
-        }
-        for (field, v) in [
-            ("max_speed_mps", self.max_speed_mps),
-            ("max_accel_mps2", self.max_accel_mps2),
-            ("position_gain", self.position_gain),
-            ("climb_mps", self.climb_mps),
-            ("descent_mps", self.descent_mps),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(field, v.to_string(), "> 0");
-            }
-        }
-        let c = &self.copter;
-        for (field, v) in [
-            ("copter.horizontal.speed_mps", c.horizontal.speed_mps),
-            ("copter.horizontal.accel_mps2", c.horizontal.accel_mps2),
-            ("copter.horizontal.jerk_mps3", c.horizontal.jerk_mps3),
-            ("copter.horizontal.pos_gain", c.horizontal.pos_gain),
-            ("copter.horizontal.vel_gain", c.horizontal.vel_gain),
-            ("copter.climb_mps", c.climb_mps),
-            ("copter.descent_mps", c.descent_mps),
-            ("copter.accel_z_mps2", c.accel_z_mps2),
-            ("copter.pos_z_gain", c.pos_z_gain),
-            ("copter.land_speed_mps", c.land_speed_mps),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(field, v.to_string(), "> 0");
-            }
-        }
-        for (field, v) in [
-            ("copter.rtl_loiter_s", c.rtl_loiter_s),
-            ("copter.takeoff_delay_s", c.takeoff_delay_s),
-            ("copter.disarm_delay_s", c.disarm_delay_s),
-            ("copter.land_alt_low_m", f64::from(c.land_alt_low_m)),
-            ("copter.rtl_alt_m", f64::from(c.rtl_alt_m)),
-            ("ready_delay_s", self.ready_delay_s),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(field, v.to_string(), ">= 0");
-            }
-        }
-        if let Some(a) = self.start_airborne_m {
-            if !(a.is_finite() && a > 1.0 && a <= 500.0) {
-                return bad("start_airborne_m", a.to_string(), "in (1, 500] m");
-            }
-        }
-        if !(self.prearm_s.is_finite() && self.prearm_s >= 0.0) {
-            return bad("prearm_s", self.prearm_s.to_string(), ">= 0");
-        }
-        if !pos(self.physics_hz) || self.physics_hz > 10_000.0 {
-            return bad("physics_hz", self.physics_hz.to_string(), "in (0, 10000]");
-        }
-        if !pos(self.max_time_s) {
-            return bad("max_time_s", self.max_time_s.to_string(), "> 0");
-        }
-        if let Some(o) = self.origin_m {
-            if !AreaFrame::valid_origin(&self.scenario, o) {
-                return bad("origin_m", format!("{o:?}"), "inside the area");
-            }
-        }
-        self.scenario.validate()?;
-        Ok(())
-    }
-}
-
-/// One scored slot of the flown episode.
-#[derive(Clone, Copy, Debug, serde::Serialize)]
-pub struct FlownSlot {
-    /// Slot `k`, 1-based.
-    pub slot: u32,
-    /// Vehicle position at the slot's end, area frame, m.
-    pub x_m: f32,
-    /// See `x_m`.
-    pub y_m: f32,
-    /// Altitude, m.
-    pub altitude_m: f32,
-    /// `P_U` in force, W.
-    pub p_u_w: f32,
-    /// Data collected in the slot, bit.
-    pub data_bits: f32,
-}
-
-/// A timestamped vehicle event (mode changes, commands, faults).
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct VehicleEvent {
-    /// Simulated seconds since boot.
-    pub t_s: f64,
-    /// What happened.
-    pub what: String,
-}
-
-/// What the simulated flight did and how it scored.
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct SitlReport {
-    /// Flavour flown.
-    pub flavour: Autopilot,
-    /// Episode seed of the BLS field.
-    pub seed: u64,
-    /// The episode's metrics from the flown trajectory (f1, f2, ...).
-    pub metrics: EpisodeMetrics,
-    /// Slots scored (the scenario's `T` when the episode completed).
-    pub slots_scored: u32,
-    /// Episode start `t0`, simulated s since boot (`None`: never started).
-    pub t0_s: Option<f64>,
-    /// Every scored slot.
-    pub track: Vec<FlownSlot>,
-    /// Position targets obeyed or recorded.
-    pub setpoints: u64,
-    /// Position targets refused (wrong frame, ignored position bits,
-    /// non-finite, wrong target system).
-    pub setpoints_refused: u64,
-    /// Position targets outside the area (0.5 m slack).
-    pub setpoints_outside_area: u64,
-    /// Longest gap between two position targets while in the mission
-    /// mode after the episode started, s (the re-send stream's health).
-    pub max_setpoint_gap_s: f64,
-    /// `wpt_pwr` values received.
-    pub wpt_power_msgs: u64,
-    /// `DO_SET_MODE` commands received after the pilot took over.
-    pub set_mode_after_takeover: u64,
-    /// Times PX4 left OFFBOARD because setpoints stopped.
-    pub offboard_losses: u32,
-    /// Messages lost to `drop`, inbound and outbound.
-    pub dropped: u64,
-    /// Messages lost to the blackout.
-    pub blacked_out: u64,
-    /// Bursts of line noise sent.
-    pub noise_sent: u64,
-    /// Horizontal distance flown, m.
-    pub distance_m: f64,
-    /// Highest horizontal speed, m/s.
-    pub max_speed_mps: f32,
-    /// Final custom mode and its name.
-    pub final_mode: String,
-    /// Armed at the end.
-    pub armed: bool,
-    /// On the ground at the end.
-    pub landed: bool,
-    /// Link counters.
-    pub link: LinkStats,
-    /// Link read and write errors (the vehicle goes on).
-    pub io_errors: u64,
-    /// Mode changes, commands and faults, in order.
-    pub events: Vec<VehicleEvent>,
-    /// Longest wall time between two passes of the vehicle loop, ms (how
-    /// long the host stalled the simulation).
-    pub max_loop_gap_ms: f64,
-    /// Wall time the simulated clock froze through host stalls, s.
-    pub frozen_s: f64,
-    /// Wall instants of the first and the last message the blackout ate
-    /// (tests compare them with the bridge's events).
-    #[serde(skip)]
-    pub blackout_wall: Option<(Instant, Instant)>,
-}
+pub use config::{CopterParams, Dynamics, SitlConfig, SitlError};
+pub use report::{FlownSlot, SitlReport, VehicleEvent, VehicleEventKind};
 
 /// Home of the simulated vehicle: ArduPilot SITL's default (CMAC, Canberra).
 const HOME_LAT_DEG: f64 = -35.363_262;
@@ -728,8 +339,8 @@ impl Sitl {
         self.pos[2] < -0.2
     }
 
-    fn event(&mut self, t: f64, what: String) {
-        self.report.events.push(VehicleEvent { t_s: t, what });
+    fn event(&mut self, t: f64, kind: VehicleEventKind, what: String) {
+        self.report.events.push(VehicleEvent { t_s: t, kind, what });
     }
 
     /// An I/O error, logged once per second at most (a closed TCP peer
@@ -741,10 +352,10 @@ impl Sitl {
             .events
             .iter()
             .rev()
-            .find(|e| e.what.starts_with("link "))
+            .find(|e| e.kind == VehicleEventKind::Link)
             .is_some_and(|e| t - e.t_s < 1.0);
         if !quiet {
-            self.event(t, what);
+            self.event(t, VehicleEventKind::Link, what);
         }
     }
 
@@ -758,7 +369,11 @@ impl Sitl {
             (true, None) => {
                 let w = Instant::now();
                 self.report.blackout_wall = Some((w, w));
-                self.event(now, format!("blackout {a}..{b} s after t0 begins"));
+                self.event(
+                    now,
+                    VehicleEventKind::Fault,
+                    format!("blackout {a}..{b} s after t0 begins"),
+                );
             }
             (true, Some((_, end))) => *end = Instant::now(),
             _ => {}
@@ -835,7 +450,11 @@ impl Sitl {
         match m {
             MavMessage::COMMAND_LONG(c) if Self::for_us(c.target_system, c.target_component) => {
                 let result = self.command(now, &c);
-                self.event(now, format!("{:?} -> {:?}", c.command, result));
+                self.event(
+                    now,
+                    VehicleEventKind::Command,
+                    format!("{:?} -> {:?}", c.command, result),
+                );
                 self.emit(now, msg::ack(c.command, result));
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => self.setpoint(now, &s),
@@ -854,7 +473,11 @@ impl Sitl {
                     self.t0 = Some(now);
                     self.report.t0_s = Some(now);
                     self.bridge_t0_ms = v.time_boot_ms;
-                    self.event(now, "episode starts (first wpt_pwr)".into());
+                    self.event(
+                        now,
+                        VehicleEventKind::Episode,
+                        "episode starts (first wpt_pwr)".into(),
+                    );
                 }
                 // the slot the bridge stamped: 1 + whole slots since its first
                 let slot_ms = f64::from(self.cfg.scenario.slot_s) * 1000.0;
@@ -937,6 +560,7 @@ impl Sitl {
         let ap = self.cfg.flavour;
         self.event(
             now,
+            VehicleEventKind::Mode,
             format!(
                 "mode {} -> {} ({why})",
                 ap.mode_name(self.mode),
@@ -1075,14 +699,14 @@ impl Sitl {
                         return MavResult::MAV_RESULT_DENIED;
                     }
                     self.armed = true;
-                    self.event(now, "armed".into());
+                    self.event(now, VehicleEventKind::Arming, "armed".into());
                     MavResult::MAV_RESULT_ACCEPTED
                 } else if c.param1 == 0.0 {
                     if self.airborne() && c.param2 != FORCE_DISARM {
                         return MavResult::MAV_RESULT_DENIED;
                     }
                     self.armed = false;
-                    self.event(now, "disarmed".into());
+                    self.event(now, VehicleEventKind::Arming, "disarmed".into());
                     MavResult::MAV_RESULT_ACCEPTED
                 } else {
                     MavResult::MAV_RESULT_DENIED
@@ -1258,7 +882,7 @@ impl Sitl {
                     self.armed = false;
                     self.touchdown_at = None;
                     self.takeoff_at = None;
-                    self.event(now, "landed, disarmed".into());
+                    self.event(now, VehicleEventKind::Arming, "landed, disarmed".into());
                 }
             }
         } else {
@@ -1339,7 +963,7 @@ impl Sitl {
                 let landing = self.mode == ap.land_mode() || self.mode == ap.rtl_mode();
                 if landing && self.armed {
                     self.armed = false;
-                    self.event(now, "landed, disarmed".into());
+                    self.event(now, VehicleEventKind::Arming, "landed, disarmed".into());
                 }
             }
         }
@@ -1383,7 +1007,7 @@ impl Sitl {
             });
             self.report.slots_scored += 1;
             if self.report.slots_scored == self.cfg.scenario.slots {
-                self.event(now, "episode scored".into());
+                self.event(now, VehicleEventKind::Episode, "episode scored".into());
             }
         }
     }
@@ -1402,7 +1026,7 @@ impl Sitl {
                     break;
                 }
                 self.ready_said += 1;
-                self.event(now, format!("says: {text}"));
+                self.event(now, VehicleEventKind::Says, format!("says: {text}"));
                 self.emit(now, msg::statustext(MavSeverity::MAV_SEVERITY_INFO, text));
             }
         }
@@ -1459,28 +1083,6 @@ impl Sitl {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn validation_names_the_field() {
-        let e = SitlConfig {
-            drop: 1.5,
-            ..SitlConfig::default()
-        }
-        .validate()
-        .unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            "sitl setting `drop` = 1.5: allowed in [0, 1]"
-        );
-        let e = SitlConfig {
-            blackout: Some((5.0, 2.0)),
-            ..SitlConfig::default()
-        }
-        .validate()
-        .unwrap_err();
-        assert!(e.to_string().contains("`blackout` = 5..2"), "{e}");
-        assert!(SitlConfig::default().validate().is_ok());
-    }
 
     fn guided_airborne(alt: f32) -> Sitl {
         guided_airborne_in(SitlConfig::agile(Autopilot::ArduPilot), alt)
