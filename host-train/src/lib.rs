@@ -18,6 +18,7 @@
 // `unsafe` is denied everywhere but `nn::matmul`, the checked boundary around
 // `gemm::gemm` (which takes raw pointers).
 #![deny(unsafe_code)]
+#![deny(missing_docs)]
 
 pub mod algo;
 pub mod bench;
