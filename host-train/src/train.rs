@@ -670,6 +670,19 @@ pub struct EpisodeLog {
     pub f1: f64,
 }
 
+/// What an episode's slots add up for its `metrics.csv` row.
+#[derive(Clone, Copy, Debug, Default)]
+struct Accumulated {
+    /// Sum of the updates' critic losses.
+    loss_sum: f64,
+    /// Updates made.
+    updates: u64,
+    /// Sum of the updates' mean `log pi`.
+    logp_sum: f64,
+    /// `u_1`, `u_2` components beyond [`SATURATED`].
+    saturated: u32,
+}
+
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
     let tmp = path.with_extension("tmp");
     let mut f = std::fs::File::create(&tmp).map_err(|e| io_err(&tmp, e))?;
@@ -877,68 +890,81 @@ impl Trainer {
         let start = Instant::now();
         let cfg = self.ck.config.clone();
         let k = self.ck.episodes_done;
-        let planned = (cfg.episodes as f64 * self.ck.scenario.slots as f64).max(1.0);
         let episode_seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(k as u64);
         self.env.reset(episode_seed);
         if cfg.warmup == Warmup::Tour && (self.ck.steps as usize) < cfg.learning_starts {
             // the tour plans its order once per episode, for the warm-up only
             crate::policy::Policy::reset(&mut self.tour, &self.env, episode_seed);
         }
+        let acc = if matches!(self.learner, Learner::Ppo(_)) {
+            self.on_policy_slots(&cfg)
+        } else {
+            self.off_policy_slots(&cfg)
+        };
+        self.finish_episode(&cfg, k, acc, start)
+    }
+
+    /// The slots of an on-policy (PPO) episode: act from the current
+    /// policy, store the step in the rollout, and learn from every full
+    /// rollout.
+    fn on_policy_slots(&mut self, cfg: &TrainConfig) -> Accumulated {
+        let Learner::Ppo(ppo) = &mut self.learner else {
+            unreachable!("called for PPO only");
+        };
         let n = self.ck.scenario.observation_len();
-        let mut obs = [0.0f32; OBS_MAX];
-        let mut next = [0.0f32; OBS_MAX];
+        let mut acc = Accumulated::default();
+        let (mut obs, mut next) = ([0.0f32; OBS_MAX], [0.0f32; OBS_MAX]);
+        self.env
+            .observe(&mut obs)
+            .expect("OBS_MAX fits every layout");
+        while !self.env.is_done() {
+            let (a, u, lp) = ppo.act(&obs[..n], &mut self.ck.rng);
+            acc.saturated += a[..2].iter().filter(|x| x.abs() > SATURATED).count() as u32;
+            let out = self.env.step(a).expect("tanh actions are finite");
+            self.env
+                .observe(&mut next)
+                .expect("OBS_MAX fits every layout");
+            let r = &mut self.ck.rollout;
+            r.obs.extend_from_slice(&obs[..n]);
+            r.next_obs.extend_from_slice(&next[..n]);
+            r.u.extend_from_slice(&u);
+            r.log_prob.push(lp);
+            r.rew.push((out.reward as f64 * cfg.reward_scale) as f32);
+            r.end.push(out.done);
+            obs = next;
+            self.ck.steps += 1;
+            if r.len() >= ppo.cfg.rollout {
+                let rollout = std::mem::take(&mut self.ck.rollout);
+                acc.loss_sum += ppo.update(&rollout, &mut self.ck.rng).1;
+                acc.updates += 1;
+            }
+        }
+        acc
+    }
+
+    /// The slots of an off-policy episode: the warm-up policy or the
+    /// learner acts, the transition (n-step where asked) goes to the replay,
+    /// and `updates_per_step` updates follow each step once learning starts.
+    fn off_policy_slots(&mut self, cfg: &TrainConfig) -> Accumulated {
+        let n = self.ck.scenario.observation_len();
+        let planned = (cfg.episodes as f64 * self.ck.scenario.slots as f64).max(1.0);
+        let mut acc = Accumulated::default();
+        let (mut obs, mut next) = ([0.0f32; OBS_MAX], [0.0f32; OBS_MAX]);
         self.env
             .observe(&mut obs)
             .expect("OBS_MAX fits every layout");
         let mut batch = Batch::default();
-        let (mut loss_sum, mut updates) = (0.0, 0u64);
-        let (mut logp_sum, mut saturated) = (0.0, 0u32);
         // the last n slots (obs, action, stored reward), oldest first
         let mut pending: std::collections::VecDeque<([f32; OBS_MAX], [f32; 3], f32)> =
             std::collections::VecDeque::with_capacity(cfg.n_step);
         let gamma = cfg.gamma();
         while !self.env.is_done() {
-            if let Learner::Ppo(ppo) = &mut self.learner {
-                // on-policy: act from the current policy, learn every rollout
-                let (a, u, lp) = ppo.act(&obs[..n], &mut self.ck.rng);
-                saturated += a[..2].iter().filter(|x| x.abs() > SATURATED).count() as u32;
-                let out = self.env.step(a).expect("tanh actions are finite");
-                self.env
-                    .observe(&mut next)
-                    .expect("OBS_MAX fits every layout");
-                let r = &mut self.ck.rollout;
-                r.obs.extend_from_slice(&obs[..n]);
-                r.next_obs.extend_from_slice(&next[..n]);
-                r.u.extend_from_slice(&u);
-                r.log_prob.push(lp);
-                r.rew.push((out.reward as f64 * cfg.reward_scale) as f32);
-                r.end.push(out.done);
-                obs = next;
-                self.ck.steps += 1;
-                if r.len() >= ppo.cfg.rollout {
-                    let rollout = std::mem::take(&mut self.ck.rollout);
-                    loss_sum += ppo.update(&rollout, &mut self.ck.rng).1;
-                    updates += 1;
-                }
-                continue;
-            }
             let a: [f32; 3] = if (self.ck.steps as usize) < cfg.learning_starts {
-                let uniform = |r: &mut Rng| std::array::from_fn(|_| 2.0 * rng::uniform(r) - 1.0);
-                match cfg.warmup {
-                    Warmup::Uniform => uniform(&mut self.ck.rng),
-                    Warmup::Tour => {
-                        let tour = crate::policy::Policy::act(&mut self.tour, &self.env);
-                        if (rng::uniform(&mut self.ck.rng) as f64) < cfg.warmup_epsilon {
-                            uniform(&mut self.ck.rng)
-                        } else {
-                            tour
-                        }
-                    }
-                }
+                self.warmup_action(cfg)
             } else {
                 self.learner.act(&obs[..n], &mut self.ck.rng)
             };
-            saturated += a[..2].iter().filter(|x| x.abs() > SATURATED).count() as u32;
+            acc.saturated += a[..2].iter().filter(|x| x.abs() > SATURATED).count() as u32;
             let out = self
                 .env
                 .step(a)
@@ -983,12 +1009,47 @@ impl Trainer {
                     }
                 };
                 if let Some(stats) = stats {
-                    loss_sum += stats.critic_loss;
-                    logp_sum += stats.log_prob;
-                    updates += 1;
+                    acc.loss_sum += stats.critic_loss;
+                    acc.logp_sum += stats.log_prob;
+                    acc.updates += 1;
                 }
             }
         }
+        acc
+    }
+
+    /// The warm-up's action: uniform, or the tour's with probability
+    /// `1 - warmup_epsilon`.
+    fn warmup_action(&mut self, cfg: &TrainConfig) -> [f32; 3] {
+        let uniform = |r: &mut Rng| std::array::from_fn(|_| 2.0 * rng::uniform(r) - 1.0);
+        match cfg.warmup {
+            Warmup::Uniform => uniform(&mut self.ck.rng),
+            Warmup::Tour => {
+                let tour = crate::policy::Policy::act(&mut self.tour, &self.env);
+                if (rng::uniform(&mut self.ck.rng) as f64) < cfg.warmup_epsilon {
+                    uniform(&mut self.ck.rng)
+                } else {
+                    tour
+                }
+            }
+        }
+    }
+
+    /// After episode `k`: its `metrics.csv` row, and the evaluation and
+    /// checkpoint due.
+    fn finish_episode(
+        &mut self,
+        cfg: &TrainConfig,
+        k: usize,
+        acc: Accumulated,
+        start: Instant,
+    ) -> Result<EpisodeLog, TrainError> {
+        let Accumulated {
+            loss_sum,
+            updates,
+            logp_sum,
+            saturated,
+        } = acc;
         let m = *self.env.metrics();
         self.ck.wall_s += start.elapsed().as_secs_f64();
         self.ck.episodes_done += 1;
