@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 
 use aerocharge_core::{Env, EpisodeMetrics, Scenario};
 
+use crate::csv_row::display;
+
 /// Why a trace was refused; one line naming the file and the row.
 #[derive(Debug, thiserror::Error)]
 pub enum TraceError {
@@ -136,24 +138,55 @@ pub fn slot_header(n: usize) -> String {
     header
 }
 
-/// One row of the per-slot CSV (see [`slot_header`]).
-pub fn slot_row(s: &aerocharge_core::SlotInfo, n: usize) -> String {
-    let mut row = format!(
-        "{},{},{},{},{},{},{},{},{}",
-        s.t,
-        s.position_m[0],
-        s.position_m[1],
-        s.p_u_w,
-        s.energy_propulsion_j,
-        s.energy_charging_j,
-        s.data_total_bits,
-        s.jain,
-        s.reward
-    );
-    for d in &s.data_bits[..n] {
-        row += &format!(",{d}");
+/// The fixed columns of a per-slot CSV row (see [`slot_header`]); the
+/// `data_i` columns follow.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+struct SlotRow {
+    t: u32,
+    #[serde(serialize_with = "display")]
+    x: f32,
+    #[serde(serialize_with = "display")]
+    y: f32,
+    #[serde(serialize_with = "display")]
+    p_u: f32,
+    #[serde(serialize_with = "display")]
+    energy_propulsion: f32,
+    #[serde(serialize_with = "display")]
+    energy_charging: f32,
+    #[serde(serialize_with = "display")]
+    data_total: f32,
+    #[serde(serialize_with = "display")]
+    jain: f32,
+    #[serde(serialize_with = "display")]
+    reward: f32,
+}
+
+/// A number written in its `Display` form.
+#[derive(Clone, Copy, Debug)]
+struct Shown(f32);
+
+impl serde::Serialize for Shown {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        display(&self.0, s)
     }
-    row
+}
+
+/// One row of the per-slot CSV (see [`slot_header`]), written by
+/// `csv::Writer` from the fixed columns and the per-BLS data.
+pub fn slot_row(s: &aerocharge_core::SlotInfo, n: usize) -> String {
+    let row = SlotRow {
+        t: s.t,
+        x: s.position_m[0],
+        y: s.position_m[1],
+        p_u: s.p_u_w,
+        energy_propulsion: s.energy_propulsion_j,
+        energy_charging: s.energy_charging_j,
+        data_total: s.data_total_bits,
+        jain: s.jain,
+        reward: s.reward,
+    };
+    let data: Vec<Shown> = s.data_bits[..n].iter().map(|&d| Shown(d)).collect();
+    crate::csv_row::line(&(row, data))
 }
 
 /// Runs `actions` from `reset(seed)` and writes the per-slot CSV to `out`

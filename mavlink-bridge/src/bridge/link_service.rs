@@ -21,10 +21,10 @@ impl<'p> Bridge<'p> {
         let kernel = Kernel::from_bytes(policy)?;
         kernel.header().check_fits(&cfg.scenario)?;
         let link = open(address, &cfg)?;
-        let mut log = log.map(csv_log::CsvLog);
-        if let Some(l) = log.as_mut() {
-            writeln!(l.0, "{}", csv_log::HEADER).map_err(BridgeError::Log)?;
-        }
+        let log = log
+            .map(csv_log::CsvLog::new)
+            .transpose()
+            .map_err(BridgeError::Log)?;
         let clock = Clock::new(cfg.time_scale);
         Ok(Bridge {
             frame: AreaFrame::with_origin(&cfg.scenario, cfg.origin_m),

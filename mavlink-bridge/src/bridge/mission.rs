@@ -93,7 +93,7 @@ impl<'p> Bridge<'p> {
         self.report.link = self.link.stats;
         self.report.frozen_s = self.clock.frozen().as_secs_f64();
         let flushed = match self.log.as_mut() {
-            Some(l) => l.0.flush().map_err(BridgeError::Log),
+            Some(l) => l.flush().map_err(BridgeError::Log),
             None => Ok(()),
         };
         result.and(flushed)
@@ -325,7 +325,7 @@ impl<'p> Bridge<'p> {
             };
             if let Some(l) = self.log.as_mut() {
                 // flushed every slot: a killed bridge leaves its log
-                let _ = l.slot(&rec).and_then(|()| l.0.flush());
+                let _ = l.slot(&rec).and_then(|()| l.flush());
             }
             self.report.slots.push(rec);
         }
