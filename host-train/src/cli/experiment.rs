@@ -169,37 +169,10 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
             let s = scenario_file::load(scenario.as_deref())?;
             let m = Manifest::new(budget, setup, s, seeds)?;
             m.open(&out)?;
-            if let Some(Emit::Slurm) = emit {
-                return emit_slurm(&m, &out);
+            match emit {
+                Some(Emit::Slurm) => emit_slurm(&m, &out)?,
+                None => paper(&m, &out, jobs, keep_checkpoints)?,
             }
-            let start = Instant::now();
-            let left = m.unfinished(&out).len() as u64 * m.spec.episodes as u64;
-            eprintln!(
-                "{} cells ({:?} budget, {:?} setup) in {}: {} episodes to train on {jobs} job(s)",
-                m.cells.len(),
-                budget,
-                setup,
-                out.display(),
-                left
-            );
-            let b = episode_bar(left);
-            let tick = || b.inc(1);
-            let done = |r: &CellResult, k: usize, total: usize| say(&b, &cell_line(r, k, total));
-            let stop = std::sync::atomic::AtomicBool::new(false);
-            std::thread::scope(|s| -> Result<()> {
-                // off a terminal (a log file, a batch job) the bar is hidden:
-                // a plain line every minute instead
-                if b.is_hidden() {
-                    s.spawn(|| heartbeat(&b, &stop, start));
-                }
-                let r = experiment::run_grid(&out, &m, jobs, keep_checkpoints, &tick, &done);
-                stop.store(true, std::sync::atomic::Ordering::SeqCst);
-                Ok(r?)
-            })?;
-            b.finish_and_clear();
-            let wall = start.elapsed().as_secs_f64();
-            draw(&out, false)?;
-            eprintln!("experiment wall time this call: {wall:.0} s");
         }
         ExperimentCommand::Cell {
             dir,
@@ -222,6 +195,39 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
         ExperimentCommand::Plot { dir } => draw(&dir, false)?,
         ExperimentCommand::Collect { dir } => draw(&dir, true)?,
     }
+    Ok(())
+}
+
+/// Trains the grid's unfinished cells `jobs` at a time, then draws.
+fn paper(m: &Manifest, out: &Path, jobs: usize, keep_checkpoints: bool) -> Result<()> {
+    let start = Instant::now();
+    let left = m.unfinished(out).len() as u64 * m.spec.episodes as u64;
+    eprintln!(
+        "{} cells ({:?} budget, {:?} setup) in {}: {} episodes to train on {jobs} job(s)",
+        m.cells.len(),
+        m.budget,
+        m.setup,
+        out.display(),
+        left
+    );
+    let b = episode_bar(left);
+    let tick = || b.inc(1);
+    let done = |r: &CellResult, k: usize, total: usize| say(&b, &cell_line(r, k, total));
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|s| -> Result<()> {
+        // off a terminal (a log file, a batch job) the bar is hidden:
+        // a plain line every minute instead
+        if b.is_hidden() {
+            s.spawn(|| heartbeat(&b, &stop, start));
+        }
+        let r = experiment::run_grid(out, m, jobs, keep_checkpoints, &tick, &done);
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        Ok(r?)
+    })?;
+    b.finish_and_clear();
+    let wall = start.elapsed().as_secs_f64();
+    draw(out, false)?;
+    eprintln!("experiment wall time this call: {wall:.0} s");
     Ok(())
 }
 
