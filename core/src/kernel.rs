@@ -1,8 +1,8 @@
 //! Either inference kernel, chosen by the blob's magic: the float kernel
 //! ([`crate::policy`], `b"ACPW"`) or the int8 one ([`crate::qpolicy`],
-//! `b"ACQ8"`). What evaluation and the MAVLink bridge fly, so a quantized
-//! blob works wherever a float one does there. (`firmware-sim`'s
-//! `Controller` takes the float kernel only, for now.)
+//! `b"ACQ8"`). What every consumer of a `policy.bin` (evaluation, the
+//! firmware loop, the MAVLink bridge) flies, so a quantized blob works
+//! wherever a float one does.
 
 use crate::ops::KernelError;
 use crate::policy::{PolicyNet, Scratch};
@@ -19,8 +19,9 @@ pub enum Kernel<'a> {
     Q8(QPolicyNet<'a>),
 }
 
-/// Activation storage for either kernel (no heap; about 3 KiB at the
-/// largest width).
+/// Activation storage for either kernel (no heap; 4 352 bytes at the
+/// largest width: the float kernel's two 256-value vectors and the int8
+/// kernel's two plus its 256 quantized inputs).
 #[derive(Clone, Debug, Default)]
 pub struct KernelScratch {
     f32: Scratch,

@@ -17,8 +17,8 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+use aerocharge_core::kernel::{Kernel, KernelScratch};
 use aerocharge_core::ops::SAFE_ACTION;
-use aerocharge_core::policy::{PolicyNet, Scratch};
 use aerocharge_core::weights::{FitError, WeightError};
 use aerocharge_core::{Env, EnvError, EpisodeMetrics, Scenario, ScenarioError, OBS_MAX};
 
@@ -68,11 +68,11 @@ pub struct LoopStats {
 
 /// The control loop: environment (standing in for the vehicle and the
 /// sensors), kernel, and the accounting. Fixed size; the weights are
-/// borrowed (from flash on the microcontroller).
+/// borrowed (from flash on the microcontroller), float or int8 alike.
 pub struct Controller<'w> {
     env: Env,
-    net: PolicyNet<'w>,
-    scratch: Scratch,
+    net: Kernel<'w>,
+    scratch: KernelScratch,
     obs: [f32; OBS_MAX],
     period: u64,
     budget: u64,
@@ -80,7 +80,8 @@ pub struct Controller<'w> {
 }
 
 impl<'w> Controller<'w> {
-    /// Checks the scenario and the weights (and that they fit each other).
+    /// Checks the scenario and the weights, a float (`ACPW`) or int8
+    /// (`ACQ8`) blob, and that they fit each other.
     /// `period` is the slot length in ticks, `budget` the work allowed per
     /// step (`budget <= period` on a real loop).
     pub fn new(
@@ -90,12 +91,12 @@ impl<'w> Controller<'w> {
         budget: u64,
     ) -> Result<Self, FirmwareError> {
         scenario.validate()?;
-        let net = PolicyNet::from_bytes(weights)?;
+        let net = Kernel::from_bytes(weights)?;
         net.header().check_fits(&scenario)?;
         Ok(Controller {
             env: Env::new(scenario)?,
             net,
-            scratch: Scratch::new(),
+            scratch: KernelScratch::new(),
             obs: [0.0; OBS_MAX],
             period,
             budget,
@@ -165,8 +166,8 @@ impl<'w> Controller<'w> {
         &self.env
     }
 
-    /// The kernel.
-    pub fn net(&self) -> &PolicyNet<'w> {
+    /// The kernel (float or int8, by the blob's magic).
+    pub fn kernel(&self) -> &Kernel<'w> {
         &self.net
     }
 }
@@ -267,16 +268,73 @@ mod tests {
         };
         let m = c.run_episode(9, &mut clock).unwrap();
         // the same loop by hand
-        let net = PolicyNet::from_bytes(&b).unwrap();
+        let net = aerocharge_core::policy::PolicyNet::from_bytes(&b).unwrap();
         let mut env = Env::new(Scenario::default()).unwrap();
         env.reset(9);
-        let (mut obs, mut s) = ([0.0f32; OBS_MAX], Scratch::new());
+        let (mut obs, mut s) = ([0.0f32; OBS_MAX], aerocharge_core::policy::Scratch::new());
         while !env.is_done() {
             let n = env.observe(&mut obs).unwrap();
             env.step(net.act(&obs[..n], &mut s).unwrap()).unwrap();
         }
         assert_eq!(&m, env.metrics());
         assert_eq!(c.stats().steps, 200);
+    }
+
+    /// A 42-8-6 int8 policy: per layer, `n_out` scales and biases (`f32`),
+    /// then the `i8` weights padded to 4 bytes (`core/src/qpolicy.rs`).
+    fn blob_q8() -> Vec<u8> {
+        let (sizes, mut p) = ([42usize, 8, 6], Vec::new());
+        for w in sizes.windows(2) {
+            let (ni, no) = (w[0], w[1]);
+            for o in 0..no {
+                p.extend_from_slice(&(0.002 * (o + 1) as f32).to_le_bytes());
+            }
+            for o in 0..no {
+                p.extend_from_slice(&(0.01 * o as f32 - 0.02).to_le_bytes());
+            }
+            let q: Vec<u8> = (0..ni * no)
+                .map(|k| ((k * 37 % 255) as i32 - 127) as i8 as u8)
+                .collect();
+            p.extend_from_slice(&q);
+            p.resize(p.len().next_multiple_of(4), 0);
+        }
+        let mut h = {
+            let f = blob(42);
+            aerocharge_core::policy::PolicyNet::from_bytes(&f)
+                .unwrap()
+                .header()
+                .clone()
+        };
+        h.magic = aerocharge_core::qpolicy::Q8_MAGIC;
+        let mut out = std::vec![0u8; p.len() + 256];
+        let n = aerocharge_core::qpolicy::encode_q8(&h, &p, &mut out).unwrap();
+        out.truncate(n);
+        out
+    }
+
+    #[test]
+    fn flies_an_int8_blob_as_its_own_kernel_would() {
+        let b = blob_q8();
+        let mut c = Controller::new(Scenario::default(), &b, 1, 1).unwrap();
+        assert!(c.kernel().is_q8());
+        let mut clock = Scripted {
+            times: &[0],
+            i: 0,
+            waited: Vec::new(),
+        };
+        let m = c.run_episode(9, &mut clock).unwrap();
+        // the same loop by hand, through the int8 kernel itself
+        let net = aerocharge_core::qpolicy::QPolicyNet::from_bytes(&b).unwrap();
+        let mut env = Env::new(Scenario::default()).unwrap();
+        env.reset(9);
+        let mut obs = [0.0f32; OBS_MAX];
+        let mut s = aerocharge_core::qpolicy::QScratch::new();
+        while !env.is_done() {
+            let n = env.observe(&mut obs).unwrap();
+            env.step(net.act(&obs[..n], &mut s).unwrap()).unwrap();
+        }
+        assert_eq!(&m, env.metrics());
+        assert_eq!((c.stats().steps, c.stats().refused), (200, 0));
     }
 
     #[test]

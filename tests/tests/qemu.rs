@@ -10,8 +10,10 @@
 //! (instructions per layer, loop accounting, flash and RAM) is printed.
 //!
 //! Golden layout (little-endian): `b"ACGD"`, u32 n, u32 dim, n*dim f32
-//! observations, n*3 f32 actions, u64 seed, u32 slots, 7 f32 metrics (f1,
-//! f2, total data, final Jain, lost, backlog left, return).
+//! observations, n*3 f32 actions, u64 seed, u32 slots, then the 7 f32
+//! metrics of `Metric::FIRMWARE_GOLDEN` (f1, f2, total data, final Jain,
+//! lost, backlog left, return) of the float blob's episode, and the same 7
+//! of the int8 blob's episode.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -54,7 +56,8 @@ fn golden(dir: &Path) {
     )
     .unwrap();
     std::fs::write(dir.join("policy.bin"), &blob).unwrap();
-    std::fs::write(dir.join("policy_q8.bin"), quantize_blob(&blob).unwrap()).unwrap();
+    let q8 = quantize_blob(&blob).unwrap();
+    std::fs::write(dir.join("policy_q8.bin"), &q8).unwrap();
 
     let mut g = Vec::new();
     g.extend_from_slice(b"ACGD");
@@ -77,6 +80,12 @@ fn golden(dir: &Path) {
     let m = c.run_episode(SEED, &mut Zero).unwrap();
     g.extend_from_slice(&SEED.to_le_bytes());
     g.extend_from_slice(&sc.slots.to_le_bytes());
+    for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
+        g.extend_from_slice(&m.get(metric).to_le_bytes());
+    }
+    // and the int8 blob flown by the same loop
+    let mut c = Controller::new(sc.clone(), &q8, 1, 1).unwrap();
+    let m = c.run_episode(SEED, &mut Zero).unwrap();
     for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
         g.extend_from_slice(&m.get(metric).to_le_bytes());
     }

@@ -2,8 +2,9 @@
 //!
 //! (a) Golden observations: the kernel's actions against the ones the host
 //!     trainer computed from the same weights (max abs error <= 1e-5).
-//! (b) A whole episode of core's MDP in the firmware loop, metrics against
-//!     the host's run of the same seed.
+//! (b) A whole episode of core's MDP in the firmware loop with the float
+//!     blob and another with the int8 blob, each one's metrics against the
+//!     host's run of the same loop and seed.
 //! Then the cost: instructions per inference per layer, from SysTick
 //! under `-icount shift=0` (1 instruction = 1 ns; SysTick at 25 MHz, so one
 //! tick = 40 instructions).
@@ -188,6 +189,63 @@ fn finish(t: &Tally) -> ! {
     loop {}
 }
 
+/// One episode of `blob` in the firmware loop, its metrics against the
+/// host's run of the same loop (`want`), and the loop's accounting.
+fn episode(
+    t: &mut Tally,
+    label: &str,
+    blob: &'static [u8],
+    seed: u64,
+    slots: u32,
+    want: &[f32],
+    clock: &mut SysTickClock,
+) {
+    let scenario = Scenario::default();
+    // period and budget: 25 ms of SysTick each (far above one step here)
+    let mut c = match Controller::new(scenario, blob, 625_000, 625_000) {
+        Ok(c) => c,
+        Err(_) => {
+            t.check("controller", false);
+            return;
+        }
+    };
+    let Ok(m) = c.run_episode(seed, clock) else {
+        t.check("episode runs", false);
+        return;
+    };
+    let got = aerocharge_core::Metric::FIRMWARE_GOLDEN.map(|k| m.get(k));
+    let exact = got
+        .iter()
+        .zip(want)
+        .all(|(a, b)| a.to_bits() == b.to_bits());
+    let close = got
+        .iter()
+        .zip(want)
+        .all(|(a, b)| (a - b).abs() <= 1e-4 * b.abs().max(1.0));
+    hprintln!(
+        "{} episode seed {}: f1 {} (host {}), f2 {} (host {}), bit-identical: {}",
+        label,
+        seed,
+        got[0],
+        want[0],
+        got[1],
+        want[1],
+        exact
+    );
+    let s = c.stats();
+    hprintln!(
+        "{} loop: {} steps, {} overruns, max {} instructions per step, mean {}",
+        label,
+        s.steps,
+        s.overruns,
+        s.max_ticks * INSTR_PER_TICK,
+        s.total_ticks * INSTR_PER_TICK / s.steps.max(1) as u64
+    );
+    t.check("episode slots", m.slots == slots);
+    t.check("episode metrics match the host", close);
+    t.check("no step overran its budget", s.overruns == 0);
+}
+
 #[entry]
 fn main() -> ! {
     let mut t = Tally {
@@ -275,52 +333,12 @@ fn main() -> ! {
         t.check("golden episode", false);
         finish(&t)
     };
-    let mut want = [0.0f32; aerocharge_core::Metric::FIRMWARE_GOLDEN.len()];
-    for w in want.iter_mut() {
-        *w = r.f32().unwrap_or(f32::NAN);
-    }
-    let scenario = Scenario::default();
-    // period and budget: 25 ms of SysTick each (far above one step here)
-    let mut c = match Controller::new(scenario, POLICY, 625_000, 625_000) {
-        Ok(c) => c,
-        Err(_) => {
-            t.check("controller", false);
-            finish(&t)
+    for (label, blob) in [("float", POLICY), ("int8", POLICY_Q8)] {
+        let mut want = [0.0f32; aerocharge_core::Metric::FIRMWARE_GOLDEN.len()];
+        for w in want.iter_mut() {
+            *w = r.f32().unwrap_or(f32::NAN);
         }
-    };
-    match c.run_episode(seed, &mut clock) {
-        Ok(m) => {
-            let got = aerocharge_core::Metric::FIRMWARE_GOLDEN.map(|k| m.get(k));
-            let exact = got
-                .iter()
-                .zip(&want)
-                .all(|(a, b)| a.to_bits() == b.to_bits());
-            let close = got
-                .iter()
-                .zip(&want)
-                .all(|(a, b)| (a - b).abs() <= 1e-4 * b.abs().max(1.0));
-            hprintln!(
-                "episode seed {}: f1 {} (host {}), f2 {} (host {}), bit-identical: {}",
-                seed,
-                got[0],
-                want[0],
-                got[1],
-                want[1],
-                exact
-            );
-            let s = c.stats();
-            hprintln!(
-                "loop: {} steps, {} overruns, max {} instructions per step, mean {}",
-                s.steps,
-                s.overruns,
-                s.max_ticks * INSTR_PER_TICK,
-                s.total_ticks * INSTR_PER_TICK / s.steps.max(1) as u64
-            );
-            t.check("episode slots", m.slots == slots);
-            t.check("episode metrics match the host", close);
-            t.check("no step overran its budget", s.overruns == 0);
-        }
-        Err(_) => t.check("episode runs", false),
+        episode(&mut t, label, blob, seed, slots, &want, &mut clock);
     }
     finish(&t)
 }
