@@ -469,6 +469,45 @@ fn a_mismatched_autopilot_is_refused_with_a_clear_error() {
 }
 
 #[test]
+fn a_field_turned_37_degrees_scores_as_evaluate() {
+    // the area turned 37 degrees on the ground (area +x is 37 degrees north
+    // of east), home away from the start: the bridge's targets and the
+    // vehicle's scoring go through the same turned frame
+    let (mut s, mut b) = configs(Autopilot::ArduPilot);
+    s.heading_deg = 37.0;
+    b.heading_deg = 37.0;
+    s.origin_m = Some([60.0, 80.0]);
+    b.origin_m = Some([60.0, 80.0]);
+    let sc = s.scenario.clone();
+    let f = fly(s, b, Duration::from_secs(60), Duration::from_secs(10));
+    let r = f.bridge.expect("completes");
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!(f.sitl.slots_scored, sc.slots);
+    assert_eq!(f.sitl.setpoints_outside_area, 0, "the fence holds turned");
+    // each NED target is the area target turned: q = R(37) (p - home)
+    let (c, sn) = (37f32.to_radians().cos(), 37f32.to_radians().sin());
+    for slot in &r.slots {
+        let (dx, dy) = (slot.target_m[0] - 60.0, slot.target_m[1] - 80.0);
+        let (east, north) = (c * dx - sn * dy, sn * dx + c * dy);
+        let [n, e, _] = slot.target_ned;
+        assert!(
+            (n - north).abs() < 1e-3 && (e - east).abs() < 1e-3,
+            "{slot:?}"
+        );
+    }
+    let flown = f.sitl.metrics.f1;
+    let model = evaluate_f1(policy(), &sc, SEED);
+    eprintln!(
+        "heading 37: flown f1 {flown:.1}, evaluate {model:.1} ({:+.3} %)",
+        100.0 * (flown - model) / model
+    );
+    assert!(
+        (flown - model).abs() <= 0.05 * model,
+        "flown f1 {flown} vs evaluate {model}"
+    );
+}
+
+#[test]
 fn home_away_from_the_start_flies_there_first() {
     // home at area (60, 80): the vehicle takes off there, the bridge flies
     // it to the episode's start (100, 100) before slot 1

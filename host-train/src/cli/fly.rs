@@ -86,6 +86,10 @@ pub struct BridgeArgs {
     /// Area coordinates X,Y of the vehicle's home (the NED origin); default the scenario's UAV start.
     #[arg(long)]
     origin: Option<String>,
+    /// How far the area is turned on the ground, degrees counter-clockwise from east
+    /// (90: area +x points north); the vehicle's `sitl --heading` must match.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    heading: f32,
     /// Per-slot CSV log (targets, reported positions, P_U, link and mode events).
     #[arg(long)]
     log: Option<PathBuf>,
@@ -119,6 +123,7 @@ impl BridgeArgs {
             scenario: load_scenario(&self.scenario)?,
             seed: self.seed,
             origin_m: self.origin.as_deref().map(parse_point).transpose()?,
+            heading_deg: self.heading,
             time_scale: self.time_scale,
             end: match self.end {
                 EndArg::Rtl => EndAction::Rtl,
@@ -200,6 +205,10 @@ pub struct SitlArgs {
     /// Area coordinates X,Y of home (the NED origin); default the scenario's UAV start.
     #[arg(long)]
     origin: Option<String>,
+    /// How far the area is turned on the ground, degrees counter-clockwise from east
+    /// (as the bridge's --heading).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    heading: f32,
     /// Simulated seconds per wall second.
     #[arg(long, default_value_t = 1.0)]
     speedup: f64,
@@ -250,6 +259,7 @@ impl SitlArgs {
             scenario: load_scenario(&self.scenario)?,
             seed: self.seed,
             origin_m: self.origin.as_deref().map(parse_point).transpose()?,
+            heading_deg: self.heading,
             speedup: self.speedup,
             drop: self.drop,
             noise: self.noise,

@@ -68,6 +68,9 @@ pub struct BridgeConfig {
     /// Area coordinates of the vehicle's home, the NED origin, m [the
     /// scenario's `uav_start_m`].
     pub origin_m: Option<[f32; 2]>,
+    /// How far the area is turned on the ground, degrees counter-clockwise
+    /// from east ([`AreaFrame`]) [0: area `+x` east, `+y` north].
+    pub heading_deg: f32,
     /// Our system id [255].
     pub system_id: u8,
     /// Our component id [191, `MAV_COMP_ID_ONBOARD_COMPUTER` in MAVLink's
@@ -128,6 +131,7 @@ impl Default for BridgeConfig {
             scenario: Scenario::default(),
             seed: 0,
             origin_m: None,
+            heading_deg: 0.0,
             system_id: 255,
             component_id: 191,
             time_scale: 1.0,
@@ -197,6 +201,9 @@ impl BridgeConfig {
         }
         if !finite_pos(self.ready_timeout_s) {
             return bad("ready_timeout_s", self.ready_timeout_s, "> 0");
+        }
+        if !(self.heading_deg.is_finite() && self.heading_deg.abs() <= 360.0) {
+            return bad("heading_deg", f64::from(self.heading_deg), "in [-360, 360]");
         }
         if let Some(o) = self.origin_m {
             if !AreaFrame::valid_origin(&self.scenario, o) {

@@ -27,7 +27,7 @@ impl<'p> Bridge<'p> {
             .map_err(BridgeError::Log)?;
         let clock = Clock::new(cfg.time_scale);
         Ok(Bridge {
-            frame: AreaFrame::with_origin(&cfg.scenario, cfg.origin_m),
+            frame: AreaFrame::new(&cfg.scenario, cfg.origin_m, cfg.heading_deg),
             address: address.to_string(),
             link,
             kernel,

@@ -106,6 +106,9 @@ pub struct SitlConfig {
     /// Area coordinates of home, the NED origin, m [the scenario's
     /// `uav_start_m`].
     pub origin_m: Option<[f32; 2]>,
+    /// How far the area is turned, degrees counter-clockwise from east, as
+    /// the bridge's `heading_deg` [0].
+    pub heading_deg: f32,
     /// Simulated seconds per wall second [1].
     pub speedup: f64,
     /// Probability that a message (either direction) is lost [0].
@@ -178,6 +181,7 @@ impl Default for SitlConfig {
             scenario: Scenario::default(),
             seed: 0,
             origin_m: None,
+            heading_deg: 0.0,
             speedup: 1.0,
             drop: 0.0,
             noise: 0.0,
@@ -301,6 +305,13 @@ impl SitlConfig {
         }
         if !pos(self.max_time_s) {
             return bad("max_time_s", self.max_time_s.to_string(), "> 0");
+        }
+        if !(self.heading_deg.is_finite() && self.heading_deg.abs() <= 360.0) {
+            return bad(
+                "heading_deg",
+                self.heading_deg.to_string(),
+                "in [-360, 360]",
+            );
         }
         if let Some(o) = self.origin_m {
             if !AreaFrame::valid_origin(&self.scenario, o) {

@@ -213,7 +213,7 @@ impl Sitl {
             blackout_wall: None,
         };
         Ok(Sitl {
-            frame: AreaFrame::with_origin(&cfg.scenario, cfg.origin_m),
+            frame: AreaFrame::new(&cfg.scenario, cfg.origin_m, cfg.heading_deg),
             clock: Clock::new(cfg.speedup),
             fault_rng: rng::seeded(cfg.fault_seed),
             env,
