@@ -385,6 +385,10 @@ fn sitl_and_bridge_reject_bad_settings() {
         &aerocharge(&["sitl", "--listen", "127.0.0.1:0", "--origin", "60,north"]),
         "`north` is not a number",
     );
+    fails_with(
+        &aerocharge(&["sitl", "--listen", "127.0.0.1:0", "--heading", "400"]),
+        "sitl setting `heading_deg` = 400: allowed in [-360, 360]",
+    );
     usage_error(
         &aerocharge(&["sitl", "--listen", "127.0.0.1:0", "--flavour", "inav"]),
         "invalid value 'inav' for '--flavour",
