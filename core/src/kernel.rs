@@ -4,7 +4,7 @@
 //! firmware loop, the MAVLink bridge) flies, so a quantized blob works
 //! wherever a float one does.
 
-use crate::ops::KernelError;
+use crate::ops::{KernelError, KernelMath};
 use crate::policy::{PolicyNet, Scratch};
 use crate::qpolicy::{QPolicyNet, QScratch, Q8_MAGIC};
 use crate::weights::{Header, WeightError};
@@ -72,6 +72,20 @@ impl<'a> Kernel<'a> {
         match self {
             Kernel::F32(n) => n.act(obs, &mut scratch.f32),
             Kernel::Q8(n) => n.act(obs, &mut scratch.q8),
+        }
+    }
+
+    /// [`Kernel::act`] with the transcendental functions of `M`
+    /// ([`crate::ops::Libm`] or [`crate::ops::Fast`]), whatever the
+    /// `fast-math` feature says.
+    pub fn act_in<M: KernelMath>(
+        &self,
+        obs: &[f32],
+        scratch: &mut KernelScratch,
+    ) -> Result<[f32; ACTION_DIM], KernelError> {
+        match self {
+            Kernel::F32(n) => n.act_in::<M>(obs, &mut scratch.f32),
+            Kernel::Q8(n) => n.act_in::<M>(obs, &mut scratch.q8),
         }
     }
 }

@@ -8,6 +8,59 @@
 
 use crate::ACTION_DIM;
 
+/// The transcendental functions of the kernels: SimAM's sigmoid needs
+/// `exp`, the head `tanh`.
+pub trait KernelMath {
+    /// `e^x`.
+    fn exp(x: f32) -> f32;
+    /// `tanh(x)`.
+    fn tanh(x: f32) -> f32;
+}
+
+/// libm's correctly rounded-or-nearly `expf` and `tanhf`: the reference,
+/// and what the host trainer's own forward pass matches.
+#[derive(Clone, Copy, Debug)]
+pub struct Libm;
+
+impl KernelMath for Libm {
+    #[inline]
+    fn exp(x: f32) -> f32 {
+        libm::expf(x)
+    }
+    #[inline]
+    fn tanh(x: f32) -> f32 {
+        libm::tanhf(x)
+    }
+}
+
+/// micromath's `exp` (`2^(x log2 e)`: the integer part into the exponent
+/// bits, the fraction by a 4-term series; about 1e-3 relative error), and
+/// `tanh(x) = (e^{2x} - 1) / (e^{2x} + 1)` from it, with `|x|` capped at 9
+/// where `tanh` is 1 in `f32`.
+#[derive(Clone, Copy, Debug)]
+pub struct Fast;
+
+impl KernelMath for Fast {
+    #[inline]
+    fn exp(x: f32) -> f32 {
+        micromath::F32Ext::exp(x)
+    }
+    #[inline]
+    fn tanh(x: f32) -> f32 {
+        let e = Self::exp(2.0 * x.clamp(-9.0, 9.0));
+        (e - 1.0) / (e + 1.0)
+    }
+}
+
+/// What the kernels use: [`Fast`] with the `fast-math` feature, else
+/// [`Libm`].
+#[cfg(feature = "fast-math")]
+pub type Math = Fast;
+/// What the kernels use: [`Fast`] with the `fast-math` feature, else
+/// [`Libm`].
+#[cfg(not(feature = "fast-math"))]
+pub type Math = Libm;
+
 /// The action a caller should fly when the kernel refuses an observation:
 /// hold position (`u_1 = u_2 = 0`) at the lowest transmit power.
 pub const SAFE_ACTION: [f32; ACTION_DIM] = [0.0, 0.0, -1.0];
@@ -48,12 +101,12 @@ pub(crate) fn check_observation(obs: &[f32], n_in: usize) -> Result<(), KernelEr
 
 /// What follows each hidden layer: ReLU, then SimAM where PFAM is placed.
 #[inline]
-pub(crate) fn hidden_activation(y: &mut [f32], pfam: bool, lambda: f32) {
+pub(crate) fn hidden_activation<M: KernelMath>(y: &mut [f32], pfam: bool, lambda: f32) {
     for v in y.iter_mut() {
         *v = v.max(0.0);
     }
     if pfam {
-        simam(y, lambda);
+        simam_with::<M>(y, lambda);
     }
 }
 
@@ -66,17 +119,24 @@ pub(crate) fn checked_output(out: &[f32]) -> Result<&[f32], KernelError> {
 }
 
 /// The action head: `tanh` of the first [`ACTION_DIM`] outputs.
-pub(crate) fn squash(y: &[f32]) -> [f32; ACTION_DIM] {
+pub(crate) fn squash<M: KernelMath>(y: &[f32]) -> [f32; ACTION_DIM] {
     let mut u = [0.0f32; ACTION_DIM];
     for (u, &m) in u.iter_mut().zip(y) {
-        *u = libm::tanhf(m);
+        *u = M::tanh(m);
     }
     u
 }
 
-/// SimAM in place over `x` (`x.len() >= 2`), `docs/model.md`'s formula.
+/// SimAM in place over `x` (`x.len() >= 2`), `docs/model.md`'s formula,
+/// with libm's `exp`.
 #[inline]
 pub fn simam(x: &mut [f32], lambda: f32) {
+    simam_with::<Libm>(x, lambda)
+}
+
+/// [`simam`] with the `exp` of `M`.
+#[inline]
+pub fn simam_with<M: KernelMath>(x: &mut [f32], lambda: f32) {
     let m = x.len() as f32;
     let mu = x.iter().sum::<f32>() / m;
     let var = x.iter().map(|v| (v - mu) * (v - mu)).sum::<f32>() / (m - 1.0);
@@ -84,7 +144,7 @@ pub fn simam(x: &mut [f32], lambda: f32) {
     for v in x.iter_mut() {
         let d = *v - mu;
         let e_inv = d * d * inv + 0.5;
-        *v *= 1.0 / (1.0 + libm::expf(-e_inv));
+        *v *= 1.0 / (1.0 + M::exp(-e_inv));
     }
 }
 
@@ -106,6 +166,24 @@ mod tests {
     }
 
     #[test]
+    fn fast_math_tracks_libm() {
+        let (mut worst_exp, mut worst_tanh) = (0.0f32, 0.0f32);
+        for k in -2000..=2000 {
+            let x = k as f32 * 0.005; // [-10, 10]
+            let (a, b) = (Libm::exp(x), Fast::exp(x));
+            worst_exp = worst_exp.max(((a - b) / a).abs());
+            worst_tanh = worst_tanh.max((Libm::tanh(x) - Fast::tanh(x)).abs());
+        }
+        assert!(worst_exp < 3e-3, "exp relative error {worst_exp}"); // 2.4e-3 measured
+        assert!(worst_tanh < 2e-3, "tanh error {worst_tanh}");
+        // the head saturates exactly, never NaN
+        for x in [-1e30f32, -50.0, 50.0, 1e30] {
+            assert_eq!(Fast::tanh(x).abs(), 1.0, "{x}");
+        }
+        assert_eq!(Fast::tanh(0.0), 0.0);
+    }
+
+    #[test]
     fn checks_and_head_by_hand() {
         assert_eq!(
             check_observation(&[0.0; 3], 4),
@@ -124,13 +202,13 @@ mod tests {
             Err(KernelError::NonFiniteOutput)
         );
         // tanh of the first three outputs only (a Gaussian head's means)
-        let u = squash(&[0.0, 0.5, -40.0, 9.0, 9.0, 9.0]);
+        let u = squash::<Libm>(&[0.0, 0.5, -40.0, 9.0, 9.0, 9.0]);
         assert_eq!(u[0], 0.0);
         assert!((u[1] - 0.462_117_16).abs() < 1e-7);
         assert_eq!(u[2], -1.0);
         // ReLU without SimAM
         let mut y = [-1.0f32, 0.0, 2.5];
-        hidden_activation(&mut y, false, 1e-4);
+        hidden_activation::<Libm>(&mut y, false, 1e-4);
         assert_eq!(y, [0.0, 0.0, 2.5]);
     }
 }

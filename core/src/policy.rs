@@ -21,7 +21,9 @@
 //! and the deterministic action is the squashed mean; a deterministic head
 //! (TD3) outputs the pre-squash action directly.
 
-use crate::ops::{check_observation, checked_output, hidden_activation, squash, KernelError};
+use crate::ops::{
+    check_observation, checked_output, hidden_activation, squash, KernelError, KernelMath, Math,
+};
 use crate::weights::{decode_as, le_f32, param_count, Header, WeightError, MAGIC, MAX_WIDTH};
 use crate::ACTION_DIM;
 
@@ -107,8 +109,20 @@ impl<'a> PolicyNet<'a> {
     /// [`PolicyNet::forward`], calling `after_layer(l)` when linear layer
     /// `l` (with its activation and SimAM) is done: the hook the firmware
     /// uses to time each layer.
-    #[inline(never)]
     pub fn forward_with<'s>(
+        &self,
+        obs: &[f32],
+        scratch: &'s mut Scratch,
+        after_layer: impl FnMut(usize),
+    ) -> Result<&'s [f32], KernelError> {
+        self.forward_in::<Math>(obs, scratch, after_layer)
+    }
+
+    /// [`Self::forward_with`] with the transcendental functions of `M`
+    /// ([`crate::ops::Libm`] or [`crate::ops::Fast`]) whatever the
+    /// `fast-math` feature says: what measures one against the other.
+    #[inline(never)]
+    pub fn forward_in<'s, M: KernelMath>(
         &self,
         obs: &[f32],
         scratch: &'s mut Scratch,
@@ -143,7 +157,7 @@ impl<'a> PolicyNet<'a> {
                 }
             }
             if l + 1 < layers {
-                hidden_activation(
+                hidden_activation::<M>(
                     &mut y[..no],
                     self.header.pfam_mask & (1 << l) != 0,
                     self.header.pfam_lambda,
@@ -162,7 +176,16 @@ impl<'a> PolicyNet<'a> {
         obs: &[f32],
         scratch: &mut Scratch,
     ) -> Result<[f32; ACTION_DIM], KernelError> {
-        Ok(squash(self.forward(obs, scratch)?))
+        self.act_in::<Math>(obs, scratch)
+    }
+
+    /// [`Self::act`] with the transcendental functions of `M`.
+    pub fn act_in<M: KernelMath>(
+        &self,
+        obs: &[f32],
+        scratch: &mut Scratch,
+    ) -> Result<[f32; ACTION_DIM], KernelError> {
+        Ok(squash::<M>(self.forward_in::<M>(obs, scratch, |_| {})?))
     }
 }
 
@@ -265,6 +288,7 @@ fn linear_f32(x: &[f32], w: &[f32], b: &[f32], y: &mut [f32]) {
 mod tests {
     use super::*;
     use crate::checksum::crc32;
+    use crate::ops::Libm;
     use crate::weights::tests::{blob, small};
     use crate::weights::{encode, Blob, Head};
     use proptest::prelude::*;
@@ -311,13 +335,18 @@ mod tests {
         for k in 0..50 {
             let obs: [f32; 4] = core::array::from_fn(|i| ((k * 7 + i * 3) as f32).cos() * 3.0);
             let want = reference(&obs);
-            let got = net.forward(&obs, &mut s).unwrap();
+            let got = net.forward_in::<Libm>(&obs, &mut s, |_| {}).unwrap();
             for (g, w) in got.iter().zip(&want) {
                 assert!((*g as f64 - w).abs() < 1e-6, "{g} vs {w}");
             }
-            let u = net.act(&obs, &mut s).unwrap();
+            let u = net.act_in::<Libm>(&obs, &mut s).unwrap();
             for j in 0..3 {
                 assert!((u[j] as f64 - want[j].tanh()).abs() < 1e-6);
+            }
+            // micromath's exp: within a few 1e-3 of the reference
+            let f = net.act_in::<crate::ops::Fast>(&obs, &mut s).unwrap();
+            for j in 0..3 {
+                assert!((f[j] as f64 - want[j].tanh()).abs() < 5e-3, "{f:?}");
             }
         }
     }

@@ -20,7 +20,9 @@
 //! `f32` as in the float kernel. Weights are quantized per output row
 //! (per channel) by `aerocharge quantize` on the host.
 
-use crate::ops::{check_observation, checked_output, hidden_activation, squash, KernelError};
+use crate::ops::{
+    check_observation, checked_output, hidden_activation, squash, KernelError, KernelMath, Math,
+};
 use crate::weights::{decode_as, encode_as, le_f32, Blob, Header, WeightError, MAX_WIDTH};
 use crate::ACTION_DIM;
 
@@ -113,8 +115,20 @@ impl<'a> QPolicyNet<'a> {
     }
 
     /// [`QPolicyNet::forward`] with a hook after each linear layer.
-    #[inline(never)]
     pub fn forward_with<'s>(
+        &self,
+        obs: &[f32],
+        scratch: &'s mut QScratch,
+        after_layer: impl FnMut(usize),
+    ) -> Result<&'s [f32], KernelError> {
+        self.forward_in::<Math>(obs, scratch, after_layer)
+    }
+
+    /// [`Self::forward_with`] with the transcendental functions of `M`
+    /// ([`crate::ops::Libm`] or [`crate::ops::Fast`]) whatever the
+    /// `fast-math` feature says: what measures one against the other.
+    #[inline(never)]
+    pub fn forward_in<'s, M: KernelMath>(
         &self,
         obs: &[f32],
         scratch: &'s mut QScratch,
@@ -148,7 +162,7 @@ impl<'a> QPolicyNet<'a> {
                 *yo = acc as f32 * (le_f32(sc) * s_x) + le_f32(bo);
             }
             if l + 1 < layers {
-                hidden_activation(
+                hidden_activation::<M>(
                     &mut y[..no],
                     self.header.pfam_mask & (1 << l) != 0,
                     self.header.pfam_lambda,
@@ -166,7 +180,16 @@ impl<'a> QPolicyNet<'a> {
         obs: &[f32],
         scratch: &mut QScratch,
     ) -> Result<[f32; ACTION_DIM], KernelError> {
-        Ok(squash(self.forward(obs, scratch)?))
+        self.act_in::<Math>(obs, scratch)
+    }
+
+    /// [`Self::act`] with the transcendental functions of `M`.
+    pub fn act_in<M: KernelMath>(
+        &self,
+        obs: &[f32],
+        scratch: &mut QScratch,
+    ) -> Result<[f32; ACTION_DIM], KernelError> {
+        Ok(squash::<M>(self.forward_in::<M>(obs, scratch, |_| {})?))
     }
 }
 
@@ -248,7 +271,10 @@ mod tests {
         let net = QPolicyNet::from_bytes(&b).unwrap();
         let mut s = QScratch::new();
         let obs = [1.0f32, -0.5, 0.25, 0.0];
-        let y = net.forward(&obs, &mut s).unwrap().to_vec();
+        let y = net
+            .forward_in::<crate::ops::Libm>(&obs, &mut s, |_| {})
+            .unwrap()
+            .to_vec();
         // layer 0 by hand: x_q = [127, -64, 32, 0], s_x = 1/127
         let w = |k: usize| (((k * 37) % 255) as i32 - 127) as f32;
         let xq = [127.0f32, -64.0, 32.0, 0.0];

@@ -17,8 +17,11 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+use core::marker::PhantomData;
+
 use aerocharge_core::kernel::{Kernel, KernelScratch};
 use aerocharge_core::ops::SAFE_ACTION;
+use aerocharge_core::ops::{KernelMath, Math};
 use aerocharge_core::weights::{FitError, WeightError};
 use aerocharge_core::{Env, EnvError, EpisodeMetrics, Scenario, ScenarioError, OBS_MAX};
 
@@ -69,7 +72,11 @@ pub struct LoopStats {
 /// The control loop: environment (standing in for the vehicle and the
 /// sensors), kernel, and the accounting. Fixed size; the weights are
 /// borrowed (from flash on the microcontroller), float or int8 alike.
-pub struct Controller<'w> {
+/// `M` is the kernel's `exp` and `tanh`: by default core's
+/// [`Math`] (micromath's with the `fast-math` feature, which the firmware
+/// image turns on; libm's otherwise).
+pub struct Controller<'w, M: KernelMath = Math> {
+    math: PhantomData<M>,
     env: Env,
     net: Kernel<'w>,
     scratch: KernelScratch,
@@ -90,10 +97,25 @@ impl<'w> Controller<'w> {
         period: u64,
         budget: u64,
     ) -> Result<Self, FirmwareError> {
+        Controller::new_in(scenario, weights, period, budget)
+    }
+}
+
+impl<'w, M: KernelMath> Controller<'w, M> {
+    /// [`Controller::new`] with the kernel's `exp` and `tanh` from `M`
+    /// (`Controller::<Fast>::new_in`): how the host reproduces the
+    /// firmware's own runs whatever its own features.
+    pub fn new_in(
+        scenario: Scenario,
+        weights: &'w [u8],
+        period: u64,
+        budget: u64,
+    ) -> Result<Self, FirmwareError> {
         scenario.validate()?;
         let net = Kernel::from_bytes(weights)?;
         net.header().check_fits(&scenario)?;
         Ok(Controller {
+            math: PhantomData,
             env: Env::new(scenario)?,
             net,
             scratch: KernelScratch::new(),
@@ -117,7 +139,7 @@ impl<'w> Controller<'w> {
             Ok(n) => n,
             Err(_) => return SAFE_ACTION,
         };
-        match self.net.act(&self.obs[..n], &mut self.scratch) {
+        match self.net.act_in::<M>(&self.obs[..n], &mut self.scratch) {
             Ok(u) => u,
             Err(_) => {
                 self.stats.refused += 1;

@@ -73,11 +73,24 @@ pub fn actor_blob(
     Ok(out)
 }
 
+/// Which `exp` and `tanh` a [`KernelPolicy`] computes with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MathChoice {
+    /// The build's ([`aerocharge_core::ops::Math`]: libm unless core's
+    /// `fast-math` feature is on).
+    Build,
+    /// libm's.
+    Libm,
+    /// micromath's ([`aerocharge_core::ops::Fast`]).
+    Fast,
+}
+
 /// The kernel flying a blob (float or int8, told apart by the magic): what
 /// `aerocharge evaluate --policy policy.bin` and the in-training
 /// evaluations run.
 pub struct KernelPolicy<'a> {
     net: Kernel<'a>,
+    math: MathChoice,
     scratch: Box<KernelScratch>,
     obs: [f32; OBS_MAX],
     /// Observations the kernel refused (flown as [`ops::SAFE_ACTION`]).
@@ -91,6 +104,7 @@ impl<'a> KernelPolicy<'a> {
         net.header().check_fits(scenario)?;
         Ok(KernelPolicy {
             net,
+            math: MathChoice::Build,
             scratch: Box::default(),
             obs: [0.0; OBS_MAX],
             refused: 0,
@@ -102,9 +116,18 @@ impl<'a> KernelPolicy<'a> {
         self.net.is_q8()
     }
 
+    /// The same kernel with the transcendental functions of `math`.
+    pub fn with_math(self, math: MathChoice) -> Self {
+        KernelPolicy { math, ..self }
+    }
+
     /// The kernel's action for an observation.
     pub fn act_obs(&mut self, obs: &[f32]) -> Result<[f32; 3], KernelError> {
-        self.net.act(obs, &mut self.scratch)
+        match self.math {
+            MathChoice::Build => self.net.act(obs, &mut self.scratch),
+            MathChoice::Libm => self.net.act_in::<ops::Libm>(obs, &mut self.scratch),
+            MathChoice::Fast => self.net.act_in::<ops::Fast>(obs, &mut self.scratch),
+        }
     }
 }
 
@@ -184,53 +207,46 @@ pub fn quantize_blob(f32_blob: &[u8]) -> Result<Vec<u8>, ExportError> {
     Ok(buf)
 }
 
-/// What quantization costs: the int8 blob's size against the float one's,
-/// the action error over uniform observations and along the float policy's
-/// own trajectories, and `f1` of both over the same episodes.
+/// How far one kernel's actions are from a reference kernel's: over
+/// uniform observations, along the reference policy's own trajectories, and
+/// in `f1` over the same episodes.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct QuantizeReport {
-    /// Bytes of the int8 blob.
-    pub q8_bytes: usize,
-    /// Bytes of the float blob.
-    pub f32_bytes: usize,
+pub struct KernelComparison {
     /// Observations (and trajectory states) compared.
     pub samples: usize,
-    /// Largest `|u_f32 - u_q8|` over uniform observations in `[0, 1)`.
+    /// Largest `|u_ref - u|` over uniform observations in `[0, 1)`.
     pub uniform_max: f32,
     /// Mean of it over the `3 samples` action components.
     pub uniform_mean: f64,
-    /// Largest error along the float policy's trajectories.
+    /// Largest error along the reference policy's trajectories.
     pub trajectory_max: f32,
     /// Mean of that.
     pub trajectory_mean: f64,
     /// Episodes of the `f1` comparison.
     pub episodes: usize,
-    /// Mean `f1` of the float policy, bit.
-    pub f1_f32: f64,
-    /// Mean `f1` of the int8 policy, bit.
-    pub f1_q8: f64,
+    /// Mean `f1` of the reference, bit.
+    pub f1_reference: f64,
+    /// Mean `f1` of the other kernel, bit.
+    pub f1_other: f64,
 }
 
-impl QuantizeReport {
-    /// `f1`'s change from float to int8, %.
+impl KernelComparison {
+    /// `f1`'s change from the reference, %.
     pub fn f1_change_pct(&self) -> f64 {
-        100.0 * (self.f1_q8 - self.f1_f32) / self.f1_f32.abs().max(1e-9)
+        100.0 * (self.f1_other - self.f1_reference) / self.f1_reference.abs().max(1e-9)
     }
 }
 
-/// Compares the float blob `f32_blob` with its quantization `q8_blob` on
-/// `scenario`: `samples` uniform observations (seeded), `samples` states of
-/// the float policy's episodes (seeds 0, 1, ...), and `f1` over `episodes`
-/// episodes from seed 0.
-pub fn quantize_report(
-    f32_blob: &[u8],
-    q8_blob: &[u8],
+/// Compares `other` with `reference` on `scenario`: `samples` uniform
+/// observations (seeded), `samples` states of the reference's episodes
+/// (seeds 0, 1, ...), and `f1` over `episodes` episodes from seed 0.
+pub fn compare_kernels(
+    reference: &mut KernelPolicy,
+    other: &mut KernelPolicy,
     scenario: &Scenario,
     samples: usize,
     episodes: usize,
-) -> Result<QuantizeReport, crate::train::TrainError> {
-    let mut f = KernelPolicy::new(f32_blob, scenario)?;
-    let mut q = KernelPolicy::new(q8_blob, scenario)?;
+) -> Result<KernelComparison, crate::train::TrainError> {
     let err = |a: [f32; 3], b: [f32; 3]| (0..3).map(move |j| (a[j] - b[j]).abs());
     let mut r = aerocharge_core::rng::seeded(1);
     let dim = scenario.observation_len();
@@ -239,10 +255,8 @@ pub fn quantize_report(
         let obs: Vec<f32> = (0..dim)
             .map(|_| aerocharge_core::rng::uniform(&mut r))
             .collect();
-        let (a, b) = (
-            f.act_obs(&obs).map_err(ExportError::from)?,
-            q.act_obs(&obs).map_err(ExportError::from)?,
-        );
+        let a = reference.act_obs(&obs).map_err(ExportError::from)?;
+        let b = other.act_obs(&obs).map_err(ExportError::from)?;
         for e in err(a, b) {
             uniform_max = uniform_max.max(e);
             uniform_sum += e as f64;
@@ -257,10 +271,8 @@ pub fn quantize_report(
         seed += 1;
         while !env.is_done() && n < samples {
             let k = env.observe(&mut obs).expect("OBS_MAX fits every layout");
-            let (a, b) = (
-                f.act_obs(&obs[..k]).map_err(ExportError::from)?,
-                q.act_obs(&obs[..k]).map_err(ExportError::from)?,
-            );
+            let a = reference.act_obs(&obs[..k]).map_err(ExportError::from)?;
+            let b = other.act_obs(&obs[..k]).map_err(ExportError::from)?;
             for e in err(a, b) {
                 trajectory_max = trajectory_max.max(e);
                 trajectory_sum += e as f64;
@@ -274,18 +286,43 @@ pub fn quantize_report(
         Ok(e.get(Metric::F1).map_or(f64::NAN, |s| s.mean))
     };
     let per = (3 * samples.max(1)) as f64;
-    Ok(QuantizeReport {
-        q8_bytes: q8_blob.len(),
-        f32_bytes: f32_blob.len(),
+    Ok(KernelComparison {
         samples,
         uniform_max,
         uniform_mean: uniform_sum / per,
         trajectory_max,
         trajectory_mean: trajectory_sum / per,
         episodes,
-        f1_f32: f1(&mut f, "f32")?,
-        f1_q8: f1(&mut q, "int8")?,
+        f1_reference: f1(reference, "reference")?,
+        f1_other: f1(other, "other")?,
     })
+}
+
+/// What quantization costs: the int8 blob's size against the float one's,
+/// and the int8 kernel against the float one ([`compare_kernels`]).
+pub fn quantize_report(
+    f32_blob: &[u8],
+    q8_blob: &[u8],
+    scenario: &Scenario,
+    samples: usize,
+    episodes: usize,
+) -> Result<KernelComparison, crate::train::TrainError> {
+    let mut f = KernelPolicy::new(f32_blob, scenario)?;
+    let mut q = KernelPolicy::new(q8_blob, scenario)?;
+    compare_kernels(&mut f, &mut q, scenario, samples, episodes)
+}
+
+/// What core's `fast-math` feature costs a blob: its kernel with
+/// micromath's `exp` and `tanh` against the same kernel with libm's.
+pub fn fast_math_report(
+    blob: &[u8],
+    scenario: &Scenario,
+    samples: usize,
+    episodes: usize,
+) -> Result<KernelComparison, crate::train::TrainError> {
+    let mut reference = KernelPolicy::new(blob, scenario)?.with_math(MathChoice::Libm);
+    let mut fast = KernelPolicy::new(blob, scenario)?.with_math(MathChoice::Fast);
+    compare_kernels(&mut reference, &mut fast, scenario, samples, episodes)
 }
 
 #[cfg(test)]

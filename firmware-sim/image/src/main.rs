@@ -4,7 +4,8 @@
 //!     trainer computed from the same weights (max abs error <= 1e-5).
 //! (b) A whole episode of core's MDP in the firmware loop with the float
 //!     blob and another with the int8 blob, each one's metrics against the
-//!     host's run of the same loop and seed.
+//!     host's run of the same loop and seed (libm's exp and tanh on both;
+//!     `fast-math` is measured beside them, not flown).
 //! Then the cost: instructions per inference per layer, from SysTick
 //! under `-icount shift=0` (1 instruction = 1 ns; SysTick at 25 MHz, so one
 //! tick = 40 instructions).
@@ -14,6 +15,7 @@
 #![no_std]
 #![no_main]
 
+use aerocharge_core::ops::{Fast, Libm};
 use aerocharge_core::policy::{PolicyNet, Scratch};
 use aerocharge_core::qpolicy::{QPolicyNet, QScratch};
 use aerocharge_core::{Scenario, OBS_MAX};
@@ -292,25 +294,35 @@ fn main() -> ! {
     let act_at = golden.act_at;
     let mut scratch = Scratch::new();
     let mut obs = [0.0f32; OBS_MAX];
-    let err = golden.max_error(&mut obs, |o| net.act(o, &mut scratch).ok());
+    let err = golden.max_error(&mut obs, |o| net.act_in::<Libm>(o, &mut scratch).ok());
     hprintln!(
         "golden: {} observations, max abs action error {:?}",
         n_obs,
         err
     );
     t.check("golden actions within 1e-5", err.is_some_and(|e| e <= 1e-5));
+    // micromath's exp and tanh (core's fast-math), measured beside libm
+    let fast_err = golden.max_error(&mut obs, |o| net.act_in::<Fast>(o, &mut scratch).ok());
+    hprintln!("fast-math: max abs action error {:?}", fast_err);
+    t.check(
+        "fast-math actions within 2e-3",
+        fast_err.is_some_and(|e| e <= 2e-3),
+    );
 
-    // cost of one inference, per layer
+    // cost of one inference, per layer, with libm and with fast-math
     let sizes = &net.header().sizes;
     report_cost("float", sizes, &mut clock, |clock, marks| {
-        let _ = net.forward_with(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
+        let _ = net.forward_in::<Libm>(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
+    });
+    report_cost("float fast-math", sizes, &mut clock, |clock, marks| {
+        let _ = net.forward_in::<Fast>(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
     });
 
     // the int8 kernel: error against the float golden actions, and its cost
     match QPolicyNet::from_bytes(POLICY_Q8) {
         Ok(qnet) => {
             let mut qs = QScratch::new();
-            let q_err = golden.max_error(&mut obs, |o| qnet.act(o, &mut qs).ok());
+            let q_err = golden.max_error(&mut obs, |o| qnet.act_in::<Libm>(o, &mut qs).ok());
             hprintln!(
                 "int8: {} weight bytes, max abs action error {:?} against float",
                 POLICY_Q8.len(),
@@ -321,7 +333,10 @@ fn main() -> ! {
                 q_err.is_some_and(|e| e <= 0.05),
             );
             report_cost("int8", sizes, &mut clock, |clock, marks| {
-                let _ = qnet.forward_with(&obs[..dim], &mut qs, |l| marks[l] = clock.now());
+                let _ = qnet.forward_in::<Libm>(&obs[..dim], &mut qs, |l| marks[l] = clock.now());
+            });
+            report_cost("int8 fast-math", sizes, &mut clock, |clock, marks| {
+                let _ = qnet.forward_in::<Fast>(&obs[..dim], &mut qs, |l| marks[l] = clock.now());
             });
         }
         Err(_) => t.check("int8 weights decode", false),

@@ -38,6 +38,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Post-training int8 quantization of a weight file, with its error report.
     Quantize(run::QuantizeArgs),
+    /// What core's fast-math feature (micromath's exp and tanh in the kernel) costs a policy.
+    FastMath(run::FastMathArgs),
     /// Fly a policy over MAVLink: ArduPilot Copter (GUIDED) or PX4 (OFFBOARD).
     Bridge(fly::BridgeArgs),
     /// A SITL-style simulated vehicle that scores the flown trajectory.
@@ -69,6 +71,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Evaluate(a) => run::evaluate(a),
         Command::Train(a) => train::train(a),
         Command::Quantize(a) => run::quantize(a),
+        Command::FastMath(a) => run::fast_math(a),
         Command::Bridge(a) => fly::bridge(a),
         Command::Sitl(a) => fly::sitl(a),
         Command::Diagnose(a) => run::diagnose(a),

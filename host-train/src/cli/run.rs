@@ -158,8 +158,8 @@ pub fn quantize(a: QuantizeArgs) -> Result<()> {
     emitln(&format!(
         "{}: {} bytes (float {} bytes); action error over {samples} uniform observations: max {:.3e}, mean {:.3e}",
         a.out.display(),
-        r.q8_bytes,
-        r.f32_bytes,
+        q8.len(),
+        blob.len(),
         r.uniform_max,
         r.uniform_mean
     ))?;
@@ -169,10 +169,58 @@ pub fn quantize(a: QuantizeArgs) -> Result<()> {
     ))?;
     emitln(&format!(
         "f1 over {episodes} episodes: float {:.1}, int8 {:.1} ({:+.2} %)",
-        r.f1_f32,
-        r.f1_q8,
+        r.f1_reference,
+        r.f1_other,
         r.f1_change_pct()
     ))
+}
+
+/// `fast-math`.
+#[derive(Args)]
+pub struct FastMathArgs {
+    /// Weight file (float or int8).
+    #[arg(long)]
+    policy: PathBuf,
+    /// Scenario TOML for the evaluation.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Random observations (and trajectory states) for the action-error report.
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
+    samples: u64,
+    /// Episodes for the f1 comparison.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    episodes: u64,
+    /// Write the report as JSON.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// What micromath's `exp` and `tanh` (core's `fast-math`) cost a policy.
+pub fn fast_math(a: FastMathArgs) -> Result<()> {
+    let s = load_scenario(&a.scenario)?;
+    let blob = read(&a.policy)?;
+    let (samples, episodes) = (a.samples as usize, a.episodes as usize);
+    let r = export::fast_math_report(&blob, &s, samples, episodes)
+        .with_context(|| a.policy.display().to_string())?;
+    emitln(&format!(
+        "fast-math against libm, {}: action error over {samples} uniform observations: max {:.3e}, mean {:.3e}; \
+         along the libm policy's trajectories: max {:.3e}, mean {:.3e}",
+        a.policy.display(),
+        r.uniform_max,
+        r.uniform_mean,
+        r.trajectory_max,
+        r.trajectory_mean
+    ))?;
+    emitln(&format!(
+        "f1 over {episodes} episodes: libm {:.1}, fast-math {:.1} ({:+.3} %)",
+        r.f1_reference,
+        r.f1_other,
+        r.f1_change_pct()
+    ))?;
+    match a.out {
+        Some(p) => write_json(&p, &r),
+        None => Ok(()),
+    }
 }
 
 /// `diagnose`.
