@@ -839,3 +839,43 @@ fn sigterm_stops_the_mission_commands_rtl_and_keeps_log_and_report() {
     assert_eq!(v["final_mode"], "RTL");
     assert_eq!(v["landed"], true);
 }
+
+#[test]
+fn fast_math_reports_what_it_costs_the_shipped_policy() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let (p, s) = (
+        root.join("policies/default.bin"),
+        root.join("policies/default.toml"),
+    );
+    let json = tmp("fast.json", "");
+    let out = aerocharge(&[
+        "fast-math",
+        "--policy",
+        p.to_str().unwrap(),
+        "--scenario",
+        s.to_str().unwrap(),
+        "--samples",
+        "500",
+        "--episodes",
+        "3",
+        "--out",
+        json.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("fast-math against libm"), "{text}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    // micromath's exp is within a few 1e-3: the actions differ, a little
+    let worst = v["uniform_max"].as_f64().unwrap();
+    assert!(worst > 0.0 && worst < 5e-3, "{worst}");
+    let (a, b) = (
+        v["f1_reference"].as_f64().unwrap(),
+        v["f1_other"].as_f64().unwrap(),
+    );
+    assert!(a > 1000.0 && (a - b).abs() < 0.01 * a, "{a} vs {b}");
+}
