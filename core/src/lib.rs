@@ -37,11 +37,14 @@
 //! (only the uplink does, in [`ChannelMode::Random`]); BLSs neither store energy
 //! across slots nor contend for subchannels (each gets `B / N`).
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
-#![forbid(unsafe_code)]
+// `unsafe` is denied everywhere but `dsp`, the documented and tested
+// boundary around the Cortex-M4F instructions the compiler does not emit.
+#![deny(unsafe_code)]
 #![deny(missing_docs)]
 
 pub mod channel;
 pub mod checksum;
+pub mod dsp;
 pub mod energy;
 pub mod env;
 pub mod fairness;

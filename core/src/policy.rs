@@ -234,13 +234,12 @@ fn linear<I: Iterator<Item = f32>>(
 }
 
 /// [`linear`] for aligned `f32` weights (`w`: `y.len()` rows of `x.len()`),
-/// the fast path: four rows at a time and four inputs at a time, so the
-/// compiler can load each row's four weights with one `VLDM`. Same sums in
-/// the same order as [`linear`].
+/// the fast path: four rows at a time, their first `8 k` inputs through
+/// [`crate::dsp::dot4_blocks8`] (on the Cortex-M4F eight weights per
+/// `vldmia`), the rest here. Same sums in the same order as [`linear`].
 #[inline(always)]
 fn linear_f32(x: &[f32], w: &[f32], b: &[f32], y: &mut [f32]) {
     let n = x.len();
-    let n4 = n - n % 4;
     let mut blocks = w.chunks_exact(4 * n);
     let mut o = 0;
     for block in &mut blocks {
@@ -248,21 +247,8 @@ fn linear_f32(x: &[f32], w: &[f32], b: &[f32], y: &mut [f32]) {
         let (r1, rest) = rest.split_at(n);
         let (r2, r3) = rest.split_at(n);
         let mut acc = [b[o], b[o + 1], b[o + 2], b[o + 3]];
-        let quads = x[..n4]
-            .chunks_exact(4)
-            .zip(r0[..n4].chunks_exact(4))
-            .zip(r1[..n4].chunks_exact(4))
-            .zip(r2[..n4].chunks_exact(4))
-            .zip(r3[..n4].chunks_exact(4));
-        for ((((xs, w0), w1), w2), w3) in quads {
-            for j in 0..4 {
-                acc[0] += w0[j] * xs[j];
-                acc[1] += w1[j] * xs[j];
-                acc[2] += w2[j] * xs[j];
-                acc[3] += w3[j] * xs[j];
-            }
-        }
-        for i in n4..n {
+        let done = crate::dsp::dot4_blocks8(&mut acc, x, [r0, r1, r2, r3]);
+        for i in done..n {
             acc[0] += r0[i] * x[i];
             acc[1] += r1[i] * x[i];
             acc[2] += r2[i] * x[i];
