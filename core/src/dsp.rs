@@ -24,14 +24,42 @@
 //! the same bits; `tests/tests/qemu.rs` checks it on the emulated core
 //! (golden actions and whole episodes, bit for bit).
 //!
+//! ## `dot2_q8`: two int8 rows against packed int16 pairs, `SMLAD`
+//!
+//! The int8 kernel's exact `i32` dot products, two multiply-adds per
+//! instruction. The activations are packed once per layer ([`pack_pairs`]):
+//! for inputs `x0 x1 x2 x3`, the words `A = x0 | x2 << 16` and
+//! `B = x1 | x3 << 16` (`i16` halves). One `ldr` brings four weights of a
+//! row, `sxtb16` sign-extends bytes 0 and 2 into halves and
+//! `sxtb16 ..., ror #8` bytes 1 and 3, and `smlad acc, lo, A, acc` adds
+//! `w0 x0 + w2 x2`, `smlad acc, hi, B, acc` adds `w1 x1 + w3 x3`. Four
+//! groups of four inputs per loop pass:
+//!
+//! ```text
+//! ldrd a, b, [x], #8   @ one group's pairs, for both rows
+//! ldr w, [w0], #4 ; sxtb16 lo, w ; sxtb16 hi, w, ror #8
+//! smlad s0, lo, a, s0 ; smlad s0, hi, b, s0
+//! ...                  @ row 1 the same, then three more groups
+//! subs n, n, #1 ; bne
+//! ```
+//!
+//! 46 instructions for 32 multiply-adds (1.44 per MAC); the last 0-3
+//! groups go through a one-group loop. The sums are exact
+//! integers (at most 256 * 127 * 127, far inside `i32`), so the order does
+//! not matter and the fallback gives the same values.
+//!
 //! ## Safety
 //!
-//! The assembly reads `8 blocks` `f32`s from `x` and from each row, and
-//! writes the four accumulators; the safe wrapper derives `blocks` from the
-//! slices' lengths, so it never reads past them. It touches no stack, and
-//! names every register it changes (`s0`-`s3`, `s8`-`s23`, the pointers and
-//! the counter); the compiler saves `s16`-`s23` (callee-saved under
-//! AAPCS-VFP) around it.
+//! `dot4_blocks8`'s assembly reads `8 blocks` `f32`s from `x` and from each
+//! row, and writes the four accumulators; `dot2_q8`'s reads `4 groups`
+//! bytes of each row and `2 groups` words of packed pairs. The safe
+//! wrappers derive the counts from the slices' lengths, so neither reads
+//! past them. Neither touches the stack, and each names every register it
+//! changes (`s0`-`s3` and `s8`-`s23`, or the integer temporaries, and the
+//! pointers and the counter); the compiler saves the callee-saved ones
+//! (`s16`-`s23` under AAPCS-VFP) around it. `ldrd` needs a 4-aligned
+//! address: the pairs are `u32`s. The weight rows may sit anywhere (`ldr`
+//! reads unaligned words on the Armv7-M).
 #![allow(unsafe_code)]
 
 /// `acc[r] += rows[r][j] * x[j]` for `j` in `0..8 b`, index order, where
@@ -48,8 +76,142 @@ pub fn dot4_blocks8(acc: &mut [f32; 4], x: &[f32], rows: [&[f32]; 4]) -> usize {
     8 * blocks
 }
 
+/// Packs int8 activations into the pair words of `dot2_q8` (four inputs
+/// to two words; see the module's docs); returns the inputs packed, a
+/// multiple of four.
+#[inline]
+pub fn pack_pairs(q: &[i8], out: &mut [u32]) -> usize {
+    let groups = (q.len() / 4).min(out.len() / 2);
+    let half = |v: i8| v as i16 as u16 as u32;
+    for (g, pair) in q.chunks_exact(4).take(groups).zip(out.chunks_exact_mut(2)) {
+        pair[0] = half(g[0]) | half(g[2]) << 16;
+        pair[1] = half(g[1]) | half(g[3]) << 16;
+    }
+    4 * groups
+}
+
+/// `acc[r] += sum_j rows[r][j] x[j]` (`rows` bytes read as `i8`) for the
+/// first `4 g` inputs, `g` the largest count of groups of four that every
+/// row and the packed pairs `xp` ([`pack_pairs`]) hold; returns `4 g`.
+#[inline]
+pub fn dot2_q8(acc: &mut [i32; 2], xp: &[u32], rows: [&[u8]; 2]) -> usize {
+    let len = rows[0].len().min(rows[1].len()).min(2 * xp.len());
+    let groups = len / 4;
+    if groups == 0 {
+        return 0;
+    }
+    imp::dot2_q8(acc, xp, rows, groups / 4, groups % 4);
+    4 * groups
+}
+
 #[cfg(target_arch = "arm")]
 mod imp {
+    /// `4 passes + rest >= 1` groups of four inputs, `rest < 4`; every
+    /// row holds that many bytes times four, and `xp` words times two
+    /// (checked by [`super::dot2_q8`]).
+    #[inline]
+    pub(super) fn dot2_q8(
+        acc: &mut [i32; 2],
+        xp: &[u32],
+        rows: [&[u8]; 2],
+        passes: usize,
+        rest: usize,
+    ) {
+        let groups = 4 * passes + rest;
+        debug_assert!(groups >= 1 && rest < 4 && xp.len() >= 2 * groups);
+        debug_assert!(rows.iter().all(|r| r.len() >= 4 * groups));
+        let (mut a0, mut a1) = (acc[0], acc[1]);
+        // SAFETY: see the module's "Safety": the pointers cover what the
+        // loop reads (the caller's check), `xp` is 4-aligned for `ldrd`,
+        // and every register written is an operand.
+        unsafe {
+            core::arch::asm!(
+                "cmp {n}, #0",
+                "beq 3f",
+                "2:",
+                "ldrd {a}, {b}, [{x}], #8",
+                "ldr {w}, [{w0}], #4",
+                "sxtb16 {lo}, {w}",
+                "sxtb16 {hi}, {w}, ror #8",
+                "smlad {s0}, {lo}, {a}, {s0}",
+                "smlad {s0}, {hi}, {b}, {s0}",
+                "ldr {w}, [{w1}], #4",
+                "sxtb16 {lo}, {w}",
+                "sxtb16 {hi}, {w}, ror #8",
+                "smlad {s1}, {lo}, {a}, {s1}",
+                "smlad {s1}, {hi}, {b}, {s1}",
+                "ldrd {a}, {b}, [{x}], #8",
+                "ldr {w}, [{w0}], #4",
+                "sxtb16 {lo}, {w}",
+                "sxtb16 {hi}, {w}, ror #8",
+                "smlad {s0}, {lo}, {a}, {s0}",
+                "smlad {s0}, {hi}, {b}, {s0}",
+                "ldr {w}, [{w1}], #4",
+                "sxtb16 {lo}, {w}",
+                "sxtb16 {hi}, {w}, ror #8",
+                "smlad {s1}, {lo}, {a}, {s1}",
+                "smlad {s1}, {hi}, {b}, {s1}",
+                "ldrd {a}, {b}, [{x}], #8",
+                "ldr {w}, [{w0}], #4",
+                "sxtb16 {lo}, {w}",
+                "sxtb16 {hi}, {w}, ror #8",
+                "smlad {s0}, {lo}, {a}, {s0}",
+                "smlad {s0}, {hi}, {b}, {s0}",
+                "ldr {w}, [{w1}], #4",
+                "sxtb16 {lo}, {w}",
+                "sxtb16 {hi}, {w}, ror #8",
+                "smlad {s1}, {lo}, {a}, {s1}",
+                "smlad {s1}, {hi}, {b}, {s1}",
+                "ldrd {a}, {b}, [{x}], #8",
+                "ldr {w}, [{w0}], #4",
+                "sxtb16 {lo}, {w}",
+                "sxtb16 {hi}, {w}, ror #8",
+                "smlad {s0}, {lo}, {a}, {s0}",
+                "smlad {s0}, {hi}, {b}, {s0}",
+                "ldr {w}, [{w1}], #4",
+                "sxtb16 {lo}, {w}",
+                "sxtb16 {hi}, {w}, ror #8",
+                "smlad {s1}, {lo}, {a}, {s1}",
+                "smlad {s1}, {hi}, {b}, {s1}",
+                "subs {n}, {n}, #1",
+                "bne 2b",
+                // the last 0-3 groups, one per pass
+                "3:",
+                "cmp {r}, #0",
+                "beq 5f",
+                "4:",
+                "ldrd {a}, {b}, [{x}], #8",
+                "ldr {w}, [{w0}], #4",
+                "sxtb16 {lo}, {w}",
+                "sxtb16 {hi}, {w}, ror #8",
+                "smlad {s0}, {lo}, {a}, {s0}",
+                "smlad {s0}, {hi}, {b}, {s0}",
+                "ldr {w}, [{w1}], #4",
+                "sxtb16 {lo}, {w}",
+                "sxtb16 {hi}, {w}, ror #8",
+                "smlad {s1}, {lo}, {a}, {s1}",
+                "smlad {s1}, {hi}, {b}, {s1}",
+                "subs {r}, {r}, #1",
+                "bne 4b",
+                "5:",
+                s0 = inout(reg) a0,
+                s1 = inout(reg) a1,
+                x = inout(reg) xp.as_ptr() => _,
+                w0 = inout(reg) rows[0].as_ptr() => _,
+                w1 = inout(reg) rows[1].as_ptr() => _,
+                n = inout(reg) passes => _,
+                r = inout(reg) rest => _,
+                a = out(reg) _,
+                b = out(reg) _,
+                w = out(reg) _,
+                lo = out(reg) _,
+                hi = out(reg) _,
+                options(nostack, readonly),
+            );
+        }
+        *acc = [a0, a1];
+    }
+
     /// `blocks >= 1`, and `x` and every row hold at least `8 blocks` values
     /// (checked by [`super::dot4_blocks8`]).
     #[inline]
@@ -123,6 +285,29 @@ mod imp {
 
 #[cfg(not(target_arch = "arm"))]
 mod imp {
+    /// The portable twin of the `SMLAD` loop: the same exact sums.
+    #[inline]
+    pub(super) fn dot2_q8(
+        acc: &mut [i32; 2],
+        xp: &[u32],
+        rows: [&[u8]; 2],
+        passes: usize,
+        rest: usize,
+    ) {
+        let n = 4 * (4 * passes + rest);
+        let half =
+            |word: u32, high: bool| (if high { word >> 16 } else { word }) as u16 as i16 as i32;
+        for (a, row) in acc.iter_mut().zip(rows) {
+            for (g, w) in row[..n].chunks_exact(4).enumerate() {
+                let (pa, pb) = (xp[2 * g], xp[2 * g + 1]);
+                *a += w[0] as i8 as i32 * half(pa, false)
+                    + w[2] as i8 as i32 * half(pa, true)
+                    + w[1] as i8 as i32 * half(pb, false)
+                    + w[3] as i8 as i32 * half(pb, true);
+            }
+        }
+    }
+
     /// The portable twin of the assembly: the same sums in the same order.
     #[inline]
     pub(super) fn dot4_blocks8(acc: &mut [f32; 4], x: &[f32], rows: [&[f32]; 4], blocks: usize) {
@@ -138,6 +323,36 @@ mod imp {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn int8_pairs_give_the_exact_dot_product() {
+        // 37 inputs: two passes of four groups and one group here, one
+        // input left to the caller
+        let x: [i8; 37] = core::array::from_fn(|j| ((j * 29) % 255) as i32 as i8);
+        let rows: [[u8; 37]; 2] =
+            core::array::from_fn(|r| core::array::from_fn(|j| ((r * 37 + j) * 83 % 256) as u8));
+        let mut xp = [0u32; 18];
+        assert_eq!(pack_pairs(&x, &mut xp), 36);
+        // the extremes pack as their i16 halves
+        let mut ext = [0u32; 2];
+        pack_pairs(&[-128, 127, -1, 0], &mut ext);
+        assert_eq!(ext, [0xFFFF_FF80, 0x0000_007F]);
+        let mut acc = [5i32, -7];
+        assert_eq!(dot2_q8(&mut acc, &xp, [&rows[0], &rows[1]]), 36);
+        for r in 0..2 {
+            let want: i32 = [5, -7][r]
+                + (0..36)
+                    .map(|j| rows[r][j] as i8 as i32 * x[j] as i32)
+                    .sum::<i32>();
+            assert_eq!(acc[r], want, "row {r}");
+        }
+        // fewer than four groups: the rest loop alone
+        let mut a = [0i32; 2];
+        assert_eq!(dot2_q8(&mut a, &xp[..5], [&rows[0], &rows[1]]), 8);
+        let want: i32 = (0..8).map(|j| rows[1][j] as i8 as i32 * x[j] as i32).sum();
+        assert_eq!(a[1], want);
+        assert_eq!(dot2_q8(&mut a, &xp[..1], [&rows[0], &rows[1]]), 0);
+    }
 
     #[test]
     fn blocks_of_eight_in_index_order() {

@@ -57,6 +57,8 @@ pub struct QScratch {
     a: [f32; MAX_WIDTH],
     b: [f32; MAX_WIDTH],
     q: [i8; MAX_WIDTH],
+    /// `q` packed into the pairs of [`crate::dsp::dot2_q8`].
+    p: [u32; MAX_WIDTH / 2],
 }
 
 impl QScratch {
@@ -66,6 +68,7 @@ impl QScratch {
             a: [0.0; MAX_WIDTH],
             b: [0.0; MAX_WIDTH],
             q: [0; MAX_WIDTH],
+            p: [0; MAX_WIDTH / 2],
         }
     }
 }
@@ -136,7 +139,7 @@ impl<'a> QPolicyNet<'a> {
     ) -> Result<&'s [f32], KernelError> {
         let n_in = self.header.obs_dim as usize;
         check_observation(obs, n_in)?;
-        let QScratch { a, b, q } = scratch;
+        let QScratch { a, b, q, p } = scratch;
         let (mut x, mut y) = (a, b);
         x[..n_in].copy_from_slice(obs);
         let sizes = &self.header.sizes;
@@ -149,17 +152,32 @@ impl<'a> QPolicyNet<'a> {
             let w = &self.params[off + 8 * no..off + 8 * no + ni * no];
             off += 8 * no + padded(ni * no);
             let s_x = quantize(&x[..ni], &mut q[..ni]);
-            for (((yo, row), sc), bo) in y[..no]
-                .iter_mut()
-                .zip(w.chunks_exact(ni))
-                .zip(scales.chunks_exact(4))
-                .zip(bias.chunks_exact(4))
-            {
-                let mut acc = 0i32;
-                for (&wi, &xi) in row.iter().zip(q.iter()) {
-                    acc += (wi as i8) as i32 * xi as i32;
-                }
-                *yo = acc as f32 * (le_f32(sc) * s_x) + le_f32(bo);
+            crate::dsp::pack_pairs(&q[..ni], &mut p[..]);
+            let q = &q[..ni];
+            // two rows at a time through SMLAD, the rest of each row here;
+            // exact integer sums, so the split does not change them
+            let dot = |acc: i32, row: &[u8], from: usize| -> i32 {
+                row[from..]
+                    .iter()
+                    .zip(&q[from..])
+                    .fold(acc, |a, (&wi, &xi)| a + (wi as i8) as i32 * xi as i32)
+            };
+            let out = |o: usize, acc: i32| {
+                acc as f32 * (le_f32(&scales[4 * o..4 * o + 4]) * s_x)
+                    + le_f32(&bias[4 * o..4 * o + 4])
+            };
+            let mut pairs = w.chunks_exact(2 * ni);
+            let mut o = 0;
+            for pair in &mut pairs {
+                let (r0, r1) = pair.split_at(ni);
+                let mut acc = [0i32; 2];
+                let done = crate::dsp::dot2_q8(&mut acc, &p[..], [r0, r1]);
+                y[o] = out(o, dot(acc[0], r0, done));
+                y[o + 1] = out(o + 1, dot(acc[1], r1, done));
+                o += 2;
+            }
+            if let Some(row) = pairs.remainder().get(..ni) {
+                y[o] = out(o, dot(0, row, 0));
             }
             if l + 1 < layers {
                 hidden_activation::<M>(
@@ -193,6 +211,25 @@ impl<'a> QPolicyNet<'a> {
     }
 }
 
+/// `roundf(v)` (halves away from zero) clamped to `[-127, 127]`, for finite
+/// `|v| <= 127.01` (what [`quantize`] gives it): truncate, then step away
+/// from zero when the dropped fraction, exact in `f32` here, is at least a
+/// half. On the Cortex-M4F two `vcvt` and a compare, not libm's software
+/// `roundf`.
+#[inline]
+fn round_to_i8(v: f32) -> i8 {
+    let t = v as i32; // toward zero
+    let frac = v - t as f32;
+    let r = if frac >= 0.5 {
+        t + 1
+    } else if frac <= -0.5 {
+        t - 1
+    } else {
+        t
+    };
+    r.clamp(-127, 127) as i8
+}
+
 /// Symmetric int8 quantization of `x` into `q`; returns the scale `s_x`
 /// (0 for an all-zero input, which quantizes to zeros).
 #[inline]
@@ -204,7 +241,7 @@ pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
     }
     let inv = 127.0 / max;
     for (qi, &xi) in q.iter_mut().zip(x) {
-        *qi = libm::roundf(xi * inv).clamp(-127.0, 127.0) as i8;
+        *qi = round_to_i8(xi * inv);
     }
     max / 127.0
 }
@@ -253,6 +290,27 @@ mod tests {
         let n = encode_q8(&h, &p, &mut out).unwrap();
         out.truncate(n);
         out
+    }
+
+    #[test]
+    fn rounding_is_roundf_on_the_quantizer_range() {
+        // every value a quarter-step apart, and the f32 neighbours of halves
+        for k in -128 * 8..=128 * 8 {
+            let v = k as f32 / 8.0;
+            for v in [
+                v,
+                f32::from_bits(v.to_bits() + 1),
+                f32::from_bits(v.to_bits().max(1) - 1),
+            ] {
+                if v.abs() > 127.01 {
+                    continue;
+                }
+                let want = libm::roundf(v).clamp(-127.0, 127.0) as i8;
+                assert_eq!(round_to_i8(v), want, "{v}");
+            }
+        }
+        assert_eq!(round_to_i8(0.49999997), 0);
+        assert_eq!((round_to_i8(-2.5), round_to_i8(2.5)), (-3, 3));
     }
 
     #[test]
