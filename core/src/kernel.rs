@@ -19,9 +19,9 @@ pub enum Kernel<'a> {
     Q8(QPolicyNet<'a>),
 }
 
-/// Activation storage for either kernel (no heap; 4 352 bytes at the
-/// largest width: the float kernel's two 256-value vectors and the int8
-/// kernel's two plus its 256 quantized inputs).
+/// Activation storage for either kernel (no heap; 4 864 bytes at the
+/// largest width: the float kernel's two 256-value vectors, and the int8
+/// kernel's two plus its 256 quantized inputs and their 128 packed pairs).
 #[derive(Clone, Debug, Default)]
 pub struct KernelScratch {
     f32: Scratch,

@@ -17,8 +17,8 @@ pub trait KernelMath {
     fn tanh(x: f32) -> f32;
 }
 
-/// libm's correctly rounded-or-nearly `expf` and `tanhf`: the reference,
-/// and what the host trainer's own forward pass matches.
+/// libm's `expf` and `tanhf` (within about an ulp): the reference, and
+/// what the host trainer's own forward pass matches.
 #[derive(Clone, Copy, Debug)]
 pub struct Libm;
 
