@@ -59,6 +59,8 @@ pub struct QScratch {
     q: [i8; MAX_WIDTH],
     /// `q` packed into the pairs of [`crate::dsp::dot2_q8`].
     p: [u32; MAX_WIDTH / 2],
+    /// The integer dot products of a layer, before scaling.
+    acc: [i32; MAX_WIDTH],
 }
 
 impl QScratch {
@@ -69,6 +71,7 @@ impl QScratch {
             b: [0.0; MAX_WIDTH],
             q: [0; MAX_WIDTH],
             p: [0; MAX_WIDTH / 2],
+            acc: [0; MAX_WIDTH],
         }
     }
 }
@@ -139,7 +142,7 @@ impl<'a> QPolicyNet<'a> {
     ) -> Result<&'s [f32], KernelError> {
         let n_in = self.header.obs_dim as usize;
         check_observation(obs, n_in)?;
-        let QScratch { a, b, q, p } = scratch;
+        let QScratch { a, b, q, p, acc } = scratch;
         let (mut x, mut y) = (a, b);
         x[..n_in].copy_from_slice(obs);
         let sizes = &self.header.sizes;
@@ -154,30 +157,35 @@ impl<'a> QPolicyNet<'a> {
             let s_x = quantize(&x[..ni], &mut q[..ni]);
             crate::dsp::pack_pairs(&q[..ni], &mut p[..]);
             let q = &q[..ni];
-            // two rows at a time through SMLAD, the rest of each row here;
-            // exact integer sums, so the split does not change them
-            let dot = |acc: i32, row: &[u8], from: usize| -> i32 {
+            // two rows at a time through SMLAD (the rest of each row here),
+            // then every row's scaling in one plain loop; exact integer
+            // sums, so the split does not change them
+            let dot = |a: i32, row: &[u8], from: usize| -> i32 {
                 row[from..]
                     .iter()
                     .zip(&q[from..])
-                    .fold(acc, |a, (&wi, &xi)| a + (wi as i8) as i32 * xi as i32)
-            };
-            let out = |o: usize, acc: i32| {
-                acc as f32 * (le_f32(&scales[4 * o..4 * o + 4]) * s_x)
-                    + le_f32(&bias[4 * o..4 * o + 4])
+                    .fold(a, |a, (&wi, &xi)| a + (wi as i8) as i32 * xi as i32)
             };
             let mut pairs = w.chunks_exact(2 * ni);
-            let mut o = 0;
-            for pair in &mut pairs {
+            for (pair, sums) in (&mut pairs).zip(acc.chunks_exact_mut(2)) {
                 let (r0, r1) = pair.split_at(ni);
-                let mut acc = [0i32; 2];
-                let done = crate::dsp::dot2_q8(&mut acc, &p[..], [r0, r1]);
-                y[o] = out(o, dot(acc[0], r0, done));
-                y[o + 1] = out(o + 1, dot(acc[1], r1, done));
-                o += 2;
+                let mut s = [0i32; 2];
+                let done = crate::dsp::dot2_q8(&mut s, &p[..], [r0, r1]);
+                if done < ni {
+                    s = [dot(s[0], r0, done), dot(s[1], r1, done)];
+                }
+                sums.copy_from_slice(&s);
             }
             if let Some(row) = pairs.remainder().get(..ni) {
-                y[o] = out(o, dot(0, row, 0));
+                acc[no - 1] = dot(0, row, 0);
+            }
+            for (((yo, &sum), sc), bo) in y[..no]
+                .iter_mut()
+                .zip(&acc[..no])
+                .zip(scales.chunks_exact(4))
+                .zip(bias.chunks_exact(4))
+            {
+                *yo = sum as f32 * (le_f32(sc) * s_x) + le_f32(bo);
             }
             if l + 1 < layers {
                 hidden_activation::<M>(
@@ -234,7 +242,11 @@ fn round_to_i8(v: f32) -> i8 {
 /// (0 for an all-zero input, which quantizes to zeros).
 #[inline]
 pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
-    let max = x.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    // a plain compare, not f32::max: that is a call to libm's fmaxf per
+    // value on the Cortex-M4F; NaNs are skipped either way
+    let max = x
+        .iter()
+        .fold(0.0f32, |m, v| if v.abs() > m { v.abs() } else { m });
     if max.is_nan() || max <= 0.0 {
         q.iter_mut().for_each(|v| *v = 0);
         return 0.0;
