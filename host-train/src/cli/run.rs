@@ -127,6 +127,20 @@ pub fn evaluate(a: EvaluateArgs) -> Result<()> {
     }
 }
 
+/// How a kernel comparison (`quantize`, `fast-math`) is sized.
+#[derive(Args)]
+pub struct CompareArgs {
+    /// Scenario TOML for the evaluation.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Random observations (and as many trajectory states) for the action-error report.
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
+    samples: u64,
+    /// Episodes for the f1 comparison.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    episodes: u64,
+}
+
 /// `quantize`.
 #[derive(Args)]
 pub struct QuantizeArgs {
@@ -136,24 +150,17 @@ pub struct QuantizeArgs {
     /// Int8 weight file to write.
     #[arg(long)]
     out: PathBuf,
-    /// Scenario TOML for the evaluation.
-    #[arg(long)]
-    scenario: Option<PathBuf>,
-    /// Random observations for the action-error report.
-    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
-    samples: u64,
-    /// Episodes for the f1 comparison.
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
-    episodes: u64,
+    #[command(flatten)]
+    compare: CompareArgs,
 }
 
 /// Quantizes a float blob and reports what it costs.
 pub fn quantize(a: QuantizeArgs) -> Result<()> {
-    let s = load_scenario(&a.scenario)?;
+    let s = load_scenario(&a.compare.scenario)?;
     let blob = read(&a.policy)?;
     let q8 = export::quantize_blob(&blob).with_context(|| a.policy.display().to_string())?;
     std::fs::write(&a.out, &q8).with_context(|| format!("{}: cannot write", a.out.display()))?;
-    let (samples, episodes) = (a.samples as usize, a.episodes as usize);
+    let (samples, episodes) = (a.compare.samples as usize, a.compare.episodes as usize);
     let r = export::quantize_report(&blob, &q8, &s, samples, episodes)?;
     emitln(&format!(
         "{}: {} bytes (float {} bytes); action error over {samples} uniform observations: max {:.3e}, mean {:.3e}",
@@ -181,15 +188,8 @@ pub struct FastMathArgs {
     /// Weight file (float or int8).
     #[arg(long)]
     policy: PathBuf,
-    /// Scenario TOML for the evaluation.
-    #[arg(long)]
-    scenario: Option<PathBuf>,
-    /// Random observations (and trajectory states) for the action-error report.
-    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
-    samples: u64,
-    /// Episodes for the f1 comparison.
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
-    episodes: u64,
+    #[command(flatten)]
+    compare: CompareArgs,
     /// Write the report as JSON.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -197,9 +197,9 @@ pub struct FastMathArgs {
 
 /// What micromath's `exp` and `tanh` (core's `fast-math`) cost a policy.
 pub fn fast_math(a: FastMathArgs) -> Result<()> {
-    let s = load_scenario(&a.scenario)?;
+    let s = load_scenario(&a.compare.scenario)?;
     let blob = read(&a.policy)?;
-    let (samples, episodes) = (a.samples as usize, a.episodes as usize);
+    let (samples, episodes) = (a.compare.samples as usize, a.compare.episodes as usize);
     let r = export::fast_math_report(&blob, &s, samples, episodes)
         .with_context(|| a.policy.display().to_string())?;
     emitln(&format!(
