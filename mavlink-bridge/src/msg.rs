@@ -6,7 +6,8 @@ use crate::dialect::{
     EkfStatusFlags, MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag,
     MavResult, MavSeverity, MavState, MavType, MavVtolState, PositionTargetTypemask,
     COMMAND_ACK_DATA, COMMAND_LONG_DATA, EKF_STATUS_REPORT_DATA, EXTENDED_SYS_STATE_DATA,
-    HEARTBEAT_DATA, NAMED_VALUE_FLOAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+    HEARTBEAT_DATA, HOME_POSITION_DATA, NAMED_VALUE_FLOAT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    STATUSTEXT_DATA,
 };
 
 /// `type_mask` of a position-only target: ignore velocity (bits 3-5),
@@ -26,6 +27,8 @@ pub const EKF_READY: u16 = 0x0001 | 0x0002 | 0x0004 | 0x0008 | 0x0010 | 0x0020 |
 pub const ID_LOCAL_POSITION_NED: u32 = 32;
 /// `GLOBAL_POSITION_INT` message id.
 pub const ID_GLOBAL_POSITION_INT: u32 = 33;
+/// `HOME_POSITION` message id.
+pub const ID_HOME_POSITION: u32 = 242;
 
 /// The name of the `P_U` value (at most 10 characters).
 pub const WPT_POWER_NAME: &str = "wpt_pwr";
@@ -137,6 +140,23 @@ fn local_ned_target(
         target_system: target.0,
         target_component: target.1,
         coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
+}
+
+/// `HOME_POSITION` with home's local NED position `ned` (north, east,
+/// down, m) and its global position (degrees, m above mean sea level).
+pub fn home_position(ned: [f32; 3], lat_deg: f64, lon_deg: f64, alt_m: f64) -> MavMessage {
+    MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+        latitude: (lat_deg * 1e7).round() as i32,
+        longitude: (lon_deg * 1e7).round() as i32,
+        altitude: (alt_m * 1000.0).round() as i32,
+        x: ned[0],
+        y: ned[1],
+        z: ned[2],
+        q: [1.0, 0.0, 0.0, 0.0],
+        approach_x: 0.0,
+        approach_y: 0.0,
+        approach_z: 0.0,
     })
 }
 

@@ -133,6 +133,14 @@ while time.time() < deadline:
                 ack(c, M.MAV_RESULT_ACCEPTED)
             else:
                 ack(c, M.MAV_RESULT_FAILED)
+        elif c == M.MAV_CMD_REQUEST_MESSAGE and int(msg.param1) == 242:
+            # HOME_POSITION before the ACK, as ArduPilot does: home at the
+            # local origin
+            mav.home_position_send(
+                -353632620, 1491652300, 584000, 0.0, 0.0, 0.0,
+                [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+            )
+            ack(c, M.MAV_RESULT_ACCEPTED)
         elif c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             state["mode"] = RTL
             state["n"], state["e"], state["alt_target"] = 0.0, 0.0, 0.0

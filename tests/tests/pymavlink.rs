@@ -198,7 +198,15 @@ fn pymavlink_vehicle_takes_the_bridge_through_the_ardupilot_handshake() {
         })
         .collect();
     let ids: Vec<i64> = cmds.iter().map(|c| c.0).collect();
-    assert_eq!(ids, [511, 511, 176, 400, 400, 22, 20], "{cmds:?}");
+    // SET_MESSAGE_INTERVAL x2, DO_SET_MODE, ARM (refused once), REQUEST_MESSAGE
+    // HOME_POSITION, TAKEOFF, RTL
+    assert_eq!(ids, [511, 511, 176, 400, 400, 512, 22, 20], "{cmds:?}");
+    assert_eq!(cmds[5].1, 242.0, "REQUEST_MESSAGE HOME_POSITION");
+    assert_eq!(
+        report.home_ned,
+        Some([0.0; 3]),
+        "pymavlink's HOME_POSITION decoded"
+    );
     assert_eq!((cmds[0].1, cmds[0].2), (32.0, 50_000.0));
     assert_eq!((cmds[1].1, cmds[1].2), (33.0, 50_000.0));
     assert_eq!(
@@ -206,7 +214,7 @@ fn pymavlink_vehicle_takes_the_bridge_through_the_ardupilot_handshake() {
         (1.0, 4.0),
         "DO_SET_MODE custom GUIDED"
     );
-    assert_eq!(f(&rec["commands"][5]["param7"]), 50.0, "take-off altitude");
+    assert_eq!(f(&rec["commands"][6]["param7"]), 50.0, "take-off altitude");
 
     let hbs = rec["heartbeats"].as_array().unwrap();
     assert!(hbs.len() >= 3);

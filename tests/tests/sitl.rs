@@ -471,28 +471,39 @@ fn a_mismatched_autopilot_is_refused_with_a_clear_error() {
 #[test]
 fn a_field_turned_37_degrees_scores_as_evaluate() {
     // the area turned 37 degrees on the ground (area +x is 37 degrees north
-    // of east), home away from the start: the bridge's targets and the
-    // vehicle's scoring go through the same turned frame
+    // of east), home away from the start, and home away from the EKF's
+    // local origin (35 m north, 20 m west, 1.5 m below it): the bridge
+    // learns home from HOME_POSITION, and its targets and the vehicle's
+    // scoring go through the same turned, shifted frame
     let (mut s, mut b) = configs(Autopilot::ArduPilot);
     s.heading_deg = 37.0;
     b.heading_deg = 37.0;
     s.origin_m = Some([60.0, 80.0]);
     b.origin_m = Some([60.0, 80.0]);
+    let home = [35.0f32, -20.0, 1.5];
+    s.home_ned_m = home;
     let sc = s.scenario.clone();
     let f = fly(s, b, Duration::from_secs(60), Duration::from_secs(10));
     let r = f.bridge.expect("completes");
     assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!(r.home_ned, Some(home), "home from HOME_POSITION");
     assert_eq!(f.sitl.slots_scored, sc.slots);
     assert_eq!(f.sitl.setpoints_outside_area, 0, "the fence holds turned");
-    // each NED target is the area target turned: q = R(37) (p - home)
+    // each NED target is the area target turned and shifted:
+    // home + R(37) (p - origin), at the altitude above home
     let (c, sn) = (37f32.to_radians().cos(), 37f32.to_radians().sin());
     for slot in &r.slots {
         let (dx, dy) = (slot.target_m[0] - 60.0, slot.target_m[1] - 80.0);
         let (east, north) = (c * dx - sn * dy, sn * dx + c * dy);
-        let [n, e, _] = slot.target_ned;
+        let [n, e, d] = slot.target_ned;
         assert!(
-            (n - north).abs() < 1e-3 && (e - east).abs() < 1e-3,
+            (n - home[0] - north).abs() < 1e-3 && (e - home[1] - east).abs() < 1e-3,
             "{slot:?}"
+        );
+        assert_eq!(d, home[2] - sc.altitude_m, "altitude above home");
+        assert!(
+            (slot.reported_alt_m - sc.altitude_m).abs() < 1.0,
+            "reported altitude above home: {slot:?}"
         );
     }
     let flown = f.sitl.metrics.f1;
@@ -505,6 +516,69 @@ fn a_field_turned_37_degrees_scores_as_evaluate() {
         (flown - model).abs() <= 0.05 * model,
         "flown f1 {flown} vs evaluate {model}"
     );
+}
+
+#[test]
+fn px4_with_home_off_the_local_origin_flies_and_lands_at_home() {
+    // PX4 sets home at arming too: home 8 m south, 12 m east of the local
+    // origin and 2 m above it; the mission altitude and the landing are
+    // measured from home, and the area is placed against it
+    let (mut s, b) = short(Autopilot::Px4, 6);
+    let home = [-8.0f32, 12.0, -2.0];
+    s.home_ned_m = home;
+    let sc = s.scenario.clone();
+    let f = fly(s, b, Duration::from_secs(60), Duration::from_secs(10));
+    let r = f.bridge.expect("completes");
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!(r.home_ned, Some(home));
+    assert_eq!(f.sitl.slots_scored, sc.slots);
+    assert_eq!(f.sitl.setpoints_outside_area, 0);
+    // the start is home's area point: a target's local NED is home plus
+    // its offset from the start, north = +y, east = +x
+    let [sx, sy] = sc.uav_start_m;
+    for slot in &r.slots {
+        let [n, e, d] = slot.target_ned;
+        assert!(
+            (n - home[0] - (slot.target_m[1] - sy)).abs() < 1e-3
+                && (e - home[1] - (slot.target_m[0] - sx)).abs() < 1e-3,
+            "{slot:?}"
+        );
+        assert_eq!(d, home[2] - sc.altitude_m);
+        assert!(
+            (slot.reported_alt_m - sc.altitude_m).abs() < 1.0,
+            "{slot:?}"
+        );
+    }
+    // the vehicle flew at the mission altitude above home, where it scores
+    for flown in &f.sitl.track {
+        assert!(
+            (flown.altitude_m - sc.altitude_m).abs() < 1.0,
+            "flown at {} m above home",
+            flown.altitude_m
+        );
+    }
+    assert!(r.landed && f.sitl.landed && !f.sitl.armed, "landed at home");
+}
+
+#[test]
+fn a_vehicle_without_home_position_keeps_home_at_the_local_origin() {
+    // an autopilot that refuses MAV_CMD_REQUEST_MESSAGE and never sends
+    // HOME_POSITION: the bridge says so and flies with home at the origin
+    let (mut s, b) = short(Autopilot::ArduPilot, 4);
+    s.home_position = false;
+    let f = fly(s, b, Duration::from_secs(60), Duration::from_secs(10));
+    let r = f.bridge.expect("completes");
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!(r.home_ned, None);
+    assert!(r
+        .events
+        .iter()
+        .any(|e| e.detail == "no HOME_POSITION: home taken at the local origin"));
+    assert!(r
+        .events
+        .iter()
+        .any(|e| e.detail.contains("MAV_CMD_REQUEST_MESSAGE refused")));
+    assert_eq!(f.sitl.slots_scored, 4);
 }
 
 #[test]

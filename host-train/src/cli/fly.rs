@@ -12,7 +12,7 @@ use aerocharge_mavlink_bridge::{Sitl, SitlConfig};
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 
-use super::{emitln, load_scenario, parse_pair, parse_point, read, write_json};
+use super::{emitln, load_scenario, parse_ned, parse_pair, parse_point, read, write_json};
 
 /// `--autopilot` / `--flavour`.
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -83,7 +83,7 @@ pub struct BridgeArgs {
     /// Mission seconds per wall second (match the simulator's --speedup).
     #[arg(long, default_value_t = 1.0)]
     time_scale: f64,
-    /// Area coordinates X,Y of the vehicle's home (the NED origin); default the scenario's UAV start.
+    /// Area coordinates X,Y of the vehicle's home (its HOME_POSITION); default the scenario's UAV start.
     #[arg(long)]
     origin: Option<String>,
     /// How far the area is turned on the ground, degrees counter-clockwise from east
@@ -202,13 +202,18 @@ pub struct SitlArgs {
     /// Episode seed of the BLS field (as `evaluate --seed`).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Area coordinates X,Y of home (the NED origin); default the scenario's UAV start.
+    /// Area coordinates X,Y of home (where it takes off); default the scenario's UAV start.
     #[arg(long)]
     origin: Option<String>,
     /// How far the area is turned on the ground, degrees counter-clockwise from east
     /// (as the bridge's --heading).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     heading: f32,
+    /// Home's position N,E,D (m) in the vehicle's local NED frame, whose origin is the EKF's
+    /// (ArduPilot keeps the EKF origin where GPS locked and sets home where it arms); the
+    /// bridge reads it from HOME_POSITION. Default 0,0,0.
+    #[arg(long, allow_negative_numbers = true)]
+    home_ned: Option<String>,
     /// Simulated seconds per wall second.
     #[arg(long, default_value_t = 1.0)]
     speedup: f64,
@@ -260,6 +265,12 @@ impl SitlArgs {
             seed: self.seed,
             origin_m: self.origin.as_deref().map(parse_point).transpose()?,
             heading_deg: self.heading,
+            home_ned_m: self
+                .home_ned
+                .as_deref()
+                .map(parse_ned)
+                .transpose()?
+                .unwrap_or([0.0; 3]),
             speedup: self.speedup,
             drop: self.drop,
             noise: self.noise,

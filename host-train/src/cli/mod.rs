@@ -168,6 +168,19 @@ fn parse_point(s: &str) -> Result<[f32; 2]> {
     Ok([x, y])
 }
 
+/// `N,E,D` in metres, for `--home-ned`.
+fn parse_ned(s: &str) -> Result<[f32; 3]> {
+    let (n, ed) = s
+        .split_once(',')
+        .with_context(|| format!("--home-ned `{s}`: expected N,E,D in metres"))?;
+    let (e, d) = parse_pair("--home-ned", ed, ",", "N,E,D in metres")?;
+    let n = n
+        .trim()
+        .parse::<f32>()
+        .with_context(|| format!("--home-ned `{s}`: `{n}` is not a number"))?;
+    Ok([n, e, d])
+}
+
 /// Writes `value` as pretty JSON.
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(value)?;

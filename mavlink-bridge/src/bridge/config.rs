@@ -65,8 +65,9 @@ pub struct BridgeConfig {
     pub scenario: Scenario,
     /// Episode seed of the twin (as `aerocharge evaluate --seed`) [0].
     pub seed: u64,
-    /// Area coordinates of the vehicle's home, the NED origin, m [the
-    /// scenario's `uav_start_m`].
+    /// Area coordinates of the vehicle's home, where it takes off (its
+    /// HOME_POSITION places home in local NED), m [the scenario's
+    /// `uav_start_m`].
     pub origin_m: Option<[f32; 2]>,
     /// How far the area is turned on the ground, degrees counter-clockwise
     /// from east ([`AreaFrame`]) [0: area `+x` east, `+y` north].

@@ -66,8 +66,62 @@ impl<'p> Bridge<'p> {
         )
     }
 
+    /// The mission altitude as a local NED `down`: `altitude_m` above home.
     pub(super) fn altitude_ned(&self) -> f32 {
-        -self.cfg.scenario.altitude_m
+        self.frame.down(self.cfg.scenario.altitude_m)
+    }
+
+    /// Asks for HOME_POSITION (`MAV_CMD_REQUEST_MESSAGE` 242) and places the
+    /// area against the home it reports, whose local NED position is not
+    /// the local origin when the vehicle moved between the EKF origin and
+    /// arming. Called once armed (both ArduPilot and PX4 set home at
+    /// arming) or on re-attaching. A vehicle that refuses the request or
+    /// does not send the message within `ack_timeout_s` keeps home at the
+    /// local origin, and an event says so; later HOME_POSITIONs that move
+    /// home are reported as events and do not move the area in flight.
+    pub(super) fn latch_home(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
+        self.vehicle.home = None;
+        let asked = self.command(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [msg::ID_HOME_POSITION as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            stop,
+        );
+        match asked {
+            Ok(()) | Err(BridgeError::Refused { .. } | BridgeError::NoAck { .. }) => {}
+            Err(e) => return Err(e),
+        }
+        let deadline = self.clock.now() + self.cfg.ack_timeout_s;
+        self.wait_until(deadline, stop, |b| b.vehicle.home.is_some())?;
+        self.home_latched = true;
+        match self.vehicle.home {
+            Some(home) => {
+                let before = self.altitude_ned();
+                self.frame.set_home(home);
+                self.report.home_ned = Some(home);
+                // a stream already held at the mission altitude (PX4's
+                // OFFBOARD lead, a re-attached vehicle's hold) moves with it
+                let now_down = self.altitude_ned();
+                if let Some(st) = self.stream.as_mut() {
+                    for p in [&mut st.from, &mut st.to] {
+                        if p[2] == before {
+                            p[2] = now_down;
+                        }
+                    }
+                }
+                self.event(
+                    EventKind::Handshake,
+                    format!(
+                        "home at local NED ({:.2}, {:.2}, {:.2}) m",
+                        home[0], home[1], home[2]
+                    ),
+                );
+            }
+            None => self.event(
+                EventKind::Handshake,
+                "no HOME_POSITION: home taken at the local origin".into(),
+            ),
+        }
+        Ok(())
     }
 
     pub(super) fn handshake(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
@@ -96,6 +150,7 @@ impl<'p> Bridge<'p> {
         }
         self.set_mode(ap.mission_mode(), stop)?;
         self.arm(stop)?;
+        self.latch_home(stop)?;
         if ap == Autopilot::ArduPilot {
             let alt = self.cfg.scenario.altitude_m;
             self.command(
@@ -157,7 +212,10 @@ impl<'p> Bridge<'p> {
     /// Armed and in the air already: EXTENDED_SYS_STATE says IN_AIR, or,
     /// without it, the vehicle is armed more than 1 m up.
     pub(super) fn airborne(&self) -> bool {
-        let up = self.vehicle.position.is_some_and(|(_, p, _)| p[2] < -1.0);
+        let up = self
+            .vehicle
+            .position
+            .is_some_and(|(_, p, _)| self.frame.altitude(p[2]) > 1.0);
         self.vehicle.armed
             && match self.vehicle.landed_state {
                 Some(s) => {
@@ -173,13 +231,14 @@ impl<'p> Bridge<'p> {
     /// altitude above where it is.
     pub(super) fn reattach(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
         let ap = self.cfg.autopilot;
+        self.latch_home(stop)?;
         let p = self.vehicle.position.map_or([0.0; 3], |p| p.1);
         let mode = self.vehicle.mode.map_or("?".into(), |m| ap.mode_name(m));
         self.event(
             EventKind::Handshake,
             format!(
                 "re-attaching: armed and airborne at {:.1} m in {mode}",
-                -p[2]
+                self.frame.altitude(p[2])
             ),
         );
         // hold the position, at the mission altitude

@@ -56,7 +56,9 @@ impl<'p> Bridge<'p> {
                 landed: false,
                 link: LinkStats::default(),
                 frozen_s: 0.0,
+                home_ned: None,
             },
+            home_latched: false,
             cfg,
         })
     }
@@ -229,6 +231,26 @@ impl<'p> Bridge<'p> {
             }
             MavMessage::EXTENDED_SYS_STATE(x) if sys as u8 == self.target_ids.0 => {
                 self.vehicle.landed_state = Some(x.landed_state);
+            }
+            MavMessage::HOME_POSITION(h)
+                if sys as u8 == self.target_ids.0
+                    && h.x.is_finite()
+                    && h.y.is_finite()
+                    && h.z.is_finite() =>
+            {
+                let home = [h.x, h.y, h.z];
+                let latched = self.frame.home_ned;
+                let moved = (home[0] - latched[0]).hypot(home[1] - latched[1]) > 0.5
+                    || (home[2] - latched[2]).abs() > 0.5;
+                if self.home_latched && moved && self.vehicle.home != Some(home) {
+                    self.event(
+                        EventKind::Vehicle,
+                        format!(
+                            "home moved to local NED {home:?}; the area stays against {latched:?}"
+                        ),
+                    );
+                }
+                self.vehicle.home = Some(home);
             }
             MavMessage::STATUSTEXT(t) if sys as u8 == self.target_ids.0 => {
                 let text = msg::statustext_text(&t);

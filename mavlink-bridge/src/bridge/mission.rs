@@ -318,7 +318,7 @@ impl<'p> Bridge<'p> {
                 target_m: target,
                 target_ned: ned_target,
                 reported_m: reported,
-                reported_alt_m: -ned[2],
+                reported_alt_m: self.frame.altitude(ned[2]),
                 sample_age_s: now - t_rx,
                 p_u_w: p_u,
                 inference_us,
@@ -343,8 +343,10 @@ impl<'p> Bridge<'p> {
             stop,
         )?;
         self.stream = None;
+        let [hn, he, _] = self.frame.home_ned;
         let (distance, altitude) = self.vehicle.position.map_or((0.0, 0.0), |(_, p, _)| {
-            (f64::from(p[0].hypot(p[1])), f64::from(-p[2]))
+            let up = self.frame.altitude(p[2]);
+            (f64::from((p[0] - hn).hypot(p[1] - he)), f64::from(up))
         });
         let limit = self
             .cfg
@@ -360,7 +362,10 @@ impl<'p> Bridge<'p> {
             );
             let deadline = self.clock.now() + limit;
             self.report.landed = self.wait_until(deadline, stop, |b| {
-                !b.vehicle.armed && b.vehicle.position.is_some_and(|(_, p, _)| p[2] > -0.5)
+                !b.vehicle.armed
+                    && b.vehicle
+                        .position
+                        .is_some_and(|(_, p, _)| b.frame.altitude(p[2]) < 0.5)
             })?;
         }
         Ok(())

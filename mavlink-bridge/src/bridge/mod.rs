@@ -204,6 +204,10 @@ pub struct BridgeReport {
     pub link: LinkStats,
     /// Wall time the simulated clock froze through host stalls, s.
     pub frozen_s: f64,
+    /// Home's local NED position (north, east, down) that the area was
+    /// placed against, from `HOME_POSITION`; `None`: the vehicle did not
+    /// say, and home was taken at the local origin.
+    pub home_ned: Option<[f32; 3]>,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -219,6 +223,8 @@ struct Vehicle {
     ekf_flags: Option<u16>,
     /// The last EXTENDED_SYS_STATE's landed state.
     landed_state: Option<MavLandedState>,
+    /// The last HOME_POSITION's local position (north, east, down), m.
+    home: Option<[f32; 3]>,
 }
 
 /// The EKF flags the bridge needs before it flies: horizontal velocity and
@@ -259,6 +265,8 @@ pub struct Bridge<'p> {
     /// The signal was seen and is being handled (waits ignore it).
     ending: bool,
     on_event: Option<EventHook>,
+    /// Home was asked for and the area placed ([`Bridge::latch_home`]).
+    home_latched: bool,
 }
 
 /// A callback for every event as it happens ([`Bridge::on_event`]).

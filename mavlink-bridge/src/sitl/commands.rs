@@ -76,8 +76,11 @@ impl Sitl {
             self.report.setpoints_refused += 1;
             return;
         }
+        // local NED to home-relative
+        let h = self.cfg.home_ned_m;
+        let (x, y, z) = (s.x - h[0], s.y - h[1], s.z - h[2]);
         self.report.setpoints += 1;
-        if !self.frame.contains(self.frame.from_ned(s.x, s.y), 0.5) {
+        if !self.frame.contains(self.frame.from_ned(x, y), 0.5) {
             self.report.setpoints_outside_area += 1;
         }
         // the newest entry is never pruned: it is the previous setpoint
@@ -102,7 +105,7 @@ impl Sitl {
                 Autopilot::Px4 => true,
             };
         if obey {
-            self.target = Some([s.x, s.y, s.z.min(0.0)]);
+            self.target = Some([x, y, z.min(0.0)]);
             let vel_ignored = PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
                 | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE;
             self.ref_vel =
@@ -186,9 +189,26 @@ impl Sitl {
         }
     }
 
+    /// HOME_POSITION: home's local NED position and its global one.
+    pub(super) fn home_position(&self) -> MavMessage {
+        msg::home_position(self.cfg.home_ned_m, HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M)
+    }
+
     pub(super) fn command(&mut self, now: f64, c: &COMMAND_LONG_DATA) -> MavResult {
         let ap = self.cfg.flavour;
         match c.command {
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                if c.param1 != msg::ID_HOME_POSITION as f32 || !self.cfg.home_position {
+                    return MavResult::MAV_RESULT_UNSUPPORTED;
+                }
+                if !self.ready(now) {
+                    // no home before the EKF has an origin
+                    return MavResult::MAV_RESULT_FAILED;
+                }
+                // ArduPilot sends the message before its ACK
+                self.emit(now, self.home_position());
+                MavResult::MAV_RESULT_ACCEPTED
+            }
             MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
                 let slot = match c.param1 {
                     p if p == msg::ID_LOCAL_POSITION_NED as f32 => 0,
@@ -262,6 +282,10 @@ impl Sitl {
                     }
                     self.armed = true;
                     self.event(now, VehicleEventKind::Arming, "armed".into());
+                    // home is set at arming, and both autopilots say so
+                    if self.cfg.home_position {
+                        self.emit(now, self.home_position());
+                    }
                     MavResult::MAV_RESULT_ACCEPTED
                 } else if c.param1 == 0.0 {
                     if self.airborne() && c.param2 != FORCE_DISARM {

@@ -103,12 +103,24 @@ pub struct SitlConfig {
     pub scenario: Scenario,
     /// Episode seed of the BLS field (as `aerocharge evaluate --seed`) [0].
     pub seed: u64,
-    /// Area coordinates of home, the NED origin, m [the scenario's
+    /// Area coordinates of home (where it takes off), m [the scenario's
     /// `uav_start_m`].
     pub origin_m: Option<[f32; 2]>,
     /// How far the area is turned, degrees counter-clockwise from east, as
     /// the bridge's `heading_deg` [0].
     pub heading_deg: f32,
+    /// Home's position in the vehicle's local NED frame (north, east, down),
+    /// m [0, 0, 0]: where the EKF origin lies against home. ArduPilot keeps
+    /// the EKF origin where GPS first locked and moves home to where the
+    /// vehicle arms, so the two differ when it was carried after boot.
+    /// Positions go out and setpoints come in relative to the origin,
+    /// `HOME_POSITION` reports home, and home is where it takes off, returns
+    /// and lands.
+    pub home_ned_m: [f32; 3],
+    /// Answers `MAV_CMD_REQUEST_MESSAGE` for HOME_POSITION and sends it at
+    /// arming [true]; false: an older autopilot that refuses the request
+    /// (`MAV_RESULT_UNSUPPORTED`) and never sends it.
+    pub home_position: bool,
     /// Simulated seconds per wall second [1].
     pub speedup: f64,
     /// Probability that a message (either direction) is lost [0].
@@ -182,6 +194,8 @@ impl Default for SitlConfig {
             seed: 0,
             origin_m: None,
             heading_deg: 0.0,
+            home_ned_m: [0.0; 3],
+            home_position: true,
             speedup: 1.0,
             drop: 0.0,
             noise: 0.0,
@@ -317,6 +331,17 @@ impl SitlConfig {
             if !AreaFrame::valid_origin(&self.scenario, o) {
                 return bad("origin_m", format!("{o:?}"), "inside the area");
             }
+        }
+        let h = self.home_ned_m;
+        if !(h.iter().all(|v| v.is_finite())
+            && h[0].hypot(h[1]) <= 10_000.0
+            && h[2].abs() <= 1_000.0)
+        {
+            return bad(
+                "home_ned_m",
+                format!("{h:?}"),
+                "finite, within 10 km of the origin and 1 km of its height",
+            );
         }
         self.scenario.validate()?;
         Ok(())

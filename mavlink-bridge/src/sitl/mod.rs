@@ -128,7 +128,8 @@ pub struct Sitl {
     frame: AreaFrame,
     env: Env,
     fault_rng: Rng,
-    // vehicle state
+    // vehicle state; positions relative to home (the local NED origin
+    // plus `cfg.home_ned_m`), which the link adds and takes off
     pos: [f32; 3],
     vel: [f32; 3],
     armed: bool,

@@ -76,11 +76,12 @@ impl Sitl {
             return;
         }
         if self.intervals[0].is_some() && self.local_timer.due(now) {
+            let h = self.cfg.home_ned_m;
             let m = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
                 time_boot_ms: ms,
-                x: self.pos[0],
-                y: self.pos[1],
-                z: self.pos[2],
+                x: h[0] + self.pos[0],
+                y: h[1] + self.pos[1],
+                z: h[2] + self.pos[2],
                 vx: self.vel[0],
                 vy: self.vel[1],
                 vz: self.vel[2],
