@@ -104,6 +104,64 @@ pub fn dot2_q8(acc: &mut [i32; 2], xp: &[u32], rows: [&[u8]; 2]) -> usize {
     4 * groups
 }
 
+/// The integer matrix-vector product of an int8 layer:
+/// `out[r] = sum_{j < 4 g} w[r stride + j] x[j]` (bytes read as `i8`) for
+/// every `r < out.len()`, where `xp` holds the `g = xp.len() / 2` packed
+/// groups of the input ([`pack_pairs`]).
+///
+/// Each row reads `4 g` bytes from its start, whole groups, even when the
+/// layer's `n_in` (`<= stride`) is not a multiple of four: the pairs past
+/// `n_in` must be zero ([`pack_pairs`] of a zero-padded input), so the bytes
+/// read past a row's end (the next row's first weights, or whatever
+/// follows in `w`) add exactly nothing. A row whose `4 g` bytes would run
+/// past `w` reads only what `w` holds. Four rows at a time through
+/// `SMLAD` on the Cortex-M4 (see the module's docs), the last 0-3 rows two
+/// at a time and one by one.
+pub fn gemv_q8(out: &mut [i32], xp: &[u32], w: &[u8], stride: usize) {
+    let g = xp.len() / 2;
+    let xp = &xp[..2 * g];
+    let rows = out.len();
+    // rows whose 4 g bytes lie in w
+    let whole = match (w.len() - (4 * g).min(w.len())).checked_div(stride) {
+        _ if 4 * g > w.len() => 0,
+        Some(more) => rows.min(more + 1),
+        None => rows, // stride 0: every row is the first
+    };
+    let blocks = if g == 0 { 0 } else { whole / 4 };
+    if blocks > 0 {
+        imp::gemv4_q8(&mut out[..4 * blocks], xp, w, stride, blocks);
+    }
+    let mut r = 4 * blocks;
+    while r + 1 < whole {
+        let (r0, r1) = (&w[r * stride..], &w[(r + 1) * stride..]);
+        let mut s = [0i32; 2];
+        let done = dot2_q8(&mut s, xp, [&r0[..4 * g], &r1[..4 * g]]);
+        debug_assert_eq!(done, 4 * g);
+        out[r] = s[0];
+        out[r + 1] = s[1];
+        r += 2;
+    }
+    for (k, o) in out.iter_mut().enumerate().skip(r) {
+        let from = (k * stride).min(w.len());
+        let row = &w[from..(from + 4 * g).min(w.len())];
+        *o = dot_q8_portable(xp, row);
+    }
+}
+
+/// `sum_j row[j] x[j]` over the bytes of `row` (at most `2 xp.len()`), the
+/// inputs unpacked from `xp`: the reference the assembly must equal.
+fn dot_q8_portable(xp: &[u32], row: &[u8]) -> i32 {
+    let half = |word: u32, high: bool| (if high { word >> 16 } else { word }) as u16 as i16 as i32;
+    row.iter()
+        .enumerate()
+        .map(|(j, &b)| {
+            // x[4k] = lo(A), x[4k+1] = lo(B), x[4k+2] = hi(A), x[4k+3] = hi(B)
+            let word = xp[2 * (j / 4) + (j % 2)];
+            b as i8 as i32 * half(word, j % 4 >= 2)
+        })
+        .sum()
+}
+
 #[cfg(target_arch = "arm")]
 mod imp {
     /// One group of four inputs for both int8 rows: the pairs, then per row
@@ -175,6 +233,148 @@ mod imp {
                 ", s23, s15\n",
             )
         };
+    }
+
+    /// One group of four inputs for the four rows of a block: the pairs in
+    /// `r0`/`r1`, then per row (pointers `r10`, `r11`, `r12`, `lr`) one
+    /// weight word into `r2`, its halves in `r3` and `r2`, two `smlad` into
+    /// the row's accumulator (`r4`, `r5`, `r8`, `r9`).
+    macro_rules! q8_group4 {
+        () => {
+            concat!(
+                "ldrd r0, r1, [r6], #8\n",
+                q8_row4!("r10", "r4"),
+                q8_row4!("r11", "r5"),
+                q8_row4!("r12", "r8"),
+                q8_row4!("lr", "r9"),
+            )
+        };
+    }
+
+    /// One row's weight word of the group, from `$w` into `$s`.
+    macro_rules! q8_row4 {
+        ($w:literal, $s:literal) => {
+            concat!(
+                "ldr r2, [",
+                $w,
+                "], #4\n",
+                "sxtb16 r3, r2\n",
+                "sxtb16 r2, r2, ror #8\n",
+                "smlad ",
+                $s,
+                ", r3, r0, ",
+                $s,
+                "\n",
+                "smlad ",
+                $s,
+                ", r2, r1, ",
+                $s,
+                "\n",
+            )
+        };
+    }
+
+    /// `out[r]` for the `4 blocks` rows at `w + r stride`, each `2 xp.len()`
+    /// bytes (`xp.len() = 2 g`, `g >= 1`), four rows per pass; the caller
+    /// ([`super::gemv_q8`]) checked that every row's bytes lie in `w` and
+    /// that `out` holds `4 blocks` values.
+    ///
+    /// Fourteen registers: the pairs (`r0`, `r1`), the weight word and its
+    /// halves (`r2`, `r3`), four accumulators (`r4`, `r5`, `r8`, `r9`),
+    /// four row pointers (`r10`-`r12`, `lr`), the input pointer (`r6`) and
+    /// the pass counter (`r7`). `r6` and `r7` (LLVM's base and frame
+    /// pointers, which `asm!` does not hand out) are pushed first and
+    /// popped last, so they hold their values again when the block ends;
+    /// the loop state (`st`) lives in memory, its address on the stack.
+    pub(super) fn gemv4_q8(out: &mut [i32], xp: &[u32], w: &[u8], stride: usize, blocks: usize) {
+        let g = xp.len() / 2;
+        debug_assert!(g >= 1 && blocks >= 1 && out.len() >= 4 * blocks);
+        debug_assert!(w.len() >= (4 * blocks - 1) * stride + 4 * g);
+        // [out, x, w, stride, blocks left, passes, rest, 4 stride - 4 g]
+        let mut st: [usize; 8] = [
+            out.as_mut_ptr() as usize,
+            xp.as_ptr() as usize,
+            w.as_ptr() as usize,
+            stride,
+            blocks,
+            g / 4,
+            g % 4,
+            (4 * stride).wrapping_sub(4 * g),
+        ];
+        // SAFETY: see the module's "Safety" and the caller's checks: each
+        // row pointer reads 4 g bytes of its row, all inside `w`; `xp` is
+        // 4-aligned for `ldrd`; the stores write `4 blocks` values of `out`;
+        // `st` is a live local; r6 and r7 are restored before the block
+        // ends and sp is balanced.
+        unsafe {
+            core::arch::asm!(
+                "push {{r6, r7}}",
+                "push {{r0}}",
+                "ldr r10, [r0, #8]",
+                "ldr r2, [r0, #12]",
+                "add r11, r10, r2",
+                "add r12, r11, r2",
+                "add lr, r12, r2",
+                // a block of four rows
+                "1:",
+                "ldr r0, [sp]",
+                "ldr r6, [r0, #4]",
+                "ldr r7, [r0, #20]",
+                "movs r4, #0",
+                "movs r5, #0",
+                "mov.w r8, #0",
+                "mov.w r9, #0",
+                "cmp r7, #0",
+                "beq 3f",
+                "2:",
+                q8_group4!(),
+                q8_group4!(),
+                q8_group4!(),
+                q8_group4!(),
+                "subs r7, r7, #1",
+                "bne 2b",
+                "3:",
+                "ldr r0, [sp]",
+                "ldr r7, [r0, #24]",
+                "cmp r7, #0",
+                "beq 5f",
+                "4:",
+                q8_group4!(),
+                "subs r7, r7, #1",
+                "bne 4b",
+                "5:",
+                // store the four sums, step to the next block's rows
+                "ldr r0, [sp]",
+                "ldr r1, [r0]",
+                "stmia r1!, {{r4, r5, r8, r9}}",
+                "str r1, [r0]",
+                "ldr r2, [r0, #28]",
+                "add r10, r10, r2",
+                "ldr r2, [r0, #12]",
+                "add r11, r10, r2",
+                "add r12, r11, r2",
+                "add lr, r12, r2",
+                "ldr r1, [r0, #16]",
+                "subs r1, r1, #1",
+                "str r1, [r0, #16]",
+                "bne 1b",
+                "pop {{r0}}",
+                "pop {{r6, r7}}",
+                inout("r0") st.as_mut_ptr() => _,
+                out("r1") _,
+                out("r2") _,
+                out("r3") _,
+                out("r4") _,
+                out("r5") _,
+                out("r8") _,
+                out("r9") _,
+                out("r10") _,
+                out("r11") _,
+                out("r12") _,
+                out("lr") _,
+            );
+        }
+        let _ = st;
     }
 
     /// `4 passes + rest >= 1` groups of four inputs, `rest < 4`; every
@@ -274,6 +474,14 @@ mod imp {
 
 #[cfg(not(target_arch = "arm"))]
 mod imp {
+    /// The portable twin of the four-row `SMLAD` loop: the same exact sums.
+    pub(super) fn gemv4_q8(out: &mut [i32], xp: &[u32], w: &[u8], stride: usize, blocks: usize) {
+        let n = 2 * xp.len();
+        for (r, o) in out[..4 * blocks].iter_mut().enumerate() {
+            *o = super::dot_q8_portable(xp, &w[r * stride..r * stride + n]);
+        }
+    }
+
     /// The portable twin of the `SMLAD` loop: the same exact sums.
     #[inline]
     pub(super) fn dot2_q8(
@@ -341,6 +549,62 @@ mod tests {
         let want: i32 = (0..8).map(|j| rows[1][j] as i8 as i32 * x[j] as i32).sum();
         assert_eq!(a[1], want);
         assert_eq!(dot2_q8(&mut a, &xp[..1], [&rows[0], &rows[1]]), 0);
+    }
+
+    /// `sum_j w[r stride + j] x[j]` for `j < n`, the plain way.
+    fn naive(x: &[i8], w: &[u8], stride: usize, r: usize) -> i32 {
+        (0..x.len())
+            .map(|j| w[r * stride + j] as i8 as i32 * x[j] as i32)
+            .sum()
+    }
+
+    #[test]
+    fn gemv_is_the_exact_product_for_every_shape() {
+        // widths that are and are not whole groups, row counts with 0-3
+        // rows past the blocks of four, and the extremes of i8
+        let mut seed = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for (ni, rows) in [
+            (1usize, 1usize),
+            (3, 5),
+            (4, 4),
+            (42, 256),
+            (42, 7),
+            (256, 6),
+            (17, 9),
+            (64, 3),
+        ] {
+            let mut x: std::vec::Vec<i8> = (0..ni).map(|_| next() as i8).collect();
+            x[0] = -127;
+            let mut w: std::vec::Vec<u8> = (0..ni * rows).map(|_| next() as u8).collect();
+            w[0] = 0x80; // -128 in a weight byte
+            let words = 2 * ni.div_ceil(4);
+            let mut padded = x.clone();
+            padded.resize(4 * ni.div_ceil(4), 0);
+            let mut xp = std::vec![0u32; words];
+            assert_eq!(pack_pairs(&padded, &mut xp), padded.len());
+            let mut out = std::vec![i32::MIN; rows];
+            gemv_q8(&mut out, &xp, &w, ni);
+            for r in 0..rows {
+                assert_eq!(out[r], naive(&x, &w, ni, r), "{ni}x{rows} row {r}");
+            }
+            // with bytes after the weights (the next layer's), the rows read
+            // past their end into them, and the zero pairs cancel it
+            w.extend((0..16).map(|_| next() as u8));
+            let mut out2 = std::vec![0i32; rows];
+            gemv_q8(&mut out2, &xp, &w, ni);
+            assert_eq!(out2, out, "{ni}x{rows} with trailing bytes");
+        }
+        // no groups, no rows: nothing read, nothing written
+        let mut out = [7i32; 3];
+        gemv_q8(&mut out, &[], &[1, 2, 3], 1);
+        assert_eq!(out, [0; 3]);
+        gemv_q8(&mut [], &[0; 2], &[], 4);
     }
 
     #[test]

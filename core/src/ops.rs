@@ -102,8 +102,10 @@ pub(crate) fn check_observation(obs: &[f32], n_in: usize) -> Result<(), KernelEr
 /// What follows each hidden layer: ReLU, then SimAM where PFAM is placed.
 #[inline]
 pub(crate) fn hidden_activation<M: KernelMath>(y: &mut [f32], pfam: bool, lambda: f32) {
+    // a compare, not f32::max, which is a call to libm's fmaxf per value on
+    // the Cortex-M4F; NaN and -0.0 become 0.0
     for v in y.iter_mut() {
-        *v = v.max(0.0);
+        *v = if *v > 0.0 { *v } else { 0.0 };
     }
     if pfam {
         simam_with::<M>(y, lambda);

@@ -56,8 +56,8 @@ pub fn encode_q8(header: &Header, params: &[u8], out: &mut [u8]) -> Result<usize
 pub struct QScratch {
     a: [f32; MAX_WIDTH],
     b: [f32; MAX_WIDTH],
-    q: [i8; MAX_WIDTH],
-    /// `q` packed into the pairs of [`crate::dsp::dot2_q8`].
+    /// A layer's quantized input, packed into the pairs of
+    /// [`crate::dsp::gemv_q8`].
     p: [u32; MAX_WIDTH / 2],
     /// The integer dot products of a layer, before scaling.
     acc: [i32; MAX_WIDTH],
@@ -69,7 +69,6 @@ impl QScratch {
         QScratch {
             a: [0.0; MAX_WIDTH],
             b: [0.0; MAX_WIDTH],
-            q: [0; MAX_WIDTH],
             p: [0; MAX_WIDTH / 2],
             acc: [0; MAX_WIDTH],
         }
@@ -142,7 +141,7 @@ impl<'a> QPolicyNet<'a> {
     ) -> Result<&'s [f32], KernelError> {
         let n_in = self.header.obs_dim as usize;
         check_observation(obs, n_in)?;
-        let QScratch { a, b, q, p, acc } = scratch;
+        let QScratch { a, b, p, acc } = scratch;
         let (mut x, mut y) = (a, b);
         x[..n_in].copy_from_slice(obs);
         let sizes = &self.header.sizes;
@@ -152,33 +151,13 @@ impl<'a> QPolicyNet<'a> {
             let (ni, no) = (sizes[l] as usize, sizes[l + 1] as usize);
             let scales = &self.params[off..off + 4 * no];
             let bias = &self.params[off + 4 * no..off + 8 * no];
-            let w = &self.params[off + 8 * no..off + 8 * no + ni * no];
+            // the weights to the end of the parameters: a row of `ni` bytes
+            // is read in whole groups of four, and the zero pairs past `ni`
+            // cancel what that reads of the next row (dsp::gemv_q8)
+            let w = &self.params[off + 8 * no..];
             off += 8 * no + padded(ni * no);
-            let s_x = quantize(&x[..ni], &mut q[..ni]);
-            crate::dsp::pack_pairs(&q[..ni], &mut p[..]);
-            let q = &q[..ni];
-            // two rows at a time through SMLAD (the rest of each row here),
-            // then every row's scaling in one plain loop; exact integer
-            // sums, so the split does not change them
-            let dot = |a: i32, row: &[u8], from: usize| -> i32 {
-                row[from..]
-                    .iter()
-                    .zip(&q[from..])
-                    .fold(a, |a, (&wi, &xi)| a + (wi as i8) as i32 * xi as i32)
-            };
-            let mut pairs = w.chunks_exact(2 * ni);
-            for (pair, sums) in (&mut pairs).zip(acc.chunks_exact_mut(2)) {
-                let (r0, r1) = pair.split_at(ni);
-                let mut s = [0i32; 2];
-                let done = crate::dsp::dot2_q8(&mut s, &p[..], [r0, r1]);
-                if done < ni {
-                    s = [dot(s[0], r0, done), dot(s[1], r1, done)];
-                }
-                sums.copy_from_slice(&s);
-            }
-            if let Some(row) = pairs.remainder().get(..ni) {
-                acc[no - 1] = dot(0, row, 0);
-            }
+            let (s_x, words) = quantize_packed(&x[..ni], &mut p[..]);
+            crate::dsp::gemv_q8(&mut acc[..no], &p[..words], w, ni);
             for (((yo, &sum), sc), bo) in y[..no]
                 .iter_mut()
                 .zip(&acc[..no])
@@ -219,38 +198,76 @@ impl<'a> QPolicyNet<'a> {
     }
 }
 
-/// `roundf(v)` (halves away from zero) clamped to `[-127, 127]`, for finite
-/// `|v| <= 127.01` (what [`quantize`] gives it): truncate, then step away
-/// from zero when the dropped fraction, exact in `f32` here, is at least a
-/// half. On the Cortex-M4F two `vcvt` and a compare, not libm's software
-/// `roundf`.
+/// `1.5 * 2^23`: for `|v| < 2^22`, `v + ROUND_MAGIC` rounded to `f32` (the
+/// FPU's round-to-nearest-even, the same on every IEEE target) is
+/// `ROUND_MAGIC + round_half_even(v)`, whose low 16 bits are that integer in
+/// two's complement (`0x4B40_0000` has none set).
+const ROUND_MAGIC: f32 = 12_582_912.0;
+
+/// `round_half_even(v)` as an `i16`'s bits in the low half of a `u32`, for
+/// `|v| <= 2^15`; on the Cortex-M4F one `vadd` and one `vmov`, no branch.
+/// NaN and the infinities give 0.
 #[inline]
-fn round_to_i8(v: f32) -> i8 {
-    let t = v as i32; // toward zero
-    let frac = v - t as f32;
-    let r = if frac >= 0.5 {
-        t + 1
-    } else if frac <= -0.5 {
-        t - 1
-    } else {
-        t
-    };
-    r.clamp(-127, 127) as i8
+fn round_half(v: f32) -> u32 {
+    (v + ROUND_MAGIC).to_bits() & 0xFFFF
 }
 
-/// Symmetric int8 quantization of `x` into `q`; returns the scale `s_x`
-/// (0 for an all-zero input, which quantizes to zeros).
+/// `round_half_even(v)` clamped to `[-127, 127]`, for `|v| <= 2^15`.
+#[inline]
+fn round_to_i8(v: f32) -> i8 {
+    (round_half(v) as u16 as i16).clamp(-127, 127) as i8
+}
+
+/// `max |x|` over the finite values, or `None` when a value is not finite
+/// or all are zero (the layer's input then quantizes to zeros): the
+/// magnitudes compared as integers (`|x|`'s bits order as its value), not
+/// through f32::max, a call to libm's fmaxf per value on the Cortex-M4F.
+#[inline]
+fn max_abs(x: &[f32]) -> Option<f32> {
+    let m = x.iter().fold(0u32, |m, v| m.max(v.to_bits() & 0x7FFF_FFFF));
+    let max = f32::from_bits(m);
+    // 127 / max must be finite too (not a tiny subnormal max)
+    (max.is_finite() && max >= 1e-30).then_some(max)
+}
+
+/// [`quantize`] straight into the pair words of [`crate::dsp::gemv_q8`]:
+/// groups of four inputs to two words ([`crate::dsp::pack_pairs`]'s
+/// layout), the last group padded with zeros; returns `s_x` and the words
+/// written, `2 ceil(n / 4)`. `xp` must hold that many.
+#[inline]
+pub fn quantize_packed(x: &[f32], xp: &mut [u32]) -> (f32, usize) {
+    let words = 2 * x.len().div_ceil(4);
+    let xp = &mut xp[..words];
+    let Some(max) = max_abs(x) else {
+        xp.fill(0);
+        return (0.0, words);
+    };
+    // |x inv| <= 127 (1 + 2^-23): rounds into [-127, 127], no clamp needed
+    let inv = 127.0 / max;
+    let half = |v: f32| round_half(v * inv);
+    let mut groups = x.chunks_exact(4);
+    for (g, pair) in (&mut groups).zip(xp.chunks_exact_mut(2)) {
+        pair[0] = half(g[0]) | half(g[2]) << 16;
+        pair[1] = half(g[1]) | half(g[3]) << 16;
+    }
+    let rest = groups.remainder();
+    if !rest.is_empty() {
+        let v = |i: usize| rest.get(i).map_or(0, |&x| half(x));
+        xp[words - 2] = v(0) | v(2) << 16;
+        xp[words - 1] = v(1) | v(3) << 16;
+    }
+    (max / 127.0, words)
+}
+
+/// Symmetric int8 quantization of `x` into `q`: `q = round_half_even(x /
+/// s_x)` with `s_x = max |x| / 127`; returns `s_x` (0 for an all-zero or
+/// non-finite input, which quantizes to zeros).
 #[inline]
 pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
-    // a plain compare, not f32::max: that is a call to libm's fmaxf per
-    // value on the Cortex-M4F; NaNs are skipped either way
-    let max = x
-        .iter()
-        .fold(0.0f32, |m, v| if v.abs() > m { v.abs() } else { m });
-    if max.is_nan() || max <= 0.0 {
+    let Some(max) = max_abs(x) else {
         q.iter_mut().for_each(|v| *v = 0);
         return 0.0;
-    }
+    };
     let inv = 127.0 / max;
     for (qi, &xi) in q.iter_mut().zip(x) {
         *qi = round_to_i8(xi * inv);
@@ -305,8 +322,8 @@ mod tests {
     }
 
     #[test]
-    fn rounding_is_roundf_on_the_quantizer_range() {
-        // every value a quarter-step apart, and the f32 neighbours of halves
+    fn rounding_is_half_even_on_the_quantizer_range() {
+        // every value an eighth apart, and the f32 neighbours of each
         for k in -128 * 8..=128 * 8 {
             let v = k as f32 / 8.0;
             for v in [
@@ -317,12 +334,38 @@ mod tests {
                 if v.abs() > 127.01 {
                     continue;
                 }
-                let want = libm::roundf(v).clamp(-127.0, 127.0) as i8;
+                let want = v.round_ties_even().clamp(-127.0, 127.0) as i8;
                 assert_eq!(round_to_i8(v), want, "{v}");
             }
         }
         assert_eq!(round_to_i8(0.49999997), 0);
-        assert_eq!((round_to_i8(-2.5), round_to_i8(2.5)), (-3, 3));
+        assert_eq!((round_to_i8(-2.5), round_to_i8(2.5)), (-2, 2));
+        assert_eq!((round_to_i8(-3.5), round_to_i8(3.5)), (-4, 4));
+        assert_eq!((round_to_i8(f32::NAN), round_to_i8(f32::INFINITY)), (0, 0));
+        assert_eq!(round_to_i8(-127.004), -127);
+    }
+
+    #[test]
+    fn packed_quantization_is_the_plain_one_in_pairs() {
+        // 42 inputs: ten whole groups and a padded one
+        let x: [f32; 42] = core::array::from_fn(|j| ((j * 37 % 23) as f32 - 11.0) * 0.173);
+        let mut q = [0i8; 42];
+        let s = quantize(&x, &mut q);
+        let mut xp = [u32::MAX; 22];
+        let (s2, words) = quantize_packed(&x, &mut xp);
+        assert_eq!((s2.to_bits(), words), (s.to_bits(), 22));
+        let mut padded = [0i8; 44];
+        padded[..42].copy_from_slice(&q);
+        let mut want = [0u32; 22];
+        crate::dsp::pack_pairs(&padded, &mut want);
+        assert_eq!(xp, want);
+        // a non-finite input zeroes the layer, as does an all-zero one
+        let mut bad = x;
+        bad[5] = f32::INFINITY;
+        assert_eq!(quantize_packed(&bad, &mut xp), (0.0, 22));
+        assert_eq!(xp, [0; 22]);
+        assert_eq!(quantize(&[0.0; 3], &mut q[..3]), 0.0);
+        assert_eq!(quantize(&[f32::NAN, 1.0], &mut q[..2]), 0.0);
     }
 
     #[test]
