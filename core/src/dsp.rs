@@ -127,11 +127,19 @@ pub fn gemv_q8(out: &mut [i32], xp: &[u32], w: &[u8], stride: usize) {
         Some(more) => rows.min(more + 1),
         None => rows, // stride 0: every row is the first
     };
-    let blocks = if g == 0 { 0 } else { whole / 4 };
-    if blocks > 0 {
+    // word-aligned rows of whole passes: two rows at a time, eight weights
+    // and eight inputs per load (`ldrd`, `ldm` need aligned words)
+    let wide = g % 4 == 0 && stride % 4 == 0 && (w.as_ptr() as usize) % 4 == 0;
+    let mut r = 0;
+    if g > 0 && wide && whole >= 2 {
+        let pairs = whole / 2;
+        imp::gemv2_q8_wide(&mut out[..2 * pairs], xp, w, stride, pairs);
+        r = 2 * pairs;
+    } else if g > 0 && whole >= 4 {
+        let blocks = whole / 4;
         imp::gemv4_q8(&mut out[..4 * blocks], xp, w, stride, blocks);
+        r = 4 * blocks;
     }
-    let mut r = 4 * blocks;
     while r + 1 < whole {
         let (r0, r1) = (&w[r * stride..], &w[(r + 1) * stride..]);
         let mut s = [0i32; 2];
@@ -377,6 +385,136 @@ mod imp {
         let _ = st;
     }
 
+    /// Two groups (eight inputs) of one row: its eight weights by one
+    /// `ldrd` from `$w` into `r8`/`r9`, against the pairs in `r0`-`r3`, into
+    /// `$s`.
+    macro_rules! q8_row_wide {
+        ($w:literal, $s:literal) => {
+            concat!(
+                "ldrd r8, r9, [",
+                $w,
+                "], #8\n",
+                "sxtb16 r12, r8\n",
+                "sxtb16 r8, r8, ror #8\n",
+                "smlad ",
+                $s,
+                ", r12, r0, ",
+                $s,
+                "\n",
+                "smlad ",
+                $s,
+                ", r8, r1, ",
+                $s,
+                "\n",
+                "sxtb16 r12, r9\n",
+                "sxtb16 r9, r9, ror #8\n",
+                "smlad ",
+                $s,
+                ", r12, r2, ",
+                $s,
+                "\n",
+                "smlad ",
+                $s,
+                ", r9, r3, ",
+                $s,
+                "\n",
+            )
+        };
+    }
+
+    /// Eight inputs for both rows: their four pair words by one `ldm`.
+    macro_rules! q8_eight_wide {
+        () => {
+            concat!(
+                "ldm r6!, {{r0, r1, r2, r3}}\n",
+                q8_row_wide!("r10", "r4"),
+                q8_row_wide!("r11", "r5"),
+            )
+        };
+    }
+
+    /// `out[r]` for the `2 pairs` rows at `w + r stride`, each `2 xp.len()`
+    /// bytes, `xp.len() = 2 g` with `g` a positive multiple of four, rows
+    /// and `xp` word-aligned (`ldrd`, `ldm`); two rows per pass, sixteen
+    /// inputs per loop pass. The caller ([`super::gemv_q8`]) checked all of
+    /// it and that the rows' bytes lie in `w`.
+    ///
+    /// Registers: the pairs of eight inputs (`r0`-`r3`), two weight words
+    /// and a half (`r8`, `r9`, `r12`), two accumulators (`r4`, `r5`), two
+    /// row pointers (`r10`, `r11`), the input pointer (`r6`), the pass
+    /// counter (`r7`) and the loop state's address (`lr`); `r6` and `r7`
+    /// are pushed and popped as in [`gemv4_q8`].
+    pub(super) fn gemv2_q8_wide(
+        out: &mut [i32],
+        xp: &[u32],
+        w: &[u8],
+        stride: usize,
+        pairs: usize,
+    ) {
+        let g = xp.len() / 2;
+        debug_assert!(g >= 4 && g % 4 == 0 && pairs >= 1 && out.len() >= 2 * pairs);
+        debug_assert!(w.len() >= (2 * pairs - 1) * stride + 4 * g);
+        debug_assert!(stride % 4 == 0 && (w.as_ptr() as usize) % 4 == 0);
+        // [out, x, w, stride, pairs left, passes, -, 2 stride - 4 g]
+        let mut st: [usize; 8] = [
+            out.as_mut_ptr() as usize,
+            xp.as_ptr() as usize,
+            w.as_ptr() as usize,
+            stride,
+            pairs,
+            g / 4,
+            0,
+            (2 * stride).wrapping_sub(4 * g),
+        ];
+        // SAFETY: as gemv4_q8: each row pointer reads 4 g bytes of its row
+        // inside `w`, word-aligned for `ldrd`; `xp` is word-aligned for
+        // `ldm`; the stores write `2 pairs` values of `out`; r6 and r7 are
+        // restored and sp is balanced.
+        unsafe {
+            core::arch::asm!(
+                "push {{r6, r7}}",
+                "ldr r10, [lr, #8]",
+                "ldr r2, [lr, #12]",
+                "add r11, r10, r2",
+                "1:",
+                "ldr r6, [lr, #4]",
+                "ldr r7, [lr, #20]",
+                "movs r4, #0",
+                "movs r5, #0",
+                "2:",
+                q8_eight_wide!(),
+                q8_eight_wide!(),
+                "subs r7, r7, #1",
+                "bne 2b",
+                "ldr r0, [lr]",
+                "stmia r0!, {{r4, r5}}",
+                "str r0, [lr]",
+                "ldr r2, [lr, #28]",
+                "add r10, r10, r2",
+                "ldr r2, [lr, #12]",
+                "add r11, r10, r2",
+                "ldr r1, [lr, #16]",
+                "subs r1, r1, #1",
+                "str r1, [lr, #16]",
+                "bne 1b",
+                "pop {{r6, r7}}",
+                inout("lr") st.as_mut_ptr() => _,
+                out("r0") _,
+                out("r1") _,
+                out("r2") _,
+                out("r3") _,
+                out("r4") _,
+                out("r5") _,
+                out("r8") _,
+                out("r9") _,
+                out("r10") _,
+                out("r11") _,
+                out("r12") _,
+            );
+        }
+        let _ = st;
+    }
+
     /// `4 passes + rest >= 1` groups of four inputs, `rest < 4`; every
     /// row holds that many bytes times four, and `xp` words times two
     /// (checked by [`super::dot2_q8`]).
@@ -474,10 +612,27 @@ mod imp {
 
 #[cfg(not(target_arch = "arm"))]
 mod imp {
+    /// The portable twin of the two-row wide `SMLAD` loop: the same exact
+    /// sums.
+    pub(super) fn gemv2_q8_wide(
+        out: &mut [i32],
+        xp: &[u32],
+        w: &[u8],
+        stride: usize,
+        pairs: usize,
+    ) {
+        gemv4_q8_rows(&mut out[..2 * pairs], xp, w, stride);
+    }
+
     /// The portable twin of the four-row `SMLAD` loop: the same exact sums.
     pub(super) fn gemv4_q8(out: &mut [i32], xp: &[u32], w: &[u8], stride: usize, blocks: usize) {
+        gemv4_q8_rows(&mut out[..4 * blocks], xp, w, stride);
+    }
+
+    /// Every row of `out`, each `2 xp.len()` bytes at `w + r stride`.
+    fn gemv4_q8_rows(out: &mut [i32], xp: &[u32], w: &[u8], stride: usize) {
         let n = 2 * xp.len();
-        for (r, o) in out[..4 * blocks].iter_mut().enumerate() {
+        for (r, o) in out.iter_mut().enumerate() {
             *o = super::dot_q8_portable(xp, &w[r * stride..r * stride + n]);
         }
     }

@@ -20,9 +20,7 @@
 //! `f32` as in the float kernel. Weights are quantized per output row
 //! (per channel) by `aerocharge quantize` on the host.
 
-use crate::ops::{
-    check_observation, checked_output, hidden_activation, squash, KernelError, KernelMath, Math,
-};
+use crate::ops::{check_observation, checked_output, squash, KernelError, KernelMath, Math};
 use crate::weights::{decode_as, encode_as, le_f32, Blob, Header, WeightError, MAX_WIDTH};
 use crate::ACTION_DIM;
 
@@ -147,6 +145,9 @@ impl<'a> QPolicyNet<'a> {
         let sizes = &self.header.sizes;
         let layers = sizes.len() - 1;
         let mut off = 0usize;
+        // max |x| of the next layer's input when the last pass over it
+        // found it (a hidden layer without SimAM)
+        let mut next_max: Option<Option<f32>> = None;
         for l in 0..layers {
             let (ni, no) = (sizes[l] as usize, sizes[l + 1] as usize);
             let scales = &self.params[off..off + 4 * no];
@@ -156,22 +157,37 @@ impl<'a> QPolicyNet<'a> {
             // cancel what that reads of the next row (dsp::gemv_q8)
             let w = &self.params[off + 8 * no..];
             off += 8 * no + padded(ni * no);
-            let (s_x, words) = quantize_packed(&x[..ni], &mut p[..]);
+            let max = next_max.take().unwrap_or_else(|| max_abs(&x[..ni]));
+            let (s_x, words) = quantize_packed_with(&x[..ni], max, &mut p[..]);
             crate::dsp::gemv_q8(&mut acc[..no], &p[..words], w, ni);
-            for (((yo, &sum), sc), bo) in y[..no]
+            let rows = y[..no]
                 .iter_mut()
                 .zip(&acc[..no])
-                .zip(scales.chunks_exact(4))
-                .zip(bias.chunks_exact(4))
-            {
-                *yo = sum as f32 * (le_f32(sc) * s_x) + le_f32(bo);
-            }
-            if l + 1 < layers {
-                hidden_activation::<M>(
-                    &mut y[..no],
-                    self.header.pfam_mask & (1 << l) != 0,
-                    self.header.pfam_lambda,
-                );
+                .zip(scales.chunks_exact(4).zip(bias.chunks_exact(4)));
+            let hidden = l + 1 < layers;
+            let pfam = self.header.pfam_mask & (1 << l) != 0;
+            if !hidden {
+                for ((yo, &sum), (sc, bo)) in rows {
+                    *yo = sum as f32 * (le_f32(sc) * s_x) + le_f32(bo);
+                }
+            } else {
+                // ReLU in the same pass, on the bits (v is never NaN: an
+                // exact integer sum times finite scales plus a finite bias;
+                // a set sign bit, -0.0 included, gives +0.0), and the next
+                // input's max with it (the bits of values >= 0 order as
+                // the values)
+                let mut top = 0u32;
+                for ((yo, &sum), (sc, bo)) in rows {
+                    let v = (sum as f32 * (le_f32(sc) * s_x) + le_f32(bo)).to_bits() as i32;
+                    let relu = (v & !(v >> 31)) as u32;
+                    top = top.max(relu);
+                    *yo = f32::from_bits(relu);
+                }
+                if pfam {
+                    crate::ops::simam_with::<M>(&mut y[..no], self.header.pfam_lambda);
+                } else {
+                    next_max = Some(finite_max(f32::from_bits(top)));
+                }
             }
             core::mem::swap(&mut x, &mut y);
             after_layer(l);
@@ -225,8 +241,13 @@ fn round_to_i8(v: f32) -> i8 {
 #[inline]
 fn max_abs(x: &[f32]) -> Option<f32> {
     let m = x.iter().fold(0u32, |m, v| m.max(v.to_bits() & 0x7FFF_FFFF));
-    let max = f32::from_bits(m);
-    // 127 / max must be finite too (not a tiny subnormal max)
+    finite_max(f32::from_bits(m))
+}
+
+/// `max` when it may scale a layer: finite, and large enough that
+/// `127 / max` is finite too (not a tiny subnormal).
+#[inline]
+fn finite_max(max: f32) -> Option<f32> {
     (max.is_finite() && max >= 1e-30).then_some(max)
 }
 
@@ -236,9 +257,15 @@ fn max_abs(x: &[f32]) -> Option<f32> {
 /// written, `2 ceil(n / 4)`. `xp` must hold that many.
 #[inline]
 pub fn quantize_packed(x: &[f32], xp: &mut [u32]) -> (f32, usize) {
+    quantize_packed_with(x, max_abs(x), xp)
+}
+
+/// [`quantize_packed`] with `max |x|` already known ([`max_abs`]).
+#[inline]
+fn quantize_packed_with(x: &[f32], max: Option<f32>, xp: &mut [u32]) -> (f32, usize) {
     let words = 2 * x.len().div_ceil(4);
     let xp = &mut xp[..words];
-    let Some(max) = max_abs(x) else {
+    let Some(max) = max else {
         xp.fill(0);
         return (0.0, words);
     };

@@ -15,7 +15,7 @@
 #![no_std]
 #![no_main]
 
-use aerocharge_core::ops::{Fast, Libm};
+use aerocharge_core::ops::{Fast, Horner, Libm};
 use aerocharge_core::policy::{PolicyNet, Scratch};
 use aerocharge_core::qpolicy::{QPolicyNet, QScratch};
 use aerocharge_core::{Scenario, OBS_MAX};
@@ -34,8 +34,11 @@ struct Aligned<T: ?Sized>(T);
 static POLICY_ALIGNED: &Aligned<[u8]> =
     &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/policy.bin")));
 static POLICY: &[u8] = &POLICY_ALIGNED.0;
-/// The same actor after `aerocharge quantize`: int8 weights.
-static POLICY_Q8: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/policy_q8.bin"));
+/// The same actor after `aerocharge quantize`: int8 weights, 4-aligned too
+/// (the kernel's `ldrd`/`ldm` path reads whole aligned words).
+static POLICY_Q8_ALIGNED: &Aligned<[u8]> =
+    &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/policy_q8.bin")));
+static POLICY_Q8: &[u8] = &POLICY_Q8_ALIGNED.0;
 /// Golden data from the host (see `tests/tests/qemu.rs` for the layout).
 static GOLDEN: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/golden.bin"));
 
@@ -301,6 +304,13 @@ fn main() -> ! {
         err
     );
     t.check("golden actions within 1e-5", err.is_some_and(|e| e <= 1e-5));
+    // core's own exp (Horner), measured beside libm
+    let horner_err = golden.max_error(&mut obs, |o| net.act_in::<Horner>(o, &mut scratch).ok());
+    hprintln!("horner: max abs action error {:?}", horner_err);
+    t.check(
+        "horner actions within 1e-5",
+        horner_err.is_some_and(|e| e <= 1e-5),
+    );
     // micromath's exp and tanh (core's fast-math), measured beside libm
     let fast_err = golden.max_error(&mut obs, |o| net.act_in::<Fast>(o, &mut scratch).ok());
     hprintln!("fast-math: max abs action error {:?}", fast_err);
@@ -313,6 +323,9 @@ fn main() -> ! {
     let sizes = &net.header().sizes;
     report_cost("float", sizes, &mut clock, |clock, marks| {
         let _ = net.forward_in::<Libm>(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
+    });
+    report_cost("float horner", sizes, &mut clock, |clock, marks| {
+        let _ = net.forward_in::<Horner>(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
     });
     report_cost("float fast-math", sizes, &mut clock, |clock, marks| {
         let _ = net.forward_in::<Fast>(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
@@ -334,6 +347,9 @@ fn main() -> ! {
             );
             report_cost("int8", sizes, &mut clock, |clock, marks| {
                 let _ = qnet.forward_in::<Libm>(&obs[..dim], &mut qs, |l| marks[l] = clock.now());
+            });
+            report_cost("int8 horner", sizes, &mut clock, |clock, marks| {
+                let _ = qnet.forward_in::<Horner>(&obs[..dim], &mut qs, |l| marks[l] = clock.now());
             });
             report_cost("int8 fast-math", sizes, &mut clock, |clock, marks| {
                 let _ = qnet.forward_in::<Fast>(&obs[..dim], &mut qs, |l| marks[l] = clock.now());
