@@ -91,8 +91,11 @@ impl Horner {
         // one integer compare for the common case |x| <= 87 (the bits of
         // |x| order as its value; NaN's are above every finite one's)
         if x.to_bits() & 0x7FFF_FFFF > 0x42AE_0000 {
-            if !(x >= -87.0) {
-                return if x.is_nan() { x } else { 0.0 };
+            if x.is_nan() {
+                return x;
+            }
+            if x < -87.0 {
+                return 0.0;
             }
             if x > 88.7 {
                 return f32::INFINITY;
@@ -122,13 +125,13 @@ impl KernelMath for Horner {
 }
 
 /// What the kernels use: [`Fast`] with the `fast-math` feature, else
-/// [`Libm`].
+/// [`Horner`].
 #[cfg(feature = "fast-math")]
 pub type Math = Fast;
 /// What the kernels use: [`Fast`] with the `fast-math` feature, else
-/// [`Libm`].
+/// [`Horner`] (core's own `exp`, under an ulp, and libm's `tanh`).
 #[cfg(not(feature = "fast-math"))]
-pub type Math = Libm;
+pub type Math = Horner;
 
 /// The action a caller should fly when the kernel refuses an observation:
 /// hold position (`u_1 = u_2 = 0`) at the lowest transmit power.

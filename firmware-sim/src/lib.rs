@@ -73,8 +73,8 @@ pub struct LoopStats {
 /// sensors), kernel, and the accounting. Fixed size; the weights are
 /// borrowed (from flash on the microcontroller), float or int8 alike.
 /// `M` is the kernel's `exp` and `tanh`: by default core's
-/// [`Math`] (micromath's with the `fast-math` feature, which the firmware
-/// image turns on; libm's otherwise).
+/// [`Math`] (core's own `exp` and libm's `tanh`, `ops::Horner`; micromath's
+/// with the `fast-math` feature, which the firmware image leaves off).
 pub struct Controller<'w, M: KernelMath = Math> {
     math: PhantomData<M>,
     env: Env,

@@ -76,11 +76,13 @@ pub fn actor_blob(
 /// Which `exp` and `tanh` a [`KernelPolicy`] computes with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MathChoice {
-    /// The build's ([`aerocharge_core::ops::Math`]: libm unless core's
-    /// `fast-math` feature is on).
+    /// The build's ([`aerocharge_core::ops::Math`]: core's own `exp` unless
+    /// core's `fast-math` feature is on).
     Build,
     /// libm's.
     Libm,
+    /// core's own `exp` ([`aerocharge_core::ops::Horner`]) and libm's `tanh`.
+    Horner,
     /// micromath's ([`aerocharge_core::ops::Fast`]).
     Fast,
 }
@@ -126,6 +128,7 @@ impl<'a> KernelPolicy<'a> {
         match self.math {
             MathChoice::Build => self.net.act(obs, &mut self.scratch),
             MathChoice::Libm => self.net.act_in::<ops::Libm>(obs, &mut self.scratch),
+            MathChoice::Horner => self.net.act_in::<ops::Horner>(obs, &mut self.scratch),
             MathChoice::Fast => self.net.act_in::<ops::Fast>(obs, &mut self.scratch),
         }
     }
@@ -312,17 +315,19 @@ pub fn quantize_report(
     compare_kernels(&mut f, &mut q, scenario, samples, episodes)
 }
 
-/// What core's `fast-math` feature costs a blob: its kernel with
-/// micromath's `exp` and `tanh` against the same kernel with libm's.
-pub fn fast_math_report(
+/// What computing a blob's kernel with `math` ([`MathChoice::Horner`], the
+/// default, or [`MathChoice::Fast`], core's `fast-math`) costs against the
+/// same kernel with libm's `exp` and `tanh`.
+pub fn math_report(
     blob: &[u8],
     scenario: &Scenario,
+    math: MathChoice,
     samples: usize,
     episodes: usize,
 ) -> Result<KernelComparison, crate::train::TrainError> {
     let mut reference = KernelPolicy::new(blob, scenario)?.with_math(MathChoice::Libm);
-    let mut fast = KernelPolicy::new(blob, scenario)?.with_math(MathChoice::Fast);
-    compare_kernels(&mut reference, &mut fast, scenario, samples, episodes)
+    let mut other = KernelPolicy::new(blob, scenario)?.with_math(math);
+    compare_kernels(&mut reference, &mut other, scenario, samples, episodes)
 }
 
 #[cfg(test)]
@@ -358,5 +363,30 @@ mod tests {
         assert!(worst > 0.0, "quantization changes something");
         // a corrupt float blob is refused before quantizing
         assert!(quantize_blob(&blob[..blob.len() - 1]).is_err());
+    }
+
+    #[test]
+    fn the_default_exp_tracks_libm_and_micromath_does_not_as_closely() {
+        // a PFAM actor (SimAM after the first hidden layer, the exp's user)
+        let mut r = rng::seeded(5);
+        let sac = Sac::<f32>::new(SacConfig::default(), 42, 3, &mut r);
+        let blob = actor_blob(&sac.st.actor, ObservationMode::Paper, Head::Gaussian).unwrap();
+        let sc = Scenario::default();
+        let h = math_report(&blob, &sc, MathChoice::Horner, 500, 2).unwrap();
+        assert!(
+            h.uniform_max < 1e-5 && h.trajectory_max < 1e-5,
+            "{} {}",
+            h.uniform_max,
+            h.trajectory_max
+        );
+        let f = math_report(&blob, &sc, MathChoice::Fast, 500, 2).unwrap();
+        assert!(f.uniform_max > h.uniform_max && f.uniform_max < 5e-3);
+        // the build's math is the default one
+        let mut build = KernelPolicy::new(&blob, &sc).unwrap();
+        let mut horner = KernelPolicy::new(&blob, &sc)
+            .unwrap()
+            .with_math(MathChoice::Horner);
+        let obs: Vec<f32> = (0..42).map(|_| rng::uniform(&mut r)).collect();
+        assert_eq!(build.act_obs(&obs).unwrap(), horner.act_obs(&obs).unwrap());
     }
 }

@@ -878,4 +878,25 @@ fn fast_math_reports_what_it_costs_the_shipped_policy() {
         v["f1_other"].as_f64().unwrap(),
     );
     assert!(a > 1000.0 && (a - b).abs() < 0.01 * a, "{a} vs {b}");
+    // `math --against horner`: core's own exp, which this actor (no SimAM,
+    // so no exp at all) does not even call: the same actions exactly
+    let out = aerocharge(&[
+        "math",
+        "--against",
+        "horner",
+        "--policy",
+        p.to_str().unwrap(),
+        "--scenario",
+        s.to_str().unwrap(),
+        "--samples",
+        "200",
+        "--episodes",
+        "2",
+    ]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("horner against libm") && text.contains("max 0.000e0"),
+        "{text}"
+    );
 }

@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use aerocharge_core::ops::Libm;
+use aerocharge_core::ops::Horner;
 use aerocharge_core::weights::Head;
 use aerocharge_core::{rng, Scenario};
 use aerocharge_firmware_sim::{Clock, Controller};
@@ -77,8 +77,9 @@ fn golden(dir: &Path) {
     }
     // the host's run of the firmware loop
     let sc = Scenario::default();
-    // the image's exp and tanh are libm's: so are its twin's here
-    let mut c = Controller::<Libm>::new_in(sc.clone(), &blob, 1, 1).unwrap();
+    // the image's kernel math is the default one (core's own exp, libm's
+    // tanh: ops::Horner, no fast-math): so is its twin's here
+    let mut c = Controller::<Horner>::new_in(sc.clone(), &blob, 1, 1).unwrap();
     let m = c.run_episode(SEED, &mut Zero).unwrap();
     g.extend_from_slice(&SEED.to_le_bytes());
     g.extend_from_slice(&sc.slots.to_le_bytes());
@@ -86,7 +87,7 @@ fn golden(dir: &Path) {
         g.extend_from_slice(&m.get(metric).to_le_bytes());
     }
     // and the int8 blob flown by the same loop
-    let mut c = Controller::<Libm>::new_in(sc.clone(), &q8, 1, 1).unwrap();
+    let mut c = Controller::<Horner>::new_in(sc.clone(), &q8, 1, 1).unwrap();
     let m = c.run_episode(SEED, &mut Zero).unwrap();
     for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
         g.extend_from_slice(&m.get(metric).to_le_bytes());

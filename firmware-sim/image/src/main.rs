@@ -297,19 +297,20 @@ fn main() -> ! {
     let act_at = golden.act_at;
     let mut scratch = Scratch::new();
     let mut obs = [0.0f32; OBS_MAX];
-    let err = golden.max_error(&mut obs, |o| net.act_in::<Libm>(o, &mut scratch).ok());
+    // the default kernel math (core's own exp: ops::Horner)
+    let err = golden.max_error(&mut obs, |o| net.act_in::<Horner>(o, &mut scratch).ok());
     hprintln!(
         "golden: {} observations, max abs action error {:?}",
         n_obs,
         err
     );
     t.check("golden actions within 1e-5", err.is_some_and(|e| e <= 1e-5));
-    // core's own exp (Horner), measured beside libm
-    let horner_err = golden.max_error(&mut obs, |o| net.act_in::<Horner>(o, &mut scratch).ok());
-    hprintln!("horner: max abs action error {:?}", horner_err);
+    // libm's exp, measured beside it
+    let libm_err = golden.max_error(&mut obs, |o| net.act_in::<Libm>(o, &mut scratch).ok());
+    hprintln!("libm: max abs action error {:?}", libm_err);
     t.check(
-        "horner actions within 1e-5",
-        horner_err.is_some_and(|e| e <= 1e-5),
+        "libm actions within 1e-5",
+        libm_err.is_some_and(|e| e <= 1e-5),
     );
     // micromath's exp and tanh (core's fast-math), measured beside libm
     let fast_err = golden.max_error(&mut obs, |o| net.act_in::<Fast>(o, &mut scratch).ok());
@@ -319,13 +320,14 @@ fn main() -> ! {
         fast_err.is_some_and(|e| e <= 2e-3),
     );
 
-    // cost of one inference, per layer, with libm and with fast-math
+    // cost of one inference, per layer, with the default math, libm's and
+    // fast-math's
     let sizes = &net.header().sizes;
     report_cost("float", sizes, &mut clock, |clock, marks| {
-        let _ = net.forward_in::<Libm>(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
-    });
-    report_cost("float horner", sizes, &mut clock, |clock, marks| {
         let _ = net.forward_in::<Horner>(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
+    });
+    report_cost("float libm", sizes, &mut clock, |clock, marks| {
+        let _ = net.forward_in::<Libm>(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
     });
     report_cost("float fast-math", sizes, &mut clock, |clock, marks| {
         let _ = net.forward_in::<Fast>(&obs[..dim], &mut scratch, |l| marks[l] = clock.now());
@@ -335,7 +337,7 @@ fn main() -> ! {
     match QPolicyNet::from_bytes(POLICY_Q8) {
         Ok(qnet) => {
             let mut qs = QScratch::new();
-            let q_err = golden.max_error(&mut obs, |o| qnet.act_in::<Libm>(o, &mut qs).ok());
+            let q_err = golden.max_error(&mut obs, |o| qnet.act_in::<Horner>(o, &mut qs).ok());
             hprintln!(
                 "int8: {} weight bytes, max abs action error {:?} against float",
                 POLICY_Q8.len(),
@@ -346,10 +348,10 @@ fn main() -> ! {
                 q_err.is_some_and(|e| e <= 0.05),
             );
             report_cost("int8", sizes, &mut clock, |clock, marks| {
-                let _ = qnet.forward_in::<Libm>(&obs[..dim], &mut qs, |l| marks[l] = clock.now());
-            });
-            report_cost("int8 horner", sizes, &mut clock, |clock, marks| {
                 let _ = qnet.forward_in::<Horner>(&obs[..dim], &mut qs, |l| marks[l] = clock.now());
+            });
+            report_cost("int8 libm", sizes, &mut clock, |clock, marks| {
+                let _ = qnet.forward_in::<Libm>(&obs[..dim], &mut qs, |l| marks[l] = clock.now());
             });
             report_cost("int8 fast-math", sizes, &mut clock, |clock, marks| {
                 let _ = qnet.forward_in::<Fast>(&obs[..dim], &mut qs, |l| marks[l] = clock.now());

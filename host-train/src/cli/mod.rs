@@ -38,7 +38,9 @@ enum Command {
     Train(train::TrainArgs),
     /// Post-training int8 quantization of a weight file, with its error report.
     Quantize(run::QuantizeArgs),
-    /// What core's fast-math feature (micromath's exp and tanh in the kernel) costs a policy.
+    /// What another exp and tanh in the kernel cost a policy against libm's: micromath's (core's
+    /// fast-math feature, --against fast) or core's own exp (the default, --against horner).
+    #[command(alias = "math")]
     FastMath(run::FastMathArgs),
     /// Fly a policy over MAVLink: ArduPilot Copter (GUIDED) or PX4 (OFFBOARD).
     Bridge(fly::BridgeArgs),

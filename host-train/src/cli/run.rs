@@ -182,12 +182,16 @@ pub fn quantize(a: QuantizeArgs) -> Result<()> {
     ))
 }
 
-/// `fast-math`.
+/// `math` (also spelt `fast-math`).
 #[derive(Args)]
 pub struct FastMathArgs {
     /// Weight file (float or int8).
     #[arg(long)]
     policy: PathBuf,
+    /// Which exp and tanh to measure against libm's: micromath's (core's fast-math feature) or
+    /// core's own exp (the default kernel's).
+    #[arg(long, value_enum, default_value = "fast")]
+    against: MathArg,
     #[command(flatten)]
     compare: CompareArgs,
     /// Write the report as JSON.
@@ -195,15 +199,28 @@ pub struct FastMathArgs {
     out: Option<PathBuf>,
 }
 
-/// What micromath's `exp` and `tanh` (core's `fast-math`) cost a policy.
+/// The `exp` and `tanh` a comparison measures against libm's.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum MathArg {
+    /// micromath's `exp`, and `tanh` from it (core's `fast-math`).
+    Fast,
+    /// core's own `exp` (Cody-Waite and a degree-7 polynomial), libm's `tanh`: the default.
+    Horner,
+}
+
+/// What another `exp` and `tanh` cost a policy against libm's.
 pub fn fast_math(a: FastMathArgs) -> Result<()> {
     let s = load_scenario(&a.compare.scenario)?;
     let blob = read(&a.policy)?;
     let (samples, episodes) = (a.compare.samples as usize, a.compare.episodes as usize);
-    let r = export::fast_math_report(&blob, &s, samples, episodes)
+    let (math, name) = match a.against {
+        MathArg::Fast => (export::MathChoice::Fast, "fast-math"),
+        MathArg::Horner => (export::MathChoice::Horner, "horner"),
+    };
+    let r = export::math_report(&blob, &s, math, samples, episodes)
         .with_context(|| a.policy.display().to_string())?;
     emitln(&format!(
-        "fast-math against libm, {}: action error over {samples} uniform observations: max {:.3e}, mean {:.3e}; \
+        "{name} against libm, {}: action error over {samples} uniform observations: max {:.3e}, mean {:.3e}; \
          along the libm policy's trajectories: max {:.3e}, mean {:.3e}",
         a.policy.display(),
         r.uniform_max,
@@ -212,7 +229,7 @@ pub fn fast_math(a: FastMathArgs) -> Result<()> {
         r.trajectory_mean
     ))?;
     emitln(&format!(
-        "f1 over {episodes} episodes: libm {:.1}, fast-math {:.1} ({:+.3} %)",
+        "f1 over {episodes} episodes: libm {:.1}, {name} {:.1} ({:+.3} %)",
         r.f1_reference,
         r.f1_other,
         r.f1_change_pct()
