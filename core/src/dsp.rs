@@ -48,17 +48,48 @@
 //! integers (at most 256 * 127 * 127, far inside `i32`), so the order does
 //! not matter and the fallback gives the same values.
 //!
+//! ## `gemv_q8`: a whole int8 layer in one block
+//!
+//! `dot2_q8` is called once per pair of rows, and the calls cost about as
+//! much as a fifth of the arithmetic. `gemv_q8` runs every row of a layer
+//! inside one `asm!` block, with the loop state (output pointer, rows
+//! left, passes) in a small array in memory, in one of two loops:
+//!
+//! - four rows per pass (`gemv4_q8`), one group of four inputs at a time:
+//!   `ldrd` brings the group's pairs for all four rows, and each row spends
+//!   one `ldr`, two `sxtb16` and two `smlad` on it; four groups per pass,
+//!   then the last 0-3 groups one by one: 86 instructions per 64
+//!   multiply-adds (1.34 per MAC). Any row alignment (`ldr` reads unaligned
+//!   words on the Armv7-M).
+//! - two rows, eight inputs at a time (`gemv2_q8_wide`): `ldm` brings the
+//!   four pair words of eight inputs, each row one `ldrd` of eight weights,
+//!   four `sxtb16` and four `smlad`; sixteen inputs per pass: 40
+//!   instructions per 32 multiply-adds (1.25 per MAC). Rows word-aligned
+//!   (`ldrd` faults on an unaligned address) and whole passes (`n_in` a
+//!   multiple of 16).
+//!
+//! `gemv_q8` picks the second where it may. Each row reads whole groups;
+//! the bytes past a row's end meet zero pairs (see its docs).
+//!
 //! ## Safety
 //!
 //! `dot4_blocks8`'s assembly reads `8 blocks` `f32`s from `x` and from each
 //! row, and writes the four accumulators; `dot2_q8`'s reads `4 groups`
 //! bytes of each row and `2 groups` words of packed pairs. The safe
 //! wrappers derive the counts from the slices' lengths, so neither reads
-//! past them. Neither touches the stack, and each names every register it
-//! changes (`s0`-`s3` and `s8`-`s23`, or the integer temporaries, and the
-//! pointers and the counter); the compiler saves the callee-saved ones
-//! (`s16`-`s23` under AAPCS-VFP) around it. `ldrd` needs a 4-aligned
-//! address: the pairs are `u32`s. The weight rows may sit anywhere (`ldr`
+//! past them. `dot4_blocks8` and `dot2_q8` do not touch the stack, and
+//! each names every register it changes (`s0`-`s3` and `s8`-`s23`, or the
+//! integer temporaries, and the pointers and the counter); the compiler
+//! saves the callee-saved ones (`s16`-`s23` under AAPCS-VFP) around it.
+//! The two `gemv` loops need fourteen integer registers where `asm!` hands
+//! out twelve: they also use `r6` and `r7` (LLVM's base and frame
+//! pointers, which may not be operands), pushed on the stack first and
+//! popped last, so both hold their values again when the block ends and
+//! `sp` is balanced; every other register they write is declared. An
+//! interrupt in between sees an ordinary stack (the pushes are below
+//! `sp`'s old value). `ldrd` and `ldm` need 4-aligned addresses: the pairs
+//! are `u32`s, and the wide loop checks the rows' alignment first. The
+//! four-row loop's and `dot2_q8`'s weight rows may sit anywhere (`ldr`
 //! reads unaligned words on the Armv7-M).
 #![allow(unsafe_code)]
 
