@@ -13,7 +13,7 @@
 //! ## Arithmetic
 //!
 //! Each layer's input `x` is quantized symmetrically with one scale,
-//! `s_x = max |x| / 127`, `x_q = round(x / s_x)`; row `o` computes the exact
+//! `s_x = max |x| / 127`, `x_q = round_half_even(x / s_x)`; row `o` computes the exact
 //! integer dot product `acc = sum_i w_q[o][i] x_q[i]` (at most
 //! 256 * 127 * 127, far inside `i32`) and
 //! `y[o] = acc (s_w[o] s_x) + b[o]`. ReLU, SimAM and the tanh head run in

@@ -251,6 +251,103 @@ fn episode(
     t.check("no step overran its budget", s.overruns == 0);
 }
 
+/// xorshift32: the test's own deterministic inputs, no dependency.
+struct XorShift(u32);
+
+impl XorShift {
+    fn next(&mut self) -> u32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 17;
+        self.0 ^= self.0 << 5;
+        self.0
+    }
+}
+
+/// `core/src/dsp.rs`'s assembly against plain loops the compiler writes,
+/// on this core: 200 random int8 layers (widths 1-64, 42 and 256, 1-9
+/// rows, weights at every alignment, with and without bytes after them)
+/// through `gemv_q8` and `dot2_q8`, and 100 random float row blocks
+/// through `dot4_blocks8`, whose sums must be the same bits. True when
+/// every case agrees.
+fn dsp_agrees() -> bool {
+    use aerocharge_core::dsp;
+    let mut r = XorShift(0x9E37_79B9);
+    let mut ok = true;
+    // 9 rows of 256, 3 bytes of misalignment, 16 trailing bytes
+    let mut wbuf = [0u8; 9 * 256 + 3 + 16];
+    let mut x = [0i8; 256];
+    let mut xp = [0u32; 128];
+    for case in 0..200 {
+        let ni = match case % 10 {
+            0 => 256,
+            1 => 42,
+            _ => 1 + (r.next() % 64) as usize,
+        };
+        let rows = 1 + (r.next() % 9) as usize;
+        let (shift, tail) = ((r.next() % 4) as usize, (r.next() % 2) as usize * 16);
+        for v in wbuf.iter_mut() {
+            *v = r.next() as u8;
+        }
+        let w = &wbuf[shift..shift + ni * rows + tail];
+        for v in x[..ni].iter_mut() {
+            *v = ((r.next() % 255) as i32 - 127) as i8; // [-127, 127], as quantized
+        }
+        let groups = ni.div_ceil(4);
+        // the input zero-padded to whole groups, packed
+        let mut padded = [0i8; 256];
+        padded[..ni].copy_from_slice(&x[..ni]);
+        dsp::pack_pairs(&padded[..4 * groups], &mut xp);
+        let mut out = [0i32; 9];
+        dsp::gemv_q8(&mut out[..rows], &xp[..2 * groups], w, ni);
+        for (k, &o) in out[..rows].iter().enumerate() {
+            let want: i32 = (0..ni)
+                .map(|j| w[k * ni + j] as i8 as i32 * x[j] as i32)
+                .sum();
+            ok &= o == want;
+        }
+        if rows >= 2 {
+            let mut s = [3i32, -5];
+            let done = dsp::dot2_q8(&mut s, &xp[..2 * groups], [&w[..ni], &w[ni..2 * ni]]);
+            for (k, &v) in s.iter().enumerate() {
+                let want: i32 = [3, -5][k]
+                    + (0..done)
+                        .map(|j| w[k * ni + j] as i8 as i32 * x[j] as i32)
+                        .sum::<i32>();
+                ok &= v == want;
+            }
+        }
+    }
+    let mut xf = [0.0f32; 64];
+    let mut wf = [[0.0f32; 64]; 4];
+    let f = |v: u32| (v >> 8) as f32 / (1 << 24) as f32 * 4.0 - 2.0;
+    for _ in 0..100 {
+        let n = 1 + (r.next() % 64) as usize;
+        for v in xf[..n].iter_mut() {
+            *v = f(r.next());
+        }
+        for row in wf.iter_mut() {
+            for v in row[..n].iter_mut() {
+                *v = f(r.next());
+            }
+        }
+        let mut acc = [f(r.next()), f(r.next()), f(r.next()), f(r.next())];
+        let start = acc;
+        let done = dsp::dot4_blocks8(
+            &mut acc,
+            &xf[..n],
+            [&wf[0][..n], &wf[1][..n], &wf[2][..n], &wf[3][..n]],
+        );
+        for k in 0..4 {
+            let mut want = start[k];
+            for j in 0..done {
+                want += wf[k][j] * xf[j];
+            }
+            ok &= acc[k].to_bits() == want.to_bits();
+        }
+    }
+    ok
+}
+
 #[entry]
 fn main() -> ! {
     let mut t = Tally {
@@ -278,6 +375,10 @@ fn main() -> ! {
         }
     };
     t.check("weights decode from flash", true);
+    t.check(
+        "dsp assembly agrees with plain loops on random inputs",
+        dsp_agrees(),
+    );
     t.check("weights read as aligned f32", net.aligned());
 
     // (a) golden observations
