@@ -16,7 +16,7 @@
 //! `s_x = max |x| / 127`, `x_q = round_half_even(x / s_x)`; row `o` computes the exact
 //! integer dot product `acc = sum_i w_q[o][i] x_q[i]` (at most
 //! 256 * 127 * 127, far inside `i32`) and
-//! `y[o] = acc (s_w[o] s_x) + b[o]`. ReLU, SimAM and the tanh head run in
+//! `y[o] = (acc s_w[o]) s_x + b[o]`. ReLU, SimAM and the tanh head run in
 //! `f32` as in the float kernel. Weights are quantized per output row
 //! (per channel) by `aerocharge quantize` on the host.
 
@@ -168,17 +168,18 @@ impl<'a> QPolicyNet<'a> {
             let pfam = self.header.pfam_mask & (1 << l) != 0;
             if !hidden {
                 for ((yo, &sum), (sc, bo)) in rows {
-                    *yo = sum as f32 * (le_f32(sc) * s_x) + le_f32(bo);
+                    *yo = row_value(sum, sc, s_x, bo);
                 }
             } else {
-                // ReLU in the same pass, on the bits (v is never NaN: an
-                // exact integer sum times finite scales plus a finite bias;
-                // a set sign bit, -0.0 included, gives +0.0), and the next
-                // input's max with it (the bits of values >= 0 order as
-                // the values)
+                // ReLU in the same pass, on the bits: `v` is never NaN (a
+                // finite sum times a finite scale is finite or infinite,
+                // times s_x > 0, or s_x = 0 with a zero sum, plus a finite
+                // bias), so a set sign bit (-0.0 included) is exactly what
+                // gives +0.0. The next input's max with it: the bits of
+                // values >= 0 order as the values.
                 let mut top = 0u32;
                 for ((yo, &sum), (sc, bo)) in rows {
-                    let v = (sum as f32 * (le_f32(sc) * s_x) + le_f32(bo)).to_bits() as i32;
+                    let v = row_value(sum, sc, s_x, bo).to_bits() as i32;
                     let relu = (v & !(v >> 31)) as u32;
                     top = top.max(relu);
                     *yo = f32::from_bits(relu);
@@ -212,6 +213,15 @@ impl<'a> QPolicyNet<'a> {
     ) -> Result<[f32; ACTION_DIM], KernelError> {
         Ok(squash::<M>(self.forward_in::<M>(obs, scratch, |_| {})?))
     }
+}
+
+/// Row `o`'s output `(acc s_w) s_x + b` from its integer sum, its weight
+/// scale and bias bytes and the input's scale, in that order: `acc s_w` is
+/// finite or infinite, never NaN, and `s_x` is 0 only with a zero sum, so
+/// the value is never NaN either.
+#[inline]
+fn row_value(sum: i32, scale: &[u8], s_x: f32, bias: &[u8]) -> f32 {
+    sum as f32 * le_f32(scale) * s_x + le_f32(bias)
 }
 
 /// `1.5 * 2^23`: for `|v| < 2^22`, `v + ROUND_MAGIC` rounded to `f32` (the
@@ -474,10 +484,129 @@ mod tests {
         );
     }
 
+    /// An int8 blob of layer sizes `sizes` (last 6, Gaussian head) whose
+    /// parameters come from `bytes` (cycled): scales in (0, 0.02], biases
+    /// in [-1, 1], every weight byte as it is.
+    fn random_blob(sizes: &[u16], pfam_mask: u8, bytes: &[u8]) -> std::vec::Vec<u8> {
+        let mut hs = heapless::Vec::new();
+        for &s in sizes {
+            hs.push(s).unwrap();
+        }
+        let h = Header {
+            magic: Q8_MAGIC,
+            version: FORMAT_VERSION,
+            observation: ObservationMode::Paper,
+            obs_dim: sizes[0],
+            action_dim: 3,
+            head: Head::Gaussian,
+            sizes: hs,
+            pfam_mask,
+            pfam_lambda: 1e-4,
+            checksum: 0,
+        };
+        let mut k = 0usize;
+        let mut byte = || {
+            k += 1;
+            bytes[k % bytes.len()]
+        };
+        let mut p = std::vec::Vec::new();
+        for w in sizes.windows(2) {
+            let (ni, no) = (w[0] as usize, w[1] as usize);
+            for _ in 0..no {
+                p.extend_from_slice(&((1 + byte() as u32) as f32 * 7.8e-5).to_le_bytes());
+            }
+            for _ in 0..no {
+                p.extend_from_slice(&((byte() as f32 - 127.5) / 127.5).to_le_bytes());
+            }
+            for _ in 0..ni * no {
+                p.push(byte());
+            }
+            while p.len() % 4 != 0 {
+                p.push(0);
+            }
+        }
+        let mut out = std::vec![0u8; p.len() + 256];
+        let n = encode_q8(&h, &p, &mut out).unwrap();
+        out.truncate(n);
+        out
+    }
+
+    /// The int8 forward pass written plainly: quantize, the integer dot
+    /// product row by row, scale, ReLU, SimAM.
+    fn reference_forward(blob: &[u8], obs: &[f32]) -> std::vec::Vec<f32> {
+        let net = QPolicyNet::from_bytes(blob).unwrap();
+        let h = net.header();
+        let mut x = obs.to_vec();
+        let mut off = 0;
+        let layers = h.sizes.len() - 1;
+        for l in 0..layers {
+            let (ni, no) = (h.sizes[l] as usize, h.sizes[l + 1] as usize);
+            let f = |i: usize| le_f32(&net.params[i..i + 4]);
+            let mut q = std::vec![0i8; ni];
+            let s_x = quantize(&x, &mut q);
+            let mut y: std::vec::Vec<f32> = (0..no)
+                .map(|o| {
+                    let w = &net.params[off + 8 * no + o * ni..off + 8 * no + (o + 1) * ni];
+                    let acc: i32 = w
+                        .iter()
+                        .zip(&q)
+                        .map(|(&w, &q)| w as i8 as i32 * q as i32)
+                        .sum();
+                    acc as f32 * f(off + 4 * o) * s_x + f(off + 4 * no + 4 * o)
+                })
+                .collect();
+            if l + 1 < layers {
+                for v in y.iter_mut() {
+                    *v = if *v > 0.0 { *v } else { 0.0 };
+                }
+                if h.pfam_mask & (1 << l) != 0 {
+                    crate::ops::simam_with::<crate::ops::Horner>(&mut y, h.pfam_lambda);
+                }
+            }
+            off += 8 * no + padded(ni * no);
+            x = y;
+        }
+        x
+    }
+
     proptest::proptest! {
         #[test]
         fn never_panics_on_any_bytes(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..400)) {
             let _ = QPolicyNet::from_bytes(&bytes);
+        }
+
+        #[test]
+        fn the_kernel_is_the_plain_int8_forward_pass(
+            obs_dim in 1u16..=70,
+            hidden in proptest::collection::vec(2u16..=70, 0..=2),
+            pfam_mask in 0u8..4,
+            bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 64..512),
+            obs_scale in 0.0f32..50.0,
+        ) {
+            // every width, so whole and padded groups, the four-row and the
+            // two-row wide loops and the rest rows; with and without SimAM
+            let mut sizes = std::vec![obs_dim];
+            sizes.extend(&hidden);
+            sizes.push(6);
+            // PFAM only after hidden layers
+            let hidden_mask = (1u8 << hidden.len()) - 1;
+            let blob = random_blob(&sizes, pfam_mask & hidden_mask, &bytes);
+            let net = QPolicyNet::from_bytes(&blob).unwrap();
+            let obs: std::vec::Vec<f32> = (0..sizes[0] as usize)
+                .map(|i| (bytes[i % bytes.len()] as f32 - 128.0) / 128.0 * obs_scale)
+                .collect();
+            let mut s = QScratch::new();
+            let got = net.forward_in::<crate::ops::Horner>(&obs, &mut s, |_| {});
+            let want = reference_forward(&blob, &obs);
+            match got {
+                Ok(y) => {
+                    proptest::prop_assert_eq!(y.len(), want.len());
+                    for (a, b) in y.iter().zip(&want) {
+                        proptest::prop_assert_eq!(a.to_bits(), b.to_bits(), "{:?} vs {:?}", y, want);
+                    }
+                }
+                Err(e) => proptest::prop_assert!(want.iter().any(|v| !v.is_finite()), "{:?}", e),
+            }
         }
     }
 }
