@@ -13,6 +13,14 @@ use crate::ACTION_DIM;
 pub trait KernelMath {
     /// `e^x`.
     fn exp(x: f32) -> f32;
+    /// `e^x` for `|x| <= 87` only (SimAM's arguments when its inputs are
+    /// finite, see [`simam_with`]): an implementation may skip its range
+    /// checks here, and give any value outside. [`KernelMath::exp`] unless
+    /// overridden.
+    #[inline]
+    fn exp_within_87(x: f32) -> f32 {
+        Self::exp(x)
+    }
     /// `tanh(x)`.
     fn tanh(x: f32) -> f32;
 }
@@ -67,7 +75,8 @@ impl KernelMath for Fast {
 /// grid, `exp_is_within_an_ulp`);
 /// below `-87` it returns 0 (the exact value is under `1.7e-38`, about
 /// the smallest normal `f32`), above `88.7` infinity, and NaN stays NaN.
-/// About 20 instructions, against about 60 for libm's `expf` on this path.
+/// About 20-25 instructions inlined, against about 60 for libm's `expf` on
+/// this path.
 #[derive(Clone, Copy, Debug)]
 pub struct Horner;
 
@@ -75,19 +84,6 @@ impl Horner {
     /// `e^x`, see the type's docs.
     #[inline]
     pub fn exp(x: f32) -> f32 {
-        const LOG2E: f32 = core::f32::consts::LOG2_E;
-        const LN2_HI: f32 = f32::from_bits(0x3F31_7200); // 0.693145751953125
-        const LN2_LO: f32 = f32::from_bits(0x35BF_BE8E); // 1.4286068e-6
-        const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
-                                         // 1/n! for n = 2..=7
-        const C: [f32; 6] = [
-            0.5,
-            1.0 / 6.0,
-            1.0 / 24.0,
-            1.0 / 120.0,
-            1.0 / 720.0,
-            1.0 / 5040.0,
-        ];
         // one integer compare for the common case |x| <= 87 (the bits of
         // |x| order as its value; NaN's are above every finite one's)
         if x.to_bits() & 0x7FFF_FFFF > 0x42AE_0000 {
@@ -101,15 +97,37 @@ impl Horner {
                 return f32::INFINITY;
             }
         }
+        Horner::exp_within_87(x)
+    }
+
+    /// [`Horner::exp`] without its range checks, for `|x| <= 87` (exact up
+    /// to 88.7 too); elsewhere some value, never a panic.
+    #[inline]
+    pub fn exp_within_87(x: f32) -> f32 {
+        const LOG2E: f32 = core::f32::consts::LOG2_E;
+        // ln 2 in two parts: 0.693145751953125 and 1.4286068e-6
+        const LN2_HI: f32 = f32::from_bits(0x3F31_7200);
+        const LN2_LO: f32 = f32::from_bits(0x35BF_BE8E);
+        // 1.5 * 2^23
+        const MAGIC: f32 = 12_582_912.0;
+        // 1/n! for n = 2..=7
+        const C: [f32; 6] = [
+            0.5,
+            1.0 / 6.0,
+            1.0 / 24.0,
+            1.0 / 120.0,
+            1.0 / 720.0,
+            1.0 / 5040.0,
+        ];
         let t = x * LOG2E + MAGIC;
         let k = t - MAGIC; // exact: an integer in [-126, 128]
-        let ki = t.to_bits() as i32 - 0x4B40_0000;
+        let ki = (t.to_bits() as i32).wrapping_sub(0x4B40_0000);
         let r = (x - k * LN2_HI) - k * LN2_LO;
         // the small terms summed before the 1, which rounds once
         let tail = r * r * (C[0] + r * (C[1] + r * (C[2] + r * (C[3] + r * (C[4] + r * C[5])))));
         let p = 1.0 + (r + tail);
         // p in [0.70, 1.42]: 2^k p stays normal for k in [-126, 128] here
-        f32::from_bits((p.to_bits() as i32 + (ki << 23)) as u32)
+        f32::from_bits((p.to_bits() as i32).wrapping_add(ki.wrapping_shl(23)) as u32)
     }
 }
 
@@ -117,6 +135,10 @@ impl KernelMath for Horner {
     #[inline]
     fn exp(x: f32) -> f32 {
         Horner::exp(x)
+    }
+    #[inline]
+    fn exp_within_87(x: f32) -> f32 {
+        Horner::exp_within_87(x)
     }
     #[inline]
     fn tanh(x: f32) -> f32 {
@@ -209,17 +231,36 @@ pub fn simam(x: &mut [f32], lambda: f32) {
 }
 
 /// [`simam`] with the `exp` of `M`.
+///
+/// Every `e_inv` is at most `(M - 1) / 4 + 1/2` when `mu`, `var` and the
+/// scale `inv` are finite and `lambda >= 0`: each `(x - mu)^2` is at most
+/// their sum, `(M - 1) var`. For `M <= 256` units that is 64.25, inside
+/// [`KernelMath::exp_within_87`]'s range, so then the loop skips `exp`'s
+/// range checks; any other input takes the checked `exp` (and gives the
+/// NaNs it should).
 #[inline]
 pub fn simam_with<M: KernelMath>(x: &mut [f32], lambda: f32) {
     let m = x.len() as f32;
     let mu = x.iter().sum::<f32>() / m;
     let var = x.iter().map(|v| (v - mu) * (v - mu)).sum::<f32>() / (m - 1.0);
     let inv = 1.0 / (4.0 * (var + lambda));
-    for v in x.iter_mut() {
-        let d = *v - mu;
-        let e_inv = d * d * inv + 0.5;
-        // x sigmoid(e_inv) as one division, x / (1 + e^-e_inv)
-        *v /= 1.0 + M::exp(-e_inv);
+    let bounded = mu.is_finite()
+        && var.is_finite()
+        && inv.is_finite()
+        && inv >= 0.0
+        && lambda >= 0.0
+        && x.len() <= 256;
+    // x sigmoid(e_inv) as one division, x / (1 + e^-e_inv)
+    if bounded {
+        for v in x.iter_mut() {
+            let d = *v - mu;
+            *v /= 1.0 + M::exp_within_87(-(d * d * inv + 0.5));
+        }
+    } else {
+        for v in x.iter_mut() {
+            let d = *v - mu;
+            *v /= 1.0 + M::exp(-(d * d * inv + 0.5));
+        }
     }
 }
 
@@ -238,6 +279,65 @@ mod tests {
         assert!((x[1] - 0.631_23).abs() < 1e-5, "{}", x[1]);
         // x = 3: e_inv = 0.8375, 3 * 0.69792 = 2.09376
         assert!((x[3] - 2.093_76).abs() < 1e-4, "{}", x[3]);
+    }
+
+    /// SimAM with the checked `exp` on every unit: the reference.
+    fn simam_checked(x: &mut [f32], lambda: f32) {
+        let m = x.len() as f32;
+        let mu = x.iter().sum::<f32>() / m;
+        let var = x.iter().map(|v| (v - mu) * (v - mu)).sum::<f32>() / (m - 1.0);
+        let inv = 1.0 / (4.0 * (var + lambda));
+        for v in x.iter_mut() {
+            let d = *v - mu;
+            *v /= 1.0 + Horner::exp(-(d * d * inv + 0.5));
+        }
+    }
+
+    #[test]
+    fn simam_skips_exp_checks_only_where_its_bound_holds() {
+        // one outlier among 256 zeros: the largest e_inv there can be,
+        // (M - 1) / 4 + 1/2 = 64.25 (with lambda 0), inside exp's range
+        let mut x = [0.0f32; 256];
+        x[17] = 1000.0;
+        let d = 1000.0 - 1000.0 / 256.0;
+        let var = (d * d + 255.0 * (1000.0f32 / 256.0).powi(2)) / 255.0;
+        let e_max = d * d / (4.0 * var) + 0.5;
+        assert!(e_max <= 64.25 + 1e-3 && e_max > 64.0, "{e_max}");
+        // the unchecked exp is the checked one on all of that range
+        for k in 0..=6425 {
+            let e = k as f32 / 100.0;
+            assert_eq!(
+                Horner::exp_within_87(-e).to_bits(),
+                Horner::exp(-e).to_bits()
+            );
+        }
+        let mut want = x;
+        simam_checked(&mut want, 0.0);
+        simam_with::<Horner>(&mut x, 0.0);
+        assert_eq!(x.map(f32::to_bits), want.map(f32::to_bits));
+        // ordinary values and two units, lambda > 0
+        let mut y: [f32; 256] = core::array::from_fn(|j| ((j * 73 % 101) as f32).sqrt());
+        let mut want = y;
+        simam_checked(&mut want, 1e-4);
+        simam_with::<Horner>(&mut y, 1e-4);
+        assert_eq!(y.map(f32::to_bits), want.map(f32::to_bits));
+        let (mut two, mut want) = ([0.0f32, 3.0], [0.0f32, 3.0]);
+        simam_checked(&mut want, 0.0);
+        simam_with::<Horner>(&mut two, 0.0);
+        assert_eq!(two, want);
+        // outside the bound the checked exp runs: an infinity gives NaN as
+        // it should, a constant layer with lambda 0 (inv infinite) too,
+        // and a negative lambda is never trusted
+        let mut z = [1.0f32, f32::INFINITY, 2.0];
+        simam_with::<Horner>(&mut z, 0.0);
+        assert!(z.iter().all(|v| v.is_nan()));
+        let mut c = [2.0f32; 4];
+        simam_with::<Horner>(&mut c, 0.0);
+        assert!(c.iter().all(|v| v.is_nan()));
+        let (mut n, mut want) = ([0.0f32, 1.0, 5.0], [0.0f32, 1.0, 5.0]);
+        simam_checked(&mut want, -3.0);
+        simam_with::<Horner>(&mut n, -3.0);
+        assert_eq!(n.map(f32::to_bits), want.map(f32::to_bits));
     }
 
     #[test]
