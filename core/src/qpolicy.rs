@@ -488,6 +488,17 @@ mod tests {
     /// parameters come from `bytes` (cycled): scales in (0, 0.02], biases
     /// in [-1, 1], every weight byte as it is.
     fn random_blob(sizes: &[u16], pfam_mask: u8, bytes: &[u8]) -> std::vec::Vec<u8> {
+        random_blob_with(sizes, pfam_mask, bytes, false)
+    }
+
+    /// [`random_blob`], with `wild` scales and biases: any finite `f32`
+    /// the bytes spell (huge, tiny, subnormal, negative scales).
+    fn random_blob_with(
+        sizes: &[u16],
+        pfam_mask: u8,
+        bytes: &[u8],
+        wild: bool,
+    ) -> std::vec::Vec<u8> {
         let mut hs = heapless::Vec::new();
         for &s in sizes {
             hs.push(s).unwrap();
@@ -509,14 +520,32 @@ mod tests {
             k += 1;
             bytes[k % bytes.len()]
         };
+        let mut wild_f32 = |byte: &mut dyn FnMut() -> u8| {
+            let v = f32::from_le_bytes([byte(), byte(), byte(), byte()]);
+            if v.is_finite() {
+                v
+            } else {
+                f32::MAX
+            }
+        };
         let mut p = std::vec::Vec::new();
         for w in sizes.windows(2) {
             let (ni, no) = (w[0] as usize, w[1] as usize);
             for _ in 0..no {
-                p.extend_from_slice(&((1 + byte() as u32) as f32 * 7.8e-5).to_le_bytes());
+                let v = if wild {
+                    wild_f32(&mut byte)
+                } else {
+                    (1 + byte() as u32) as f32 * 7.8e-5
+                };
+                p.extend_from_slice(&v.to_le_bytes());
             }
             for _ in 0..no {
-                p.extend_from_slice(&((byte() as f32 - 127.5) / 127.5).to_le_bytes());
+                let v = if wild {
+                    wild_f32(&mut byte)
+                } else {
+                    (byte() as f32 - 127.5) / 127.5
+                };
+                p.extend_from_slice(&v.to_le_bytes());
             }
             for _ in 0..ni * no {
                 p.push(byte());
@@ -582,6 +611,7 @@ mod tests {
             pfam_mask in 0u8..4,
             bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 64..512),
             obs_scale in 0.0f32..50.0,
+            wild in proptest::prelude::any::<bool>(),
         ) {
             // every width, so whole and padded groups, the four-row and the
             // two-row wide loops and the rest rows; with and without SimAM
@@ -590,7 +620,9 @@ mod tests {
             sizes.push(6);
             // PFAM only after hidden layers
             let hidden_mask = (1u8 << hidden.len()) - 1;
-            let blob = random_blob(&sizes, pfam_mask & hidden_mask, &bytes);
+            // wild: overflows to infinity and the layers it zeroes, on
+            // the same terms as the plain pass
+            let blob = random_blob_with(&sizes, pfam_mask & hidden_mask, &bytes, wild);
             let net = QPolicyNet::from_bytes(&blob).unwrap();
             let obs: std::vec::Vec<f32> = (0..sizes[0] as usize)
                 .map(|i| (bytes[i % bytes.len()] as f32 - 128.0) / 128.0 * obs_scale)
@@ -604,6 +636,9 @@ mod tests {
                     for (a, b) in y.iter().zip(&want) {
                         proptest::prop_assert_eq!(a.to_bits(), b.to_bits(), "{:?} vs {:?}", y, want);
                     }
+                    // what the kernel returns is finite; the head keeps it in [-1, 1]
+                    let u = net.act_in::<crate::ops::Horner>(&obs, &mut s).unwrap();
+                    proptest::prop_assert!(u.iter().all(|v| v.abs() <= 1.0));
                 }
                 Err(e) => proptest::prop_assert!(want.iter().any(|v| !v.is_finite()), "{:?}", e),
             }
