@@ -520,7 +520,7 @@ mod tests {
             k += 1;
             bytes[k % bytes.len()]
         };
-        let mut wild_f32 = |byte: &mut dyn FnMut() -> u8| {
+        let wild_f32 = |byte: &mut dyn FnMut() -> u8| {
             let v = f32::from_le_bytes([byte(), byte(), byte(), byte()]);
             if v.is_finite() {
                 v
