@@ -486,13 +486,8 @@ mod tests {
 
     /// An int8 blob of layer sizes `sizes` (last 6, Gaussian head) whose
     /// parameters come from `bytes` (cycled): scales in (0, 0.02], biases
-    /// in [-1, 1], every weight byte as it is.
-    fn random_blob(sizes: &[u16], pfam_mask: u8, bytes: &[u8]) -> std::vec::Vec<u8> {
-        random_blob_with(sizes, pfam_mask, bytes, false)
-    }
-
-    /// [`random_blob`], with `wild` scales and biases: any finite `f32`
-    /// the bytes spell (huge, tiny, subnormal, negative scales).
+    /// in [-1, 1], every weight byte as it is. With `wild`, the scales and biases are any finite `f32` the bytes
+    /// spell instead (huge, tiny, subnormal, negative scales).
     fn random_blob_with(
         sizes: &[u16],
         pfam_mask: u8,
