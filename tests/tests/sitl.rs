@@ -487,6 +487,12 @@ fn a_field_turned_37_degrees_scores_as_evaluate() {
     let r = f.bridge.expect("completes");
     assert_eq!(r.outcome, Outcome::Completed);
     assert_eq!(r.home_ned, Some(home), "home from HOME_POSITION");
+    // it came with arming, as ArduPilot sends it: nothing was asked
+    assert!(!f
+        .sitl
+        .events
+        .iter()
+        .any(|e| e.what.contains("MAV_CMD_REQUEST_MESSAGE")));
     assert_eq!(f.sitl.slots_scored, sc.slots);
     assert_eq!(f.sitl.setpoints_outside_area, 0, "the fence holds turned");
     // each NED target is the area target turned and shifted:

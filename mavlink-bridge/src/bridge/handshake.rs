@@ -71,27 +71,30 @@ impl<'p> Bridge<'p> {
         self.frame.down(self.cfg.scenario.altitude_m)
     }
 
-    /// Asks for HOME_POSITION (`MAV_CMD_REQUEST_MESSAGE` 242) and places the
-    /// area against the home it reports, whose local NED position is not
-    /// the local origin when the vehicle moved between the EKF origin and
-    /// arming. Called once armed (both ArduPilot and PX4 set home at
-    /// arming) or on re-attaching. A vehicle that refuses the request or
-    /// does not send the message within `ack_timeout_s` keeps home at the
-    /// local origin, and an event says so; later HOME_POSITIONs that move
-    /// home are reported as events and do not move the area in flight.
+    /// Places the area against the home the vehicle reports in
+    /// HOME_POSITION, whose local NED position is not the local origin when
+    /// the vehicle moved between the EKF origin and arming. Called once
+    /// armed (both ArduPilot and PX4 set home at arming, and may send it
+    /// then; the handshake forgets any HOME_POSITION from before the arm
+    /// command) or on re-attaching. Without one since, it asks
+    /// (`MAV_CMD_REQUEST_MESSAGE` 242). A vehicle that refuses the request
+    /// or does not send the message within `ack_timeout_s` keeps home at
+    /// the local origin, and an event says so; later HOME_POSITIONs that
+    /// move home are reported as events and do not move the area in flight.
     pub(super) fn latch_home(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
-        self.vehicle.home = None;
-        let asked = self.command(
-            MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            [msg::ID_HOME_POSITION as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            stop,
-        );
-        match asked {
-            Ok(()) | Err(BridgeError::Refused { .. } | BridgeError::NoAck { .. }) => {}
-            Err(e) => return Err(e),
+        if self.vehicle.home.is_none() {
+            let asked = self.command(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                [msg::ID_HOME_POSITION as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                stop,
+            );
+            match asked {
+                Ok(()) | Err(BridgeError::Refused { .. } | BridgeError::NoAck { .. }) => {}
+                Err(e) => return Err(e),
+            }
+            let deadline = self.clock.now() + self.cfg.ack_timeout_s;
+            self.wait_until(deadline, stop, |b| b.vehicle.home.is_some())?;
         }
-        let deadline = self.clock.now() + self.cfg.ack_timeout_s;
-        self.wait_until(deadline, stop, |b| b.vehicle.home.is_some())?;
         self.home_latched = true;
         match self.vehicle.home {
             Some(home) => {
@@ -149,6 +152,8 @@ impl<'p> Bridge<'p> {
             self.pump_for(self.cfg.offboard_lead_s, stop)?;
         }
         self.set_mode(ap.mission_mode(), stop)?;
+        // home is set at arming: an earlier HOME_POSITION may be stale
+        self.vehicle.home = None;
         self.arm(stop)?;
         self.latch_home(stop)?;
         if ap == Autopilot::ArduPilot {
