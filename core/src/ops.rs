@@ -66,17 +66,16 @@ impl KernelMath for Fast {
 ///
 /// `e^x = 2^k e^r` with `k = round_half_even(x log2 e)` (the `1.5 * 2^23`
 /// sum, as the int8 quantizer rounds) and `r = x - k ln2` in two steps
-/// (Cody and Waite: `ln2_hi` has 15 trailing zero bits, so `k ln2_hi` is
-/// exact for `|k| <= 2^8`), `|r| <= ln2 / 2`; `e^r` by Taylor's degree-7
+/// (Cody and Waite: `ln2_hi` has 15 significant bits, so `k ln2_hi` is
+/// exact for `|k| < 2^9`), `|r| <= ln2 / 2`; `e^r` by Taylor's degree-7
 /// polynomial in Horner form, `1 + (r + r^2 (1/2! + r (1/3! + ...)))`, the
 /// small terms first so that the 1 rounds once; its truncation error
-/// `|r|^8 / 8!` is below `6e-9` relative; `2^k` added to the result's exponent bits. Within
-/// 1 ulp of the exact value on `[-87, 88.7]` (0.98 at most on a `2^-12`
-/// grid, `exp_is_within_an_ulp`);
-/// below `-87` it returns 0 (the exact value is under `1.7e-38`, about
-/// the smallest normal `f32`), above `88.7` infinity, and NaN stays NaN.
-/// About 20-25 instructions inlined, against about 60 for libm's `expf` on
-/// this path.
+/// `|r|^8 / 8!` is below `6e-9` relative; `2^k` added to the result's
+/// exponent bits. Within 1 ulp of the exact value on `[-87, 88.7]` (0.98
+/// at most on a `2^-12` grid, `exp_is_within_an_ulp`); below `-87` it
+/// returns 0 (the exact value is under `1.7e-38`, about the smallest
+/// normal `f32`), above `88.7` infinity, and NaN stays NaN. About 20-25
+/// instructions inlined, against about 60 for libm's `expf` on this path.
 #[derive(Clone, Copy, Debug)]
 pub struct Horner;
 
