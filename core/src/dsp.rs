@@ -115,10 +115,22 @@ pub fn pack_pairs(q: &[i8], out: &mut [u32]) -> usize {
     let groups = (q.len() / 4).min(out.len() / 2);
     let half = |v: i8| v as i16 as u16 as u32;
     for (g, pair) in q.chunks_exact(4).take(groups).zip(out.chunks_exact_mut(2)) {
-        pair[0] = half(g[0]) | half(g[2]) << 16;
-        pair[1] = half(g[1]) | half(g[3]) << 16;
+        pair.copy_from_slice(&pair_words([
+            half(g[0]),
+            half(g[1]),
+            half(g[2]),
+            half(g[3]),
+        ]));
     }
     4 * groups
+}
+
+/// The two pair words of one group of four inputs whose `i16` bits are in
+/// the low halves of `h`: `A = h0 | h2 << 16`, `B = h1 | h3 << 16` (see
+/// the module's docs); the one place that layout is written.
+#[inline]
+pub fn pair_words(h: [u32; 4]) -> [u32; 2] {
+    [h[0] | h[2] << 16, h[1] | h[3] << 16]
 }
 
 /// `acc[r] += sum_j rows[r][j] x[j]` (`rows` bytes read as `i8`) for the
@@ -203,6 +215,45 @@ fn dot_q8_portable(xp: &[u32], row: &[u8]) -> i32 {
 
 #[cfg(target_arch = "arm")]
 mod imp {
+    /// The step every int8 loop is made of: weight word `$w` (bytes
+    /// `w0 w1 w2 w3`) sign-extended into halves, `$lo = (w0, w2)` and
+    /// `$hi = (w1, w3)` (`$hi` may be `$w` itself), and two `smlad` adding
+    /// `w0 x0 + w2 x2` (pair word `$a`) and `w1 x1 + w3 x3` (`$b`) to `$s`.
+    macro_rules! q8_word {
+        ($w:expr, $lo:expr, $hi:expr, $a:expr, $b:expr, $s:expr) => {
+            concat!(
+                "sxtb16 ",
+                $lo,
+                ", ",
+                $w,
+                "\n",
+                "sxtb16 ",
+                $hi,
+                ", ",
+                $w,
+                ", ror #8\n",
+                "smlad ",
+                $s,
+                ", ",
+                $lo,
+                ", ",
+                $a,
+                ", ",
+                $s,
+                "\n",
+                "smlad ",
+                $s,
+                ", ",
+                $hi,
+                ", ",
+                $b,
+                ", ",
+                $s,
+                "\n",
+            )
+        };
+    }
+
     /// One group of four inputs for both int8 rows: the pairs, then per row
     /// one weight word, its two sign-extended halves and two `smlad`.
     macro_rules! q8_group {
@@ -222,18 +273,7 @@ mod imp {
                 "ldr {w}, [{",
                 $w,
                 "}], #4\n",
-                "sxtb16 {lo}, {w}\n",
-                "sxtb16 {hi}, {w}, ror #8\n",
-                "smlad {",
-                $s,
-                "}, {lo}, {a}, {",
-                $s,
-                "}\n",
-                "smlad {",
-                $s,
-                "}, {hi}, {b}, {",
-                $s,
-                "}\n",
+                q8_word!("{w}", "{lo}", "{hi}", "{a}", "{b}", concat!("{", $s, "}")),
             )
         };
     }
@@ -297,18 +337,7 @@ mod imp {
                 "ldr r2, [",
                 $w,
                 "], #4\n",
-                "sxtb16 r3, r2\n",
-                "sxtb16 r2, r2, ror #8\n",
-                "smlad ",
-                $s,
-                ", r3, r0, ",
-                $s,
-                "\n",
-                "smlad ",
-                $s,
-                ", r2, r1, ",
-                $s,
-                "\n",
+                q8_word!("r2", "r3", "r2", "r0", "r1", $s),
             )
         };
     }
@@ -426,30 +455,8 @@ mod imp {
                 "ldrd r8, r9, [",
                 $w,
                 "], #8\n",
-                "sxtb16 r12, r8\n",
-                "sxtb16 r8, r8, ror #8\n",
-                "smlad ",
-                $s,
-                ", r12, r0, ",
-                $s,
-                "\n",
-                "smlad ",
-                $s,
-                ", r8, r1, ",
-                $s,
-                "\n",
-                "sxtb16 r12, r9\n",
-                "sxtb16 r9, r9, ror #8\n",
-                "smlad ",
-                $s,
-                ", r12, r2, ",
-                $s,
-                "\n",
-                "smlad ",
-                $s,
-                ", r9, r3, ",
-                $s,
-                "\n",
+                q8_word!("r8", "r12", "r8", "r0", "r1", $s),
+                q8_word!("r9", "r12", "r9", "r2", "r3", $s),
             )
         };
     }
@@ -678,16 +685,8 @@ mod imp {
         rest: usize,
     ) {
         let n = 4 * (4 * passes + rest);
-        let half =
-            |word: u32, high: bool| (if high { word >> 16 } else { word }) as u16 as i16 as i32;
         for (a, row) in acc.iter_mut().zip(rows) {
-            for (g, w) in row[..n].chunks_exact(4).enumerate() {
-                let (pa, pb) = (xp[2 * g], xp[2 * g + 1]);
-                *a += w[0] as i8 as i32 * half(pa, false)
-                    + w[2] as i8 as i32 * half(pa, true)
-                    + w[1] as i8 as i32 * half(pb, false)
-                    + w[3] as i8 as i32 * half(pb, true);
-            }
+            *a += super::dot_q8_portable(xp, &row[..n]);
         }
     }
 

@@ -249,17 +249,21 @@ pub fn simam_with<M: KernelMath>(x: &mut [f32], lambda: f32) {
         && inv >= 0.0
         && lambda >= 0.0
         && x.len() <= 256;
-    // x sigmoid(e_inv) as one division, x / (1 + e^-e_inv)
     if bounded {
-        for v in x.iter_mut() {
-            let d = *v - mu;
-            *v /= 1.0 + M::exp_within_87(-(d * d * inv + 0.5));
-        }
+        simam_gates(x, mu, inv, M::exp_within_87);
     } else {
-        for v in x.iter_mut() {
-            let d = *v - mu;
-            *v /= 1.0 + M::exp(-(d * d * inv + 0.5));
-        }
+        simam_gates(x, mu, inv, M::exp);
+    }
+}
+
+/// SimAM's last pass, `x sigmoid(e_inv)` as one division,
+/// `x / (1 + e^-e_inv)`, with the `exp` given (a function item: one loop
+/// per `exp`, each inlined).
+#[inline]
+fn simam_gates(x: &mut [f32], mu: f32, inv: f32, exp: impl Fn(f32) -> f32) {
+    for v in x.iter_mut() {
+        let d = *v - mu;
+        *v /= 1.0 + exp(-(d * d * inv + 0.5));
     }
 }
 

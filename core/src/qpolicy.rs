@@ -20,6 +20,7 @@
 //! `f32` as in the float kernel. Weights are quantized per output row
 //! (per channel) by `aerocharge quantize` on the host.
 
+use crate::dsp::pair_words;
 use crate::ops::{check_observation, checked_output, squash, KernelError, KernelMath, Math};
 use crate::weights::{decode_as, encode_as, le_f32, Blob, Header, WeightError, MAX_WIDTH};
 use crate::ACTION_DIM;
@@ -284,14 +285,17 @@ fn quantize_packed_with(x: &[f32], max: Option<f32>, xp: &mut [u32]) -> (f32, us
     let half = |v: f32| round_half(v * inv);
     let mut groups = x.chunks_exact(4);
     for (g, pair) in (&mut groups).zip(xp.chunks_exact_mut(2)) {
-        pair[0] = half(g[0]) | half(g[2]) << 16;
-        pair[1] = half(g[1]) | half(g[3]) << 16;
+        pair.copy_from_slice(&pair_words([
+            half(g[0]),
+            half(g[1]),
+            half(g[2]),
+            half(g[3]),
+        ]));
     }
     let rest = groups.remainder();
     if !rest.is_empty() {
         let v = |i: usize| rest.get(i).map_or(0, |&x| half(x));
-        xp[words - 2] = v(0) | v(2) << 16;
-        xp[words - 1] = v(1) | v(3) << 16;
+        xp[words - 2..].copy_from_slice(&pair_words([v(0), v(1), v(2), v(3)]));
     }
     (max / 127.0, words)
 }
