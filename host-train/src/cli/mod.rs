@@ -40,8 +40,8 @@ enum Command {
     Quantize(run::QuantizeArgs),
     /// What another exp and tanh in the kernel cost a policy against libm's: micromath's (core's
     /// fast-math feature, --against fast) or core's own exp (the default, --against horner).
-    #[command(alias = "math")]
-    FastMath(run::FastMathArgs),
+    #[command(alias = "fast-math")]
+    Math(run::MathArgs),
     /// Fly a policy over MAVLink: ArduPilot Copter (GUIDED) or PX4 (OFFBOARD).
     Bridge(fly::BridgeArgs),
     /// A SITL-style simulated vehicle that scores the flown trajectory.
@@ -73,7 +73,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Evaluate(a) => run::evaluate(a),
         Command::Train(a) => train::train(a),
         Command::Quantize(a) => run::quantize(a),
-        Command::FastMath(a) => run::fast_math(a),
+        Command::Math(a) => run::math(a),
         Command::Bridge(a) => fly::bridge(a),
         Command::Sitl(a) => fly::sitl(a),
         Command::Diagnose(a) => run::diagnose(a),

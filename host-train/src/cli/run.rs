@@ -184,7 +184,7 @@ pub fn quantize(a: QuantizeArgs) -> Result<()> {
 
 /// `math` (also spelt `fast-math`).
 #[derive(Args)]
-pub struct FastMathArgs {
+pub struct MathArgs {
     /// Weight file (float or int8).
     #[arg(long)]
     policy: PathBuf,
@@ -209,7 +209,7 @@ pub enum MathArg {
 }
 
 /// What another `exp` and `tanh` cost a policy against libm's.
-pub fn fast_math(a: FastMathArgs) -> Result<()> {
+pub fn math(a: MathArgs) -> Result<()> {
     let s = load_scenario(&a.compare.scenario)?;
     let blob = read(&a.policy)?;
     let (samples, episodes) = (a.compare.samples as usize, a.compare.episodes as usize);
