@@ -325,22 +325,6 @@ mod tests {
 
     /// A 4-5-6 int8 net with PFAM, weights `((k * 37) mod 255) - 127`.
     fn blob() -> std::vec::Vec<u8> {
-        let mut sizes = heapless::Vec::new();
-        for s in [4u16, 5, 6] {
-            sizes.push(s).unwrap();
-        }
-        let h = Header {
-            magic: Q8_MAGIC,
-            version: FORMAT_VERSION,
-            observation: ObservationMode::Paper,
-            obs_dim: 4,
-            action_dim: 3,
-            head: Head::Gaussian,
-            sizes,
-            pfam_mask: 1,
-            pfam_lambda: 1e-4,
-            checksum: 0,
-        };
         let mut p = std::vec::Vec::new();
         for (ni, no) in [(4usize, 5usize), (5, 6)] {
             for o in 0..no {
@@ -356,8 +340,30 @@ mod tests {
                 p.push(0);
             }
         }
-        let mut out = std::vec![0u8; 1024];
-        let n = encode_q8(&h, &p, &mut out).unwrap();
+        encoded(&[4, 5, 6], 1, &p)
+    }
+
+    /// The int8 blob of layer sizes `sizes` (Paper observation, Gaussian
+    /// head, lambda 1e-4) and parameter bytes `params`.
+    fn encoded(sizes: &[u16], pfam_mask: u8, params: &[u8]) -> std::vec::Vec<u8> {
+        let mut hs = heapless::Vec::new();
+        for &s in sizes {
+            hs.push(s).unwrap();
+        }
+        let h = Header {
+            magic: Q8_MAGIC,
+            version: FORMAT_VERSION,
+            observation: ObservationMode::Paper,
+            obs_dim: sizes[0],
+            action_dim: 3,
+            head: Head::Gaussian,
+            sizes: hs,
+            pfam_mask,
+            pfam_lambda: 1e-4,
+            checksum: 0,
+        };
+        let mut out = std::vec![0u8; params.len() + 256];
+        let n = encode_q8(&h, params, &mut out).unwrap();
         out.truncate(n);
         out
     }
@@ -498,22 +504,6 @@ mod tests {
         bytes: &[u8],
         wild: bool,
     ) -> std::vec::Vec<u8> {
-        let mut hs = heapless::Vec::new();
-        for &s in sizes {
-            hs.push(s).unwrap();
-        }
-        let h = Header {
-            magic: Q8_MAGIC,
-            version: FORMAT_VERSION,
-            observation: ObservationMode::Paper,
-            obs_dim: sizes[0],
-            action_dim: 3,
-            head: Head::Gaussian,
-            sizes: hs,
-            pfam_mask,
-            pfam_lambda: 1e-4,
-            checksum: 0,
-        };
         let mut k = 0usize;
         let mut byte = || {
             k += 1;
@@ -553,10 +543,7 @@ mod tests {
                 p.push(0);
             }
         }
-        let mut out = std::vec![0u8; p.len() + 256];
-        let n = encode_q8(&h, &p, &mut out).unwrap();
-        out.truncate(n);
-        out
+        encoded(sizes, pfam_mask, &p)
     }
 
     /// The int8 forward pass written plainly: quantize, the integer dot
