@@ -42,6 +42,7 @@
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod bound;
 pub mod channel;
 pub mod checksum;
 pub mod dsp;

@@ -28,63 +28,50 @@ pub enum EvalError {
     },
 }
 
-/// One episode's metrics with its seed.
+/// One episode's metrics with its seed (in JSON: `seed` beside every field
+/// of [`EpisodeMetrics`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct EpisodeRecord {
     /// Episode seed.
     pub seed: u64,
-    /// Fair data `f1`, bit.
-    pub f1: f64,
-    /// Energy `f2`, J.
-    pub f2: f64,
-    /// `f1 / f2`, bit/J.
-    pub f1_over_f2: f64,
-    /// Total data collected, bit.
-    pub total_data_bits: f64,
-    /// Cumulative Jain's index at the end.
-    pub final_jain: f64,
-    /// Data lost to overflow, bit.
-    pub lost_bits: f64,
-    /// Backlog left at the end, bit.
-    pub backlog_left_bits: f64,
-    /// Undiscounted return.
-    pub episode_return: f64,
-    /// Slots that paid the border penalty.
-    pub border_slots: f64,
+    /// What the environment measured.
+    #[serde(flatten)]
+    pub metrics: EpisodeMetrics,
 }
 
 impl EpisodeRecord {
     fn new(seed: u64, m: &EpisodeMetrics) -> Self {
-        let g = |k: Metric| m.get(k) as f64;
-        EpisodeRecord {
-            seed,
-            f1: g(Metric::F1),
-            f2: g(Metric::F2),
-            f1_over_f2: g(Metric::F1OverF2),
-            total_data_bits: g(Metric::TotalDataBits),
-            final_jain: g(Metric::FinalJain),
-            lost_bits: g(Metric::LostBits),
-            backlog_left_bits: g(Metric::BacklogLeftBits),
-            episode_return: g(Metric::EpisodeReturn),
-            border_slots: g(Metric::BorderSlots),
-        }
+        EpisodeRecord { seed, metrics: *m }
     }
 
-    /// The value of one of [`Metric::EVALUATED`] (NaN for any other).
+    /// The value of `metric`, widened to `f64`.
     pub fn get(&self, metric: Metric) -> f64 {
-        match metric {
-            Metric::F1 => self.f1,
-            Metric::F2 => self.f2,
-            Metric::F1OverF2 => self.f1_over_f2,
-            Metric::TotalDataBits => self.total_data_bits,
-            Metric::FinalJain => self.final_jain,
-            Metric::LostBits => self.lost_bits,
-            Metric::BacklogLeftBits => self.backlog_left_bits,
-            Metric::EpisodeReturn => self.episode_return,
-            Metric::BorderSlots => self.border_slots,
-            Metric::GeneratedBits => f64::NAN,
-        }
+        f64::from(self.metrics.get(metric))
     }
+}
+
+/// One episode's measures on one line: `f1` on both readings of fairness,
+/// the data, how evenly it came, the energy and the border slots (a trace's
+/// or a simulated flight's summary).
+pub fn measures_line(m: &EpisodeMetrics) -> String {
+    format!(
+        "f1 {:.1} bit (per-slot {:.1}, cumulative {:.1}), data {:.1} of {:.1} bit generated ({:.1} %), \
+         lost {:.1} bit, final Jain {:.4}, worst share {:.4}, {} BLSs unserved, f2 {:.1} J, \
+         f1/f2 {:.4} bit/J, {} border slots",
+        m.f1,
+        m.f1_per_slot,
+        m.f1_cumulative,
+        m.total_data_bits,
+        m.generated_bits,
+        100.0 * m.collected_fraction,
+        m.lost_bits,
+        m.final_jain,
+        m.worst_share,
+        m.unserved_bls,
+        m.f2,
+        m.f1_over_f2,
+        m.border_slots
+    )
 }
 
 /// A metric's summary over the episodes.
@@ -122,7 +109,7 @@ impl Evaluation {
     /// A plain-text table: metric, mean, 95 % CI half-width, std, min, max.
     pub fn table(&self) -> String {
         let mut out = format!(
-            "policy {} over {} episodes (seeds {}..{})\n{:<18} {:>14} {:>12} {:>12} {:>14} {:>14}\n",
+            "policy {} over {} episodes (seeds {}..{})\n{:<20} {:>14} {:>12} {:>12} {:>14} {:>14}\n",
             self.policy,
             self.episodes.len(),
             self.seed,
@@ -137,7 +124,7 @@ impl Evaluation {
         for m in &self.summary {
             let s = &m.summary;
             out += &format!(
-                "{:<18} {:>14.4} {:>12.4} {:>12.4} {:>14.4} {:>14.4}\n",
+                "{:<20} {:>14.4} {:>12.4} {:>12.4} {:>14.4} {:>14.4}\n",
                 m.metric.name(),
                 s.mean,
                 s.ci95,
@@ -159,7 +146,7 @@ pub fn compare(evals: &[Evaluation]) -> String {
     let names: Vec<&str> = evals.iter().map(|e| e.policy.as_str()).collect();
     let width = names.iter().map(|n| n.len()).max().unwrap_or(0).max(26);
     let mut out = format!(
-        "{} episodes, seeds {}..: {}\n{:<18}",
+        "{} episodes, seeds {}..: {}\n{:<20}",
         first.episodes.len(),
         first.seed,
         names.join(" vs "),
@@ -170,7 +157,7 @@ pub fn compare(evals: &[Evaluation]) -> String {
     }
     out.push('\n');
     for m in &first.summary {
-        out += &format!("{:<18}", m.metric.name());
+        out += &format!("{:<20}", m.metric.name());
         for e in evals {
             let cell = e.get(m.metric).map_or("-".to_owned(), |s| {
                 format!("{:.4} +- {:.4}", s.mean, s.ci95)
@@ -206,6 +193,7 @@ pub fn run_episode_with(
         env.step(u)?;
         after_slot(env);
     }
+    env.score_bound();
     Ok(*env.metrics())
 }
 
@@ -301,7 +289,7 @@ mod tests {
     #[test]
     fn summary_matches_records() {
         let e = eval("greedy", 4);
-        let mean_f2 = e.episodes.iter().map(|r| r.f2).sum::<f64>() / 4.0;
+        let mean_f2 = e.episodes.iter().map(|r| r.get(Metric::F2)).sum::<f64>() / 4.0;
         assert!((e.get(Metric::F2).unwrap().mean - mean_f2).abs() < 1e-9);
         assert!(e.table().lines().count() == 2 + Metric::EVALUATED.len());
     }

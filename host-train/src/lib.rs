@@ -28,6 +28,7 @@ pub mod evaluate;
 pub mod experiment;
 pub mod export;
 pub mod nn;
+pub mod planner;
 pub mod plot;
 pub mod policy;
 pub mod replay;

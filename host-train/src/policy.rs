@@ -11,6 +11,9 @@
 //!   (ties: the nearest), full power.
 //! - [`RandomPolicy`]: uniform actions, seeded per episode.
 //! - [`Hover`]: stays at the start at full power.
+//! - [`crate::planner::Planner`] (`planner`): the strongest of them, a
+//!   2-opt / Or-opt route with dwell and skip rules, what an operator would
+//!   script instead of learning.
 
 use aerocharge_core::rng::{self, Rng};
 use aerocharge_core::Env;
@@ -24,11 +27,12 @@ pub trait Policy {
 }
 
 /// The baselines by their command-line names.
-pub const BASELINES: [&str; 4] = ["tour", "greedy", "random", "hover"];
+pub const BASELINES: [&str; 5] = ["planner", "tour", "greedy", "random", "hover"];
 
 /// A baseline by name, or `None` if there is none of that name.
 pub fn baseline(name: &str) -> Option<Box<dyn Policy>> {
     Some(match name {
+        "planner" => Box::new(crate::planner::Planner::default()),
         "tour" => Box::new(Tour::default()),
         "greedy" => Box::new(Greedy),
         "random" => Box::new(RandomPolicy::default()),

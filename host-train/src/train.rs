@@ -53,7 +53,8 @@ pub const SATURATED: f32 = 0.95;
 
 /// Header of `eval.csv`.
 pub const EVAL_HEADER: &str =
-    "episode,steps,return_mean,f1_mean,f1_ci95,f2_mean,f1_over_f2_mean,final_jain_mean";
+    "episode,steps,return_mean,f1_mean,f1_ci95,f2_mean,f1_over_f2_mean,final_jain_mean,\
+f1_per_slot_mean,f1_cumulative_mean,total_data_mean,worst_share_mean,unserved_bls_mean,border_slots_mean";
 
 /// One row of `metrics.csv` (its columns: [`METRICS_HEADER`]).
 #[derive(Clone, Copy, Debug, Default, Serialize)]
@@ -125,6 +126,24 @@ pub struct EvalRow {
     /// Mean final Jain's index.
     #[serde(serialize_with = "display")]
     pub final_jain_mean: f64,
+    /// Mean `f1` on the per-slot reading of fairness, bit.
+    #[serde(serialize_with = "display")]
+    pub f1_per_slot_mean: f64,
+    /// Mean `f1` on the cumulative reading, bit.
+    #[serde(serialize_with = "display")]
+    pub f1_cumulative_mean: f64,
+    /// Mean total data collected, bit.
+    #[serde(serialize_with = "display")]
+    pub total_data_mean: f64,
+    /// Mean worst-served BLS's share `min C_i / mean C`.
+    #[serde(serialize_with = "display")]
+    pub worst_share_mean: f64,
+    /// Mean number of BLSs that delivered nothing.
+    #[serde(serialize_with = "display")]
+    pub unserved_bls_mean: f64,
+    /// Mean number of border slots.
+    #[serde(serialize_with = "display")]
+    pub border_slots_mean: f64,
 }
 
 /// What acts during the first `learning_starts` steps.
@@ -1096,6 +1115,12 @@ impl Trainer {
                 f2_mean: g(Metric::F2),
                 f1_over_f2_mean: g(Metric::F1OverF2),
                 final_jain_mean: g(Metric::FinalJain),
+                f1_per_slot_mean: g(Metric::F1PerSlot),
+                f1_cumulative_mean: g(Metric::F1Cumulative),
+                total_data_mean: g(Metric::TotalDataBits),
+                worst_share_mean: g(Metric::WorstShare),
+                unserved_bls_mean: g(Metric::UnservedBls),
+                border_slots_mean: g(Metric::BorderSlots),
             });
             self.append("eval.csv", &row)?;
             self.ck.eval_rows.push(row);

@@ -294,13 +294,10 @@ pub fn sitl(a: SitlArgs) -> Result<()> {
     let r = vehicle.run(&mut link, &AtomicBool::new(false));
     let m = &r.metrics;
     emitln(&format!(
-        "{} slots scored: f1 {:.1} bit, f2 {:.1} J, f1/f2 {:.4} bit/J, final Jain {:.4}; \
+        "{} slots scored: {}; \
          {} setpoints ({} outside the area), {} dropped, {} blacked out; final mode {}, landed {}",
         r.slots_scored,
-        m.f1,
-        m.f2,
-        m.f1_over_f2,
-        m.final_jain,
+        aerocharge_train::evaluate::measures_line(m),
         r.setpoints,
         r.setpoints_outside_area,
         r.dropped,

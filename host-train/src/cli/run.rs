@@ -57,10 +57,7 @@ pub fn trace(a: TraceArgs) -> Result<()> {
             trace::run_trace(&s, &actions, a.seed, out, &a.actions, Path::new("stdout"))?
         }
     };
-    eprintln!(
-        "{} slots: f1 = {:.1} bit, f2 = {:.1} J, f1/f2 = {:.4} bit/J, data = {:.1} bit, jain = {:.4}",
-        m.slots, m.f1, m.f2, m.f1_over_f2, m.total_data_bits, m.final_jain
-    );
+    eprintln!("{} slots: {}", m.slots, evaluate::measures_line(&m));
     Ok(())
 }
 

@@ -65,11 +65,21 @@ impl Stat {
 }
 
 /// The reported metrics, in table order: metric, column title, unit.
-pub const METRICS: [(Metric, &str, &str); 6] = [
+/// The paper's `f1` (the setup's fairness mode), `f2` and their ratio
+/// first, then the operator's measures: `f1` on both readings of fairness,
+/// the data collected, the final cumulative Jain's index and the
+/// worst-served BLS's share.
+pub const METRICS: [(Metric, &str, &str); 12] = [
     (Metric::F1, "f1", "bit"),
     (Metric::F2, "f2", "J"),
     (Metric::F1OverF2, "f1/f2", "bit/J"),
+    (Metric::F1PerSlot, "f1 per-slot", "bit"),
+    (Metric::F1Cumulative, "f1 cumulative", "bit"),
+    (Metric::TotalDataBits, "total data", "bit"),
     (Metric::FinalJain, "Jain", ""),
+    (Metric::WorstShare, "worst share", ""),
+    (Metric::UnservedBls, "unserved BLSs", ""),
+    (Metric::BorderSlots, "border slots", ""),
     (Metric::LostBits, "data lost", "bit"),
     (Metric::EpisodeReturn, "return", ""),
 ];
@@ -237,7 +247,8 @@ pub fn collect(dir: &Path) -> Result<Collected, ExperimentError> {
 /// A baseline at `n` BLSs over the final evaluation's episodes.
 fn baseline_row(m: &Manifest, name: &str, n: usize) -> Result<Row, ExperimentError> {
     let s = cell_scenario(&m.scenario, m.setup, n);
-    let mut p = crate::policy::baseline(name).expect("tour and greedy exist");
+    let mut p =
+        crate::policy::baseline(name).expect("every experiment baseline is a policy baseline");
     let e = evaluate(
         &s,
         name,
@@ -355,13 +366,13 @@ impl Collected {
     /// One row per finished cell: its final means and cost.
     pub fn cells_csv(&self) -> String {
         let mut out = String::from(
-            "cell,variant,n,seed,episodes,steps,train_wall_s,eval_episodes,f1,f2,f1_over_f2,final_jain,lost_bits,episode_return,total_data_bits\n",
+            "cell,variant,n,seed,episodes,steps,train_wall_s,eval_episodes,f1,f2,f1_over_f2,final_jain,lost_bits,episode_return,total_data_bits,f1_per_slot,f1_cumulative,worst_share,unserved_bls,border_slots\n",
         );
         for r in &self.results {
             let m = &r.mean;
             let _ = writeln!(
                 out,
-                "{},{},{},{},{},{},{:.1},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{:.1},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 r.cell.id(),
                 r.cell.variant,
                 r.cell.n,
@@ -376,7 +387,12 @@ impl Collected {
                 m.final_jain,
                 m.lost_bits,
                 m.episode_return,
-                m.total_data_bits
+                m.total_data_bits,
+                m.f1_per_slot,
+                m.f1_cumulative,
+                m.worst_share,
+                m.unserved_bls,
+                m.border_slots
             );
         }
         out

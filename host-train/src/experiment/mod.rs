@@ -53,12 +53,12 @@ pub const SWEEP_N: [usize; 4] = [10, 20, 30, 40];
 pub const MAIN_N: usize = 20;
 
 /// The non-learned reference policies of Fig. 4 and the table.
-pub const BASELINES: [&str; 2] = ["tour", "greedy"];
+pub const BASELINES: [&str; 3] = ["planner", "tour", "greedy"];
 
 /// The paper's name of a variant (`sac+pfam` is `SAC+PFAM`).
 pub fn display_name(variant: &str) -> String {
     match variant {
-        "tour" | "greedy" => variant.to_owned(),
+        "planner" | "tour" | "greedy" => variant.to_owned(),
         _ => variant.to_uppercase(),
     }
 }
@@ -230,6 +230,27 @@ pub struct FinalMetrics {
     pub episode_return: f64,
     /// Data collected, bit.
     pub total_data_bits: f64,
+    /// `f1` on the per-slot reading (Eq. 12-13 literally), bit; NaN in a
+    /// cell written before it was recorded.
+    #[serde(default = "not_recorded")]
+    pub f1_per_slot: f64,
+    /// `f1` on the cumulative reading ("long-term fairness"), bit.
+    #[serde(default = "not_recorded")]
+    pub f1_cumulative: f64,
+    /// The worst-served BLS's share `min C_i / mean C`.
+    #[serde(default = "not_recorded")]
+    pub worst_share: f64,
+    /// BLSs that delivered nothing.
+    #[serde(default = "not_recorded")]
+    pub unserved_bls: f64,
+    /// Slots that paid the border penalty.
+    #[serde(default = "not_recorded")]
+    pub border_slots: f64,
+}
+
+/// A measure that a cell result written by an older build does not hold.
+fn not_recorded() -> f64 {
+    f64::NAN
 }
 
 impl FinalMetrics {
@@ -243,6 +264,11 @@ impl FinalMetrics {
             Metric::LostBits => self.lost_bits,
             Metric::EpisodeReturn => self.episode_return,
             Metric::TotalDataBits => self.total_data_bits,
+            Metric::F1PerSlot => self.f1_per_slot,
+            Metric::F1Cumulative => self.f1_cumulative,
+            Metric::WorstShare => self.worst_share,
+            Metric::UnservedBls => self.unserved_bls,
+            Metric::BorderSlots => self.border_slots,
             _ => f64::NAN,
         }
     }
@@ -250,15 +276,20 @@ impl FinalMetrics {
     /// Means over `episodes`.
     pub fn of(episodes: &[EpisodeRecord]) -> FinalMetrics {
         let k = episodes.len().max(1) as f64;
-        let mean = |f: fn(&EpisodeRecord) -> f64| episodes.iter().map(f).sum::<f64>() / k;
+        let mean = |m: Metric| episodes.iter().map(|e| e.get(m)).sum::<f64>() / k;
         FinalMetrics {
-            f1: mean(|e| e.f1),
-            f2: mean(|e| e.f2),
-            f1_over_f2: mean(|e| e.f1_over_f2),
-            final_jain: mean(|e| e.final_jain),
-            lost_bits: mean(|e| e.lost_bits),
-            episode_return: mean(|e| e.episode_return),
-            total_data_bits: mean(|e| e.total_data_bits),
+            f1: mean(Metric::F1),
+            f2: mean(Metric::F2),
+            f1_over_f2: mean(Metric::F1OverF2),
+            final_jain: mean(Metric::FinalJain),
+            lost_bits: mean(Metric::LostBits),
+            episode_return: mean(Metric::EpisodeReturn),
+            total_data_bits: mean(Metric::TotalDataBits),
+            f1_per_slot: mean(Metric::F1PerSlot),
+            f1_cumulative: mean(Metric::F1Cumulative),
+            worst_share: mean(Metric::WorstShare),
+            unserved_bls: mean(Metric::UnservedBls),
+            border_slots: mean(Metric::BorderSlots),
         }
     }
 }
