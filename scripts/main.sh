@@ -18,6 +18,6 @@ rm -rf runs/main
 ./target/release/aerocharge train --config policies/recipe.toml \
     --scenario policies/recipe-scenario.toml \
     --episodes "${EPISODES:-600}" --out runs/main "$@"
-echo "== 100 evaluation episodes: fresh (best evaluation), pretrained, tour"
+echo "== 100 evaluation episodes: fresh (best evaluation), pretrained, planner, tour"
 ./target/release/aerocharge evaluate --scenario policies/default.toml --episodes 100 \
-    --policy runs/main/policy-best.bin policies/default.bin tour
+    --policy runs/main/policy-best.bin policies/default.bin planner tour

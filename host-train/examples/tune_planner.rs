@@ -61,44 +61,75 @@ fn main() {
         .iter()
         .map(|s| score(s, &mut Tour::default(), episodes))
         .collect();
-    let mut results = Vec::new();
-    for leave_fraction in [0.75f32, 1.0, 1.5, 2.0, 3.0] {
-        for skip_fraction in [0.0f32, 0.1, 0.2] {
-            for share_floor in [0.5f32, 0.8] {
-                for speed_factor in [1.25f32, 1.5, 2.0] {
-                    for arrive_radius_m in [10.0f32, 20.0, 35.0] {
-                        let cfg = PlannerConfig {
+    // each motion tuned on its own: ideal motion reads leave_fraction and
+    // speed_factor, copter motion copter_leave_fraction and arrive_radius_m
+    let d = PlannerConfig::default();
+    let mut grid = Vec::new();
+    for leave_fraction in [0.5f32, 0.75, 1.0, 1.5] {
+        for speed_factor in [1.25f32, 1.5, 2.0] {
+            for skip_fraction in [0.0f32, 0.1, 0.2] {
+                for share_floor in [0.5f32, 0.8] {
+                    grid.push((
+                        MotionMode::Ideal,
+                        PlannerConfig {
                             leave_fraction,
+                            speed_factor,
                             skip_fraction,
                             share_floor,
-                            speed_factor,
-                            arrive_radius_m,
-                        };
-                        let (mut ideal, mut copter) = (0.0, 0.0);
-                        for (s, t) in scenarios.iter().zip(&tour) {
-                            let (f, d) = score(s, &mut Planner::new(cfg), episodes);
-                            let rel = 0.5 * (f / t.0 + d / t.1);
-                            match s.motion {
-                                MotionMode::Ideal => ideal += rel,
-                                MotionMode::Copter => copter += rel,
-                            }
-                        }
-                        let k = scenarios.len() as f64 / 2.0;
-                        results.push(((ideal / k).min(copter / k), ideal / k, copter / k, cfg));
-                    }
+                            ..d
+                        },
+                    ));
                 }
             }
         }
     }
-    results.sort_by(|a, b| b.0.total_cmp(&a.0));
-    println!(
-        "worse motion's score, ideal, copter (planner / tour, mean of cumulative f1 and data)"
-    );
-    for r in results.iter().take(15) {
-        println!("{:.4} {:.4} {:.4} {:?}", r.0, r.1, r.2, r.3);
+    for copter_leave_fraction in [2.0f32, 3.0, 4.5, 7.0] {
+        for arrive_radius_m in [4.0f32, 7.0, 10.0, 15.0] {
+            for skip_fraction in [0.0f32, 0.1, 0.2] {
+                for share_floor in [0.5f32, 0.8] {
+                    grid.push((
+                        MotionMode::Copter,
+                        PlannerConfig {
+                            copter_leave_fraction,
+                            arrive_radius_m,
+                            skip_fraction,
+                            share_floor,
+                            ..d
+                        },
+                    ));
+                }
+            }
+        }
     }
-    let d = PlannerConfig::default();
-    if let Some(r) = results.iter().find(|r| r.3 == d) {
-        println!("default: {:.4} {:.4} {:.4} {:?}", r.0, r.1, r.2, r.3);
+    for motion in [MotionMode::Ideal, MotionMode::Copter] {
+        let mut results = Vec::new();
+        for cfg in grid
+            .iter()
+            .filter(|g| g.0 == motion)
+            .map(|g| g.1)
+            .chain([d])
+        {
+            let mut rel = 0.0;
+            let mut k = 0.0;
+            for (s, t) in scenarios
+                .iter()
+                .zip(&tour)
+                .filter(|(s, _)| s.motion == motion)
+            {
+                let (f, dd) = score(s, &mut Planner::new(cfg), episodes);
+                rel += 0.5 * (f / t.0 + dd / t.1);
+                k += 1.0;
+            }
+            results.push((rel / k, cfg));
+        }
+        let default = results.last().copied();
+        results.sort_by(|a, b| b.0.total_cmp(&a.0));
+        println!("{motion:?}: planner / tour, mean of cumulative f1 and total data");
+        for r in results.iter().take(8) {
+            println!("{:.4} {:?}", r.0, r.1);
+        }
+        if let Some(r) = default {
+            println!("default: {:.4} {:?}", r.0, r.1);
+        }
     }
 }

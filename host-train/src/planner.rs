@@ -38,8 +38,11 @@ use crate::policy::Policy;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlannerConfig {
     /// Stay above a BLS while its backlog is at least this fraction of one
-    /// slot's delivery there.
+    /// slot's delivery there (ideal motion).
     pub leave_fraction: f32,
+    /// The same under `motion = "copter"`, whose slow, lagging flight makes
+    /// every stop dearer.
+    pub copter_leave_fraction: f32,
     /// Skip a BLS expected to hold less than this fraction of `Q_max` on
     /// arrival...
     pub skip_fraction: f32,
@@ -56,11 +59,12 @@ pub struct PlannerConfig {
 impl Default for PlannerConfig {
     fn default() -> Self {
         PlannerConfig {
-            leave_fraction: 0.5,
-            skip_fraction: 0.25,
-            share_floor: 0.8,
-            speed_factor: 1.0,
-            arrive_radius_m: 5.0,
+            leave_fraction: 1.5,
+            copter_leave_fraction: 4.5,
+            skip_fraction: 0.0,
+            share_floor: 0.5,
+            speed_factor: 1.5,
+            arrive_radius_m: 4.0,
         }
     }
 }
@@ -74,6 +78,8 @@ pub struct Planner {
     next: usize,
     /// Slots dwelt at the current BLS.
     dwelt: u32,
+    /// The leave fraction of the scenario's motion.
+    leave: f32,
     dwell_cap: u32,
     speed_mps: f32,
     /// Mean arrivals per BLS and slot, bit.
@@ -154,6 +160,10 @@ impl Policy for Planner {
         };
         let v_star = env.propulsion().min_energy_per_metre_speed(v_max);
         self.speed_mps = (self.cfg.speed_factor * v_star).min(v_max);
+        self.leave = match sc.motion {
+            MotionMode::Ideal => self.cfg.leave_fraction,
+            MotionMode::Copter => self.cfg.copter_leave_fraction,
+        };
         self.arrivals_per_slot = match sc.traffic {
             aerocharge_core::TrafficMode::Bernoulli => sc.p_request * sc.request_mean_bits,
             aerocharge_core::TrafficMode::FullBuffer => sc.buffer_bits,
@@ -175,7 +185,7 @@ impl Policy for Planner {
             // the copter is still closing in on its target: hold the target
             // there if the backlog is worth a dwell, else fly on at once
             let full = env.capacity_bits(0.0, sc.p_u_max_w);
-            if env.backlog()[target] >= self.cfg.leave_fraction * full && full > 0.0 {
+            if env.backlog()[target] >= self.leave * full && full > 0.0 {
                 return [0.0, 0.0, 1.0];
             }
             self.advance(env);
@@ -183,7 +193,7 @@ impl Policy for Planner {
         }
         if arrived {
             let here = env.capacity_bits(offset, sc.p_u_max_w);
-            let worth = env.backlog()[target] >= self.cfg.leave_fraction * here && here > 0.0;
+            let worth = env.backlog()[target] >= self.leave * here && here > 0.0;
             if worth && self.dwelt < self.dwell_cap {
                 self.dwelt += 1;
                 return [0.0, 0.0, 1.0];
@@ -439,8 +449,8 @@ mod tests {
             }
         }
         env.step_at([100.0, 100.0], 10.0).unwrap();
-        // more than half a slot's delivery left: it stays
-        assert!(env.backlog()[0] > 0.5 * full, "{}", env.backlog()[0]);
+        // more than a slot's delivery left (leave_fraction 1): it stays
+        assert!(env.backlog()[0] > full, "{}", env.backlog()[0]);
         let mut p = Planner::default();
         p.reset(&env, 0);
         assert_eq!(p.route()[0], 0);

@@ -81,12 +81,24 @@ fn smoke_budget_draws_every_figure_and_resumes_without_training() {
     ]));
     assert!(text.contains("31 cells"), "{text}");
     assert_valid_figures(&dir);
-    // the table: 8 variants and 2 baselines at N = 20, 5 and 2 at each other N
+    // the table: 8 variants and 3 baselines at N = 20, 5 and 3 at each other N
     let table = std::fs::read_to_string(dir.join("table.csv")).unwrap();
     let rows: Vec<&str> = table.lines().skip(1).collect();
-    assert_eq!(rows.len(), 10 + 3 * 7, "{table}");
+    assert_eq!(rows.len(), 11 + 3 * 8, "{table}");
+    // the operator's measures beside the paper's
+    let header = table.lines().next().unwrap();
+    for m in [
+        "f1_per_slot",
+        "f1_cumulative",
+        "total_data_bits",
+        "final_jain",
+        "worst_share",
+    ] {
+        assert!(header.contains(&format!(",{m}_mean,")), "{m}: {header}");
+    }
     for v in [
-        "sac-ppv", "sac", "td3", "tqc", "ppo", "sac+pfam", "sac+per", "sac+vrc", "tour", "greedy",
+        "sac-ppv", "sac", "td3", "tqc", "ppo", "sac+pfam", "sac+per", "sac+vrc", "planner", "tour",
+        "greedy",
     ] {
         assert!(
             rows.iter().any(|r| r.starts_with(&format!("{v},20,"))),
@@ -94,7 +106,9 @@ fn smoke_budget_draws_every_figure_and_resumes_without_training() {
         );
     }
     for n in [10, 30, 40] {
-        for v in ["sac-ppv", "sac", "td3", "tqc", "ppo", "tour", "greedy"] {
+        for v in [
+            "sac-ppv", "sac", "td3", "tqc", "ppo", "planner", "tour", "greedy",
+        ] {
             assert!(
                 rows.iter().any(|r| r.starts_with(&format!("{v},{n},"))),
                 "{v} {n}"
