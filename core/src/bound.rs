@@ -77,7 +77,8 @@ pub fn collectable_bits(b: &BoundInputs<'_>) -> f32 {
         } else {
             c
         };
-        let d = libm::sqrtf((x - b.start_m[0]).powi(2) + (y - b.start_m[1]).powi(2));
+        let (dx, dy) = (x - b.start_m[0], y - b.start_m[1]);
+        let d = libm::sqrtf(dx * dx + dy * dy);
         let first = if b.reach_m > 0.0 {
             libm::ceilf((d - b.range_m) / b.reach_m).max(1.0)
         } else if d <= b.range_m {

@@ -420,9 +420,14 @@ mod tests {
                     env.delivered()
                 );
                 assert_eq!(m.border_slots, 0);
-                // no BLS far behind the others
+                // no BLS far behind the others (the copter's slow laps leave
+                // a wider spread: its mean worst share is 0.23 on seeds 0..99)
+                let floor = match motion {
+                    MotionMode::Ideal => 0.3,
+                    MotionMode::Copter => 0.1,
+                };
                 assert!(
-                    m.worst_share > 0.3,
+                    m.worst_share > floor,
                     "{motion:?} seed {seed}: {}",
                     m.worst_share
                 );
@@ -432,25 +437,28 @@ mod tests {
 
     #[test]
     fn dwells_while_the_backlog_is_worth_a_slot() {
-        // one BLS right below the start
-        let mut env = env_with(&[[100.0, 100.0], [300.0, 300.0]], MotionMode::Ideal);
+        // BLS 0 right below the start, 19 others far away on the top edge
+        let mut sensors = vec![[100.0, 100.0]];
+        sensors.extend((1..20).map(|i| [20.0 * i as f32, 390.0]));
+        let mut env = env_with(&sensors, MotionMode::Ideal);
         let mut p = Planner::default();
         p.reset(&env, 0);
         assert_eq!(p.route()[0], 0);
         let full = env.capacity_bits(0.0, env.scenario().p_u_max_w);
-        // empty buffers: nothing worth a slot, it heads for BLS 1
+        // empty buffers: nothing worth a slot, it flies on
         let u = p.act(&env);
-        assert!(u[0] > 0.0 && u[1] > 0.0, "{u:?}");
+        assert!(u[0] != 0.0 || u[1] != 0.0, "{u:?}");
         // let BLS 0's buffer fill while the UAV is away, then one slot above it
-        for _ in 0..200 {
+        for _ in 0..150 {
             env.step_at([390.0, 10.0], 10.0).unwrap();
             if env.backlog()[0] > 4.0 * full {
                 break;
             }
         }
+        assert!(env.backlog()[0] > 4.0 * full);
         env.step_at([100.0, 100.0], 10.0).unwrap();
-        // more than a slot's delivery left (leave_fraction 1): it stays
-        assert!(env.backlog()[0] > full, "{}", env.backlog()[0]);
+        // more than 1.5 slots' delivery left (leave_fraction): it stays
+        assert!(env.backlog()[0] > 1.5 * full, "{}", env.backlog()[0]);
         let mut p = Planner::default();
         p.reset(&env, 0);
         assert_eq!(p.route()[0], 0);

@@ -71,7 +71,7 @@ fn scratch_dir(tag: &str) -> PathBuf {
 fn evaluate_f1(blob: &[u8], sc: &Scenario, seed: u64) -> f32 {
     let mut p = KernelPolicy::new(blob, sc).unwrap();
     let e = evaluate(sc, "policy", &mut p, 1, seed, || {}).unwrap();
-    e.episodes[0].f1 as f32
+    e.episodes[0].metrics.f1
 }
 
 struct Flight {
