@@ -32,7 +32,7 @@
 
 use aerocharge_core::{Env, MotionMode};
 
-use crate::policy::Policy;
+use crate::policy::{nearest_neighbour_order, towards, Policy};
 
 /// The planner's settings; [`PlannerConfig::default`] holds the tuned values.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -205,23 +205,6 @@ impl Policy for Planner {
     }
 }
 
-/// The action that flies the steered position towards `target` at most
-/// `speed_mps`, keeping the direction when the per-axis cap binds, at full
-/// power.
-fn towards(env: &Env, target: [f32; 2], speed_mps: f32) -> [f32; 3] {
-    let sc = env.scenario();
-    let [x, y] = env.steered_position();
-    let (dx, dy) = (target[0] - x, target[1] - y);
-    let d = (dx * dx + dy * dy).sqrt();
-    if d < 1e-3 {
-        return [0.0, 0.0, 1.0];
-    }
-    let step = d.min(speed_mps * sc.slot_s);
-    let (sx, sy) = (dx / d * step, dy / d * step);
-    let over = (sx.abs().max(sy.abs()) / sc.max_step_m).max(1.0);
-    [sx / over / sc.max_step_m, sy / over / sc.max_step_m, 1.0]
-}
-
 fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
@@ -239,17 +222,7 @@ pub fn cycle_length(points: &[[f32; 2]], order: &[usize]) -> f32 {
 /// more than a millimetre. O(N^3) per sweep; N <= 64.
 pub fn route(points: &[[f32; 2]], start: [f32; 2]) -> Vec<usize> {
     let n = points.len();
-    let mut left: Vec<usize> = (0..n).collect();
-    let mut order = Vec::with_capacity(n);
-    let mut at = start;
-    while !left.is_empty() {
-        let k = (0..left.len())
-            .min_by(|&a, &b| dist(at, points[left[a]]).total_cmp(&dist(at, points[left[b]])))
-            .expect("left is not empty");
-        let i = left.swap_remove(k);
-        at = points[i];
-        order.push(i);
-    }
+    let mut order = nearest_neighbour_order(points, start);
     if n < 4 {
         return order;
     }

@@ -46,7 +46,7 @@ const FULL_POWER: f32 = 1.0;
 
 /// The action that flies from the UAV's position towards `target` at most
 /// `speed` m/s, each axis within the per-slot cap.
-fn towards(env: &Env, target: [f32; 2], speed_mps: f32) -> [f32; 3] {
+pub(crate) fn towards(env: &Env, target: [f32; 2], speed_mps: f32) -> [f32; 3] {
     let sc = env.scenario();
     let [x, y] = env.steered_position();
     let (dx, dy) = (target[0] - x, target[1] - y);
@@ -67,6 +67,23 @@ fn towards(env: &Env, target: [f32; 2], speed_mps: f32) -> [f32; 3] {
 
 fn dist2(a: [f32; 2], b: [f32; 2]) -> f32 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
+}
+
+/// The nearest-neighbour order through `points` from `start`: always the
+/// nearest point not yet taken (ties: the first found). O(N^2).
+pub(crate) fn nearest_neighbour_order(points: &[[f32; 2]], start: [f32; 2]) -> Vec<usize> {
+    let mut left: Vec<usize> = (0..points.len()).collect();
+    let mut order = Vec::with_capacity(points.len());
+    let mut at = start;
+    while !left.is_empty() {
+        let k = (0..left.len())
+            .min_by(|&a, &b| dist2(at, points[left[a]]).total_cmp(&dist2(at, points[left[b]])))
+            .expect("left is not empty");
+        let i = left.swap_remove(k);
+        at = points[i];
+        order.push(i);
+    }
+    order
 }
 
 /// Nearest-neighbour tour; see the module docs.
@@ -96,19 +113,7 @@ impl Policy for Tour {
     fn reset(&mut self, env: &Env, _seed: u64) {
         let sc = env.scenario();
         let sensors = env.sensors();
-        let mut left: Vec<usize> = (0..sensors.len()).collect();
-        let mut at = env.steered_position();
-        self.order.clear();
-        while !left.is_empty() {
-            let k = (0..left.len())
-                .min_by(|&a, &b| {
-                    dist2(at, sensors[left[a]]).total_cmp(&dist2(at, sensors[left[b]]))
-                })
-                .expect("left is not empty");
-            let i = left.swap_remove(k);
-            at = sensors[i];
-            self.order.push(i);
-        }
+        self.order = nearest_neighbour_order(sensors, env.steered_position());
         self.next = 0;
         self.hovered = 0;
         self.hover_cap = (sc.slots / sensors.len() as u32).max(1);
