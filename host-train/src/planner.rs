@@ -475,11 +475,17 @@ mod bound_tests {
             for name in ["planner", "tour", "greedy", "random", "hover"] {
                 let mut p = baseline(name).unwrap();
                 let m = crate::evaluate::run_episode(&mut env, p.as_mut(), seed).unwrap();
+                // Where generation binds, the bound is the generated data and
+                // the total is what was delivered of it: the same bits summed
+                // in another order in f32, a few ulps apart (the case in
+                // proptest-regressions/planner.txt: 22 796.459 against
+                // 22 796.46). Anything beyond rounding is a broken bound.
+                let slack = 1e-5 * m.data_bound_bits.max(1.0);
                 prop_assert!(
-                    m.data_bound_bits >= m.total_data_bits,
+                    m.data_bound_bits + slack >= m.total_data_bits,
                     "{name}: bound {} < data {}", m.data_bound_bits, m.total_data_bits
                 );
-                prop_assert!(m.bound_fraction <= 1.0);
+                prop_assert!(m.bound_fraction <= 1.0 + 1e-5);
             }
         }
     }
