@@ -5,20 +5,34 @@
 //! The paper's Eq. 9 moves the UAV by exactly the action each slot (the
 //! `ideal` motion). A real copter in GUIDED mode follows position targets
 //! through a controller limited in speed, acceleration and jerk, and lags
-//! behind large steps (measured against ArduCopter SITL 4.7: 4.4 m behind
-//! 3.5 m steps, up to 19.7 m behind 8 m steps, `docs/mavlink.md`). This
+//! behind large steps (against ArduCopter SITL 4.7, `docs/mavlink.md`:
+//! 26.4 m behind targets stepping 8 m a slot, at each slot's end, without
+//! the velocity feed-forward; 0.20 m with it). This
 //! module is that controller, shared by the MDP ([`crate::Env`] under
 //! `motion = "copter"`) and the project's simulated vehicle, so a policy
 //! can be trained and scored on the vehicle it will fly.
 //!
 //! One [`CopterState::step`] of `dt` seconds, for a reference position `p*`
-//! moving at the feed-forward velocity `v*`:
+//! moving at the feed-forward velocity `v*`, as ArduPilot's
+//! `shape_pos_vel_accel_xy` and `shape_vel_accel_xy` shape the position
+//! controller's desired trajectory (`libraries/AP_Math/control.cpp`,
+//! ArduCopter 4.7.0-dev, which the vehicle then tracks closely):
 //!
-//! 1. `v_des = v* + sqrt_controller(p* - p, k_p, a_max)` (the correction
-//!    that can still stop in time), its norm capped at `v_max`;
-//! 2. `a_des = k_v (v_des - v)`, its norm capped at `a_max`;
+//! 1. `v_des = v* + sqrt_controller(p* - p, k_p, a_max / 2)` (the correction
+//!    that can still stop in time at *half* the acceleration limit, as
+//!    ArduPilot's `accel_tc_max = 0.5 accel_max`), the correction and the
+//!    sum each capped at `v_max`;
+//! 2. `a_des = sqrt_controller(v_des - v, k_v, j_max)` (the velocity loop is
+//!    itself a square-root controller, limited by the jerk), capped at
+//!    `a_max` with the cross-track part kept to at least `a_max / sqrt 2`
+//!    when the along-track part dominates ([`limit_accel_corner`]);
 //! 3. the acceleration moves towards `a_des` by at most `j_max dt`;
-//! 4. `v += a dt` (norm capped at `v_max`), `p += v dt`.
+//! 4. `p += v dt + a dt^2 / 2`, `v += a dt`.
+//!
+//! Each square-root controller is clamped to `error / dt`, so that no step
+//! overshoots its error. ArduPilot derives the gains from the limits,
+//! `k_p = j_max / (2 a_max)` and `k_v = j_max / a_max`: 1 and 2 /s for its
+//! defaults, the defaults here.
 //!
 //! `f32` throughout, no allocation; every step is a handful of products and
 //! at most two square roots.
@@ -85,6 +99,52 @@ fn cap(v: [f32; 2], max: f32) -> [f32; 2] {
     }
 }
 
+/// [`sqrt_controller`] with ArduPilot's last-step clamp: at most
+/// `error / dt`, the rate that closes the error within the step.
+#[inline]
+fn sqrt_controller_dt(error: f32, p: f32, accel: f32, dt: f32) -> f32 {
+    sqrt_controller(error, p, accel).min(error / dt)
+}
+
+/// `v` scaled to norm `r(|v|)`, the norm-shaping of a vector error through a
+/// scalar controller; zero for a zero vector.
+#[inline]
+fn shaped(v: [f32; 2], r: impl Fn(f32) -> f32) -> [f32; 2] {
+    let n = libm::sqrtf(v[0] * v[0] + v[1] * v[1]);
+    if n > 0.0 {
+        let k = r(n) / n;
+        [v[0] * k, v[1] * k]
+    } else {
+        [0.0; 2]
+    }
+}
+
+/// ArduPilot's corner limit of the correcting acceleration `a` to norm
+/// `a_max`, with `dir` the desired velocity (the along-track direction):
+/// where the along-track part dominates, the cross-track part is capped at
+/// `a_max / sqrt 2` first and the along-track part gets what is left, so
+/// that a turn keeps its authority; otherwise (or with no direction) a plain
+/// norm cap.
+pub fn limit_accel_corner(dir: [f32; 2], a: [f32; 2], a_max: f32) -> [f32; 2] {
+    let n2 = dir[0] * dir[0] + dir[1] * dir[1];
+    if n2 <= 0.0 {
+        return cap(a, a_max);
+    }
+    let inv = 1.0 / libm::sqrtf(n2);
+    let u = [dir[0] * inv, dir[1] * inv];
+    let along = u[0] * a[0] + u[1] * a[1];
+    let cross = [a[0] - u[0] * along, a[1] - u[1] * along];
+    let cross2 = cross[0] * cross[0] + cross[1] * cross[1];
+    if along * along <= cross2 {
+        return cap(a, a_max);
+    }
+    let cross = cap(cross, core::f32::consts::FRAC_1_SQRT_2 * a_max);
+    let left = (a_max * a_max - (cross[0] * cross[0] + cross[1] * cross[1])).max(0.0);
+    let lim = libm::sqrtf(left);
+    let along = along.clamp(-lim, lim);
+    [cross[0] + u[0] * along, cross[1] + u[1] * along]
+}
+
 /// The vehicle's horizontal state.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct CopterState {
@@ -109,40 +169,41 @@ impl CopterState {
     /// One control and integration step of `dt` s towards the reference
     /// position `target` moving at `target_vel` (see the module docs).
     pub fn step(&mut self, lim: &CopterLimits, target: [f32; 2], target_vel: [f32; 2], dt: f32) {
+        // 1. position error -> velocity correction at half the acceleration
         let e = [target[0] - self.pos[0], target[1] - self.pos[1]];
-        let d = libm::sqrtf(e[0] * e[0] + e[1] * e[1]);
-        let corr = if d > 1e-6 {
-            let s = sqrt_controller(d, lim.pos_gain, lim.accel_mps2) / d;
-            [e[0] * s, e[1] * s]
-        } else {
-            [0.0; 2]
-        };
+        let half_a = 0.5 * lim.accel_mps2;
+        let corr = cap(
+            shaped(e, |d| sqrt_controller_dt(d, lim.pos_gain, half_a, dt)),
+            lim.speed_mps,
+        );
         let v_des = cap(
             [target_vel[0] + corr[0], target_vel[1] + corr[1]],
             lim.speed_mps,
         );
-        let a_des = cap(
-            [
-                lim.vel_gain * (v_des[0] - self.vel[0]),
-                lim.vel_gain * (v_des[1] - self.vel[1]),
-            ],
+        // 2. velocity error -> acceleration, jerk as its second-order limit
+        let ve = [v_des[0] - self.vel[0], v_des[1] - self.vel[1]];
+        let a_des = limit_accel_corner(
+            v_des,
+            shaped(ve, |d| {
+                sqrt_controller_dt(d, lim.vel_gain, lim.jerk_mps3, dt)
+            }),
             lim.accel_mps2,
         );
+        // 3. jerk limit
         let da = cap(
             [a_des[0] - self.acc[0], a_des[1] - self.acc[1]],
             lim.jerk_mps3 * dt,
         );
         self.acc = [self.acc[0] + da[0], self.acc[1] + da[1]];
-        self.vel = cap(
-            [
-                self.vel[0] + self.acc[0] * dt,
-                self.vel[1] + self.acc[1] * dt,
-            ],
-            lim.speed_mps,
-        );
+        // 4. integration (`update_pos_vel_accel_xy`)
+        let h = 0.5 * dt * dt;
         self.pos = [
-            self.pos[0] + self.vel[0] * dt,
-            self.pos[1] + self.vel[1] * dt,
+            self.pos[0] + self.vel[0] * dt + self.acc[0] * h,
+            self.pos[1] + self.vel[1] * dt + self.acc[1] * h,
+        ];
+        self.vel = [
+            self.vel[0] + self.acc[0] * dt,
+            self.vel[1] + self.acc[1] * dt,
         ];
     }
 }
@@ -217,7 +278,9 @@ mod tests {
         };
         let (with, without) = (run(true), run(false));
         assert!(with.abs() < 0.1, "{with}");
-        // chasing at 5 m/s: sqrt(2 a (e - a/2)) = 5 gives e = 6.25 m
-        assert!((without - 6.25).abs() < 0.1, "{without}");
+        // chasing at 5 m/s on half the acceleration, a' = 1.25 m/s^2:
+        // sqrt(2 a' (e - a' / 2)) = 5 gives e = 10.625 m (the whole 2.5 m/s^2
+        // would give 6.25 m, ArduPilot's real lag is the former)
+        assert!((without - 10.625).abs() < 0.1, "{without}");
     }
 }

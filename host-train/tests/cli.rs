@@ -415,7 +415,7 @@ fn sitl_and_bridge_reject_bad_settings() {
             "bridge",
             "--on-signal",
             "panic",
-            &["rtl", "land", "loiter"][..],
+            &["rtl", "land", "hold"][..],
         ),
         ("sitl", "--dynamics", "plane", &["copter", "agile"][..]),
         (

@@ -2,7 +2,7 @@
 //! carries them, and which modes the mission may fly in.
 //!
 //! - ArduPilot Copter: `custom_mode` is the flight-mode number (STABILIZE 0,
-//!   AUTO 3, GUIDED 4, LOITER 5, RTL 6, LAND 9); `MAV_CMD_DO_SET_MODE` has
+//!   AUTO 3, GUIDED 4, LOITER 5, RTL 6, LAND 9, BRAKE 17); `MAV_CMD_DO_SET_MODE` has
 //!   `param1 = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED`, `param2 = custom_mode`.
 //!   Position targets are obeyed in GUIDED only.
 //! - PX4: `custom_mode = main_mode << 16 | sub_mode << 24` (`px4_custom_mode.h`):
@@ -40,6 +40,9 @@ pub mod copter {
     pub const RTL: u32 = 6;
     /// LAND: land in place.
     pub const LAND: u32 = 9;
+    /// BRAKE: stop as fast as possible and hold position and altitude; no
+    /// pilot input.
+    pub const BRAKE: u32 = 17;
 }
 
 /// PX4 modes used here, as `custom_mode` values.
@@ -85,8 +88,19 @@ impl Autopilot {
         }
     }
 
-    /// The hold mode a failsafe or a pilot typically selects.
+    /// The mode that holds position and altitude with no pilot on the
+    /// sticks: ArduPilot BRAKE, PX4 AUTO.LOITER. (ArduCopter's LOITER is not
+    /// one: its climb rate follows the throttle stick, and with no pilot, or
+    /// the stick low, it sinks at `PILOT_SPEED_DN` and lands.)
     pub const fn hold_mode(self) -> u32 {
+        match self {
+            Autopilot::ArduPilot => copter::BRAKE,
+            Autopilot::Px4 => px4::LOITER,
+        }
+    }
+
+    /// The mode a pilot takes over in: ArduPilot LOITER, PX4 AUTO.LOITER.
+    pub const fn pilot_mode(self) -> u32 {
         match self {
             Autopilot::ArduPilot => copter::LOITER,
             Autopilot::Px4 => px4::LOITER,
@@ -154,6 +168,7 @@ impl Autopilot {
             (Autopilot::ArduPilot, copter::LOITER) => "LOITER",
             (Autopilot::ArduPilot, copter::RTL) => "RTL",
             (Autopilot::ArduPilot, copter::LAND) => "LAND",
+            (Autopilot::ArduPilot, copter::BRAKE) => "BRAKE",
             (Autopilot::Px4, px4::POSCTL) => "POSCTL",
             (Autopilot::Px4, px4::LOITER) => "AUTO.LOITER",
             (Autopilot::Px4, px4::RTL) => "AUTO.RTL",
@@ -214,6 +229,7 @@ mod tests {
             for m in [
                 ap.mission_mode(),
                 ap.hold_mode(),
+                ap.pilot_mode(),
                 ap.rtl_mode(),
                 ap.land_mode(),
             ] {

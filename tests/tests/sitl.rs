@@ -790,6 +790,19 @@ fn the_copter_flight_agrees_with_evaluate_under_copter_motion() {
     assert_eq!(r.outcome, Outcome::Completed);
     assert!(r.landed, "RTL landed within the derived limit");
     let flown = f.sitl.metrics.f1;
+    // the bridge scores the flight itself from the positions it was told
+    let own = r.flown.expect("the bridge's own score");
+    assert_eq!(own.slots, 200);
+    eprintln!(
+        "the bridge's own score: {}",
+        aerocharge_train::evaluate::measures_line(&own)
+    );
+    assert!(
+        (own.f1 - flown).abs() <= 0.01 * flown,
+        "the bridge's f1 {} vs the vehicle's {flown}",
+        own.f1
+    );
+    assert!(own.f1_per_slot > 0.0 && own.f1_cumulative > 0.0 && own.f2 > 0.0);
     let copter = evaluate_f1(
         &blob,
         &Scenario {
@@ -863,6 +876,72 @@ fn a_signal_stops_the_mission_and_commands_rtl() {
     assert!(f.sitl.landed && !f.sitl.armed, "RTL landed and disarmed");
 }
 
+#[test]
+fn a_hold_signal_holds_the_vehicle_where_it_is_with_no_pilot() {
+    // `--on-signal hold` (and its old name `loiter`): a real ArduCopter in
+    // LOITER with no pilot sank and landed where it was; BRAKE holds
+    let (s, mut b) = copter_configs(200, 0.0);
+    b.on_signal = "loiter".parse().unwrap();
+    assert_eq!(b.on_signal, SignalAction::Hold);
+    SIGNAL_AFTER.with(|c| c.set(Some(Duration::from_secs(5))));
+    // 6 s of wall after the bridge ends is a minute of the vehicle's time:
+    // LOITER at 2.5 m/s would have landed from 50 m in it
+    let f = fly(s, b, Duration::from_secs(90), Duration::from_secs(6));
+    dump(&f);
+    match &f.bridge {
+        Err(BridgeError::Signalled { action, accepted }) => {
+            assert_eq!(*action, SignalAction::Hold);
+            assert!(*accepted);
+        }
+        other => panic!(
+            "expected Signalled, got {:?}",
+            other.as_ref().map(|r| r.outcome.clone())
+        ),
+    }
+    assert_eq!(f.sitl.final_mode, "BRAKE");
+    assert!(f.sitl.armed && !f.sitl.landed);
+    assert!(
+        (f.sitl.final_alt_m - 50.0).abs() < 1.0,
+        "held at {} m",
+        f.sitl.final_alt_m
+    );
+}
+
+#[test]
+fn a_signal_before_take_off_commands_nothing() {
+    // the EKF takes 40 s (4 s of wall): the signal comes while the bridge
+    // waits for it, with the vehicle disarmed on the ground
+    let (s, b) = copter_configs(200, 40.0);
+    SIGNAL_AFTER.with(|c| c.set(Some(Duration::from_secs(1))));
+    let f = fly(s, b, Duration::from_secs(30), Duration::from_secs(1));
+    dump(&f);
+    assert!(
+        matches!(f.bridge, Err(BridgeError::SignalledOnGround)),
+        "{:?}",
+        f.bridge.as_ref().map(|r| r.outcome.clone())
+    );
+    let commanded: Vec<&str> = f
+        .sitl
+        .events
+        .iter()
+        .map(|e| e.what.as_str())
+        .filter(|w| {
+            [
+                "RETURN_TO_LAUNCH",
+                "NAV_LAND",
+                "DO_SET_MODE",
+                "ARM_DISARM",
+                "TAKEOFF",
+            ]
+            .iter()
+            .any(|c| w.contains(c))
+        })
+        .collect();
+    assert!(commanded.is_empty(), "{commanded:?}");
+    assert!(!f.sitl.armed && f.sitl.landed);
+    assert_eq!(f.sitl.final_mode, "STABILIZE");
+}
+
 /// Distance from each slot's target to where the vehicle reported itself
 /// at the next slot's start, after the first 20 slots: `(mean, max)` over
 /// every slot, and the mean over the steady ones (the same step as in the
@@ -930,4 +1009,51 @@ fn measure_lag_with_and_without_feed_forward() {
             );
         }
     }
+}
+
+/// `policies/default.bin` flown on the copter vehicle, seeds 7-14, against
+/// `evaluate --seed S --episodes 1` under `motion = "copter"`: the flown f1
+/// as the vehicle scored it and as the bridge scored itself. Run by hand
+/// (about 25 s of wall a flight):
+/// `cargo test --release -p aerocharge-tests --test sitl -- --ignored measure_shipped --nocapture`.
+#[test]
+#[ignore]
+fn measure_shipped_policy_flights_against_evaluate() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let blob = std::fs::read(root.join("policies/default.bin")).unwrap();
+    let sc =
+        aerocharge_train::scenario_file::load(Some(&root.join("policies/default.toml"))).unwrap();
+    let copter = Scenario {
+        motion: MotionMode::Copter,
+        ..sc.clone()
+    };
+    let mut errors = Vec::new();
+    for seed in 7..=14u64 {
+        let (mut s, mut b) = copter_configs(200, 0.0);
+        s.scenario = sc.clone();
+        s.seed = seed;
+        b.scenario = sc.clone();
+        b.seed = seed;
+        b.landing_timeout_s = Some(0.0);
+        let f = fly_full(
+            s,
+            b,
+            &blob,
+            Duration::from_secs(120),
+            Duration::from_secs(1),
+            udpout,
+        );
+        let r = f.bridge.expect("completes");
+        let flown = f.sitl.metrics.f1;
+        let own = r.flown.map_or(f32::NAN, |m| m.f1);
+        let model = evaluate_f1(&blob, &copter, seed);
+        let e = 100.0 * (flown - model) / model;
+        errors.push(e);
+        eprintln!(
+            "seed {seed}: flown f1 {flown:.1} (the bridge's own score {own:.1}), evaluate copter \
+             {model:.1}: {e:+.2} %"
+        );
+    }
+    let within = errors.iter().filter(|e| e.abs() <= 3.0).count();
+    eprintln!("{within} of {} seeds within 3 %", errors.len());
 }

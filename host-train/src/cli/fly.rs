@@ -49,8 +49,9 @@ pub enum SignalArg {
     Rtl,
     /// Land where it is.
     Land,
-    /// Hold position.
-    Loiter,
+    /// Hold position and altitude with no pilot needed (ArduPilot BRAKE, PX4 AUTO.LOITER).
+    #[value(alias = "loiter")]
+    Hold,
 }
 
 /// `--dynamics`.
@@ -102,7 +103,7 @@ pub struct BridgeArgs {
     /// Write the bridge's report (slots, events, counters) as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
-    /// On SIGINT / SIGTERM: stop the mission and command this (a second signal aborts at once).
+    /// On SIGINT / SIGTERM once airborne: stop the mission and command this (before take-off nothing is commanded; a second signal aborts at once).
     #[arg(long, value_enum, default_value = "rtl")]
     on_signal: SignalArg,
     /// Wait this long for the vehicle's position estimate (a cold ArduPilot SITL needs about 41 s), s.
@@ -133,7 +134,7 @@ impl BridgeArgs {
             on_signal: match self.on_signal {
                 SignalArg::Rtl => SignalAction::Rtl,
                 SignalArg::Land => SignalAction::Land,
-                SignalArg::Loiter => SignalAction::Loiter,
+                SignalArg::Hold => SignalAction::Hold,
             },
             ready_timeout_s: self.ready_timeout,
             feed_forward: !self.no_feed_forward,
@@ -174,6 +175,14 @@ pub fn bridge(a: BridgeArgs) -> Result<()> {
     if let Some(p) = &a.report {
         // nothing the flight learnt is lost
         write_json(p, r)?;
+    }
+    // the flight's own score, also where it was cut short
+    if let Some(m) = &r.flown {
+        eprintln!(
+            "flown, scored from the reported positions over {} slots: {}",
+            m.slots,
+            aerocharge_train::evaluate::measures_line(m)
+        );
     }
     flown?;
     emitln(&format!(
@@ -229,7 +238,8 @@ pub struct SitlArgs {
     /// Link blackout T0..T1, seconds after the episode starts.
     #[arg(long)]
     blackout: Option<String>,
-    /// A pilot switches to the hold mode this many seconds after the episode starts.
+    /// A pilot takes over this many seconds after the episode starts (ArduPilot LOITER, PX4
+    /// AUTO.LOITER, with the sticks held: LOITER holds its altitude).
     #[arg(long)]
     pilot_takeover: Option<f64>,
     /// Give up after this many simulated seconds.

@@ -12,8 +12,9 @@ pub enum EndAction {
     Land,
 }
 
-/// What to do when the bridge is told to stop (SIGINT, SIGTERM): the
-/// mission stops and this is commanded.
+/// What to do when the bridge is told to stop (SIGINT, SIGTERM) once the
+/// vehicle has taken off: the mission stops and this is commanded. Before
+/// take-off nothing is commanded.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SignalAction {
@@ -21,8 +22,12 @@ pub enum SignalAction {
     Rtl,
     /// `MAV_CMD_NAV_LAND` where the vehicle is.
     Land,
-    /// The autopilot's hold mode (ArduPilot LOITER, PX4 AUTO.LOITER).
-    Loiter,
+    /// Hold position and altitude where the vehicle is, with no pilot
+    /// needed: [`crate::Autopilot::hold_mode`] (ArduPilot BRAKE, PX4
+    /// AUTO.LOITER). `loiter` is read as this too: ArduCopter's LOITER
+    /// would sink and land with no pilot on the throttle.
+    #[serde(alias = "loiter")]
+    Hold,
 }
 
 impl std::str::FromStr for SignalAction {
@@ -31,11 +36,11 @@ impl std::str::FromStr for SignalAction {
         match s {
             "rtl" => Ok(SignalAction::Rtl),
             "land" => Ok(SignalAction::Land),
-            "loiter" => Ok(SignalAction::Loiter),
+            "hold" | "loiter" => Ok(SignalAction::Hold),
             _ => Err(UnknownChoice {
                 what: "signal action",
                 found: s.to_owned(),
-                expected: "`rtl`, `land` or `loiter`",
+                expected: "`rtl`, `land` or `hold`",
             }),
         }
     }
@@ -284,6 +289,11 @@ pub enum BridgeError {
         /// The vehicle acknowledged it.
         accepted: bool,
     },
+    /// Told to stop by a signal before take-off: nothing was commanded
+    /// (a vehicle on the ground needs no end action; ArduCopter disarms an
+    /// idle armed vehicle by itself after `DISARM_DELAY`).
+    #[error("interrupted before take-off: nothing commanded")]
+    SignalledOnGround,
     /// Writing the CSV log failed.
     #[error("log: {0}")]
     Log(std::io::Error),
@@ -391,10 +401,11 @@ mod tests {
 
     #[test]
     fn signal_actions_parse_by_name() {
-        assert_eq!("loiter".parse::<SignalAction>(), Ok(SignalAction::Loiter));
+        assert_eq!("hold".parse::<SignalAction>(), Ok(SignalAction::Hold));
+        assert_eq!("loiter".parse::<SignalAction>(), Ok(SignalAction::Hold));
         assert_eq!(
             "hover".parse::<SignalAction>().unwrap_err().to_string(),
-            "unknown signal action `hover`: expected `rtl`, `land` or `loiter`"
+            "unknown signal action `hover`: expected `rtl`, `land` or `hold`"
         );
         assert_eq!("land".parse::<EndAction>(), Ok(EndAction::Land));
         assert_eq!(

@@ -155,8 +155,12 @@ impl<'p> Bridge<'p> {
         // home is set at arming: an earlier HOME_POSITION may be stale
         self.vehicle.home = None;
         self.arm(stop)?;
+        // PX4 climbs to the streamed setpoint as soon as it is armed in
+        // OFFBOARD; ArduPilot waits for NAV_TAKEOFF below
+        self.launched = ap == Autopilot::Px4;
         self.latch_home(stop)?;
         if ap == Autopilot::ArduPilot {
+            self.launched = true;
             let alt = self.cfg.scenario.altitude_m;
             self.command(
                 MavCmd::MAV_CMD_NAV_TAKEOFF,
@@ -236,6 +240,7 @@ impl<'p> Bridge<'p> {
     /// altitude above where it is.
     pub(super) fn reattach(&mut self, stop: &AtomicBool) -> Result<(), BridgeError> {
         let ap = self.cfg.autopilot;
+        self.launched = true;
         self.latch_home(stop)?;
         let p = self.vehicle.position.map_or([0.0; 3], |p| p.1);
         let mode = self.vehicle.mode.map_or("?".into(), |m| ap.mode_name(m));

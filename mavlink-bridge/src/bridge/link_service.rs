@@ -44,6 +44,7 @@ impl<'p> Bridge<'p> {
             broken: None,
             signal: None,
             ending: false,
+            launched: false,
             on_event: None,
             report: BridgeReport {
                 outcome: Outcome::Aborted("not started".into()),
@@ -57,6 +58,7 @@ impl<'p> Bridge<'p> {
                 link: LinkStats::default(),
                 frozen_s: 0.0,
                 home_ned: None,
+                flown: None,
             },
             home_latched: false,
             cfg,

@@ -100,10 +100,20 @@ impl<'p> Bridge<'p> {
     }
 
     /// The signal's end: stop streaming the mission, command the action,
-    /// wait for its ACK. `stop` still aborts at once.
+    /// wait for its ACK. `stop` still aborts at once. Before take-off (and
+    /// with the vehicle not airborne) nothing is commanded: a vehicle on
+    /// the ground, perhaps disarmed, has nothing to return from.
     pub(super) fn on_signal(&mut self, stop: &AtomicBool) -> BridgeError {
         self.ending = true;
         let action = self.cfg.on_signal;
+        if !self.launched && !self.airborne() {
+            self.stream = None;
+            self.event(
+                EventKind::Signal,
+                "stopping before take-off: nothing commanded".into(),
+            );
+            return BridgeError::SignalledOnGround;
+        }
         self.event(EventKind::Signal, format!("stopping: {action:?}"));
         let accepted = match action {
             SignalAction::Rtl | SignalAction::Land => {
@@ -119,7 +129,7 @@ impl<'p> Bridge<'p> {
                     stop,
                 )
             }
-            SignalAction::Loiter => {
+            SignalAction::Hold => {
                 let r = self.set_mode(self.cfg.autopilot.hold_mode(), stop);
                 self.stream = None;
                 r
@@ -272,8 +282,16 @@ impl<'p> Bridge<'p> {
             let [vn, ve] = self.vehicle.velocity_ne;
             let reported = self.frame.from_ned(ned[0] + vn * age, ned[1] + ve * age);
             if let Some(p) = p_u_prev {
-                // close the previous slot in the twin at the flown position
-                let _ = twin.step_at(reported, p);
+                // close the previous slot in the twin at the flown position:
+                // the flight's own score
+                if twin.step_at(reported, p).is_ok() {
+                    let mut m = *twin.metrics();
+                    if m.slots == sc.slots {
+                        twin.score_bound();
+                        m = *twin.metrics();
+                    }
+                    self.report.flown = Some(m);
+                }
             }
             if k == sc.slots {
                 break;

@@ -82,7 +82,7 @@ use aerocharge_core::env::controls;
 use aerocharge_core::kernel::{Kernel, KernelScratch};
 use aerocharge_core::ops::SAFE_ACTION;
 use aerocharge_core::weights::{FitError, WeightError};
-use aerocharge_core::{Env, Scenario, ScenarioError, OBS_MAX};
+use aerocharge_core::{Env, EpisodeMetrics, Scenario, ScenarioError, OBS_MAX};
 
 use crate::autopilot::Autopilot;
 use crate::clock::{Clock, Every};
@@ -208,6 +208,13 @@ pub struct BridgeReport {
     /// placed against, from `HOME_POSITION`; `None`: the vehicle did not
     /// say, and home was taken at the local origin.
     pub home_ned: Option<[f32; 3]>,
+    /// The flown episode scored by the bridge itself: every closed slot
+    /// through [`Env::step_at`] at the position the vehicle reported at
+    /// the slot's end and the `P_U` commanded for it, so that a flight
+    /// against any autopilot, real or simulated, has its f1 (both fairness
+    /// readings), data, f2 and final Jain. `slots` says how many slots were
+    /// scored (`T` when the mission completed). `None` before slot 1 closes.
+    pub flown: Option<EpisodeMetrics>,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -267,6 +274,9 @@ pub struct Bridge<'p> {
     on_event: Option<EventHook>,
     /// Home was asked for and the area placed ([`Bridge::latch_home`]).
     home_latched: bool,
+    /// Take-off was commanded (or the vehicle was found airborne): from
+    /// here on a signal commands `on_signal`, before it nothing.
+    launched: bool,
 }
 
 /// A callback for every event as it happens ([`Bridge::on_event`]).

@@ -134,13 +134,25 @@ impl Sitl {
         );
         self.mode = mode;
         self.ref_vel = [0.0; 2];
-        if mode == ap.hold_mode()
+        if mode == ap.pilot_mode()
             || mode == px4::POSCTL
             || mode == ap.mission_mode()
             || mode == ap.land_mode()
         {
             // hold where we are until told otherwise (LAND: descend here)
             self.target = self.airborne().then_some(self.pos);
+        }
+        if ap == Autopilot::ArduPilot && mode == copter::BRAKE {
+            // stop as fast as BRAKE_MODE_DECEL_RATE allows and hold there,
+            // at this altitude
+            let a = self.cfg.copter.brake_decel_mps2;
+            let v = self.vel[0].hypot(self.vel[1]);
+            let k = v / (2.0 * a);
+            self.target = self.airborne().then_some([
+                self.pos[0] + self.vel[0] * k,
+                self.pos[1] + self.vel[1] * k,
+                self.pos[2],
+            ]);
         }
         if mode == ap.rtl_mode() {
             self.rtl = RtlStage::Return;
@@ -181,6 +193,7 @@ impl Sitl {
                     | copter::LOITER
                     | copter::RTL
                     | copter::LAND
+                    | copter::BRAKE
             ),
             Autopilot::Px4 => matches!(
                 mode,
@@ -340,7 +353,8 @@ impl Sitl {
         if let (Some(t0), Some(after)) = (self.t0, self.cfg.pilot_takeover_s) {
             if !self.takeover_done && now >= t0 + after {
                 self.takeover_done = true;
-                self.set_mode(now, ap.hold_mode(), "pilot takes over");
+                self.pilot = true;
+                self.set_mode(now, ap.pilot_mode(), "pilot takes over");
             }
         }
     }

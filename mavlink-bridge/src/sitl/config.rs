@@ -60,6 +60,13 @@ pub struct CopterParams {
     pub takeoff_delay_s: f64,
     /// From touchdown to the land detector's disarm, s [1].
     pub disarm_delay_s: f64,
+    /// LOITER's descent with no pilot on the throttle, or the stick low
+    /// (`PILOT_SPEED_DN`, 0 meaning `PILOT_SPEED_UP`), m/s [2.5]: what a
+    /// real ArduCopter SITL did after `--on-signal loiter` (it touched down
+    /// and disarmed where it was).
+    pub pilot_speed_dn_mps: f32,
+    /// BRAKE's deceleration limit (`BRAKE_MODE_DECEL_RATE`), m/s^2 [7.5].
+    pub brake_decel_mps2: f32,
 }
 
 impl Default for CopterParams {
@@ -76,6 +83,8 @@ impl Default for CopterParams {
             rtl_alt_m: 15.0,
             takeoff_delay_s: 2.0,
             disarm_delay_s: 1.0,
+            pilot_speed_dn_mps: 2.5,
+            brake_decel_mps2: 7.5,
         }
     }
 }
@@ -133,7 +142,8 @@ pub struct SitlConfig {
     pub latency_s: f64,
     /// Link blackout `[start, end)`, s after the episode start `t0`.
     pub blackout: Option<(f64, f64)>,
-    /// A "pilot" switches to the hold mode this many seconds after `t0`.
+    /// A "pilot" takes over this many seconds after `t0`: LOITER (PX4
+    /// AUTO.LOITER), sticks held, so that it holds its altitude.
     pub pilot_takeover_s: Option<f64>,
     /// Seed of the fault injector [1].
     pub fault_seed: u64,
@@ -289,6 +299,8 @@ impl SitlConfig {
             ("copter.accel_z_mps2", c.accel_z_mps2),
             ("copter.pos_z_gain", c.pos_z_gain),
             ("copter.land_speed_mps", c.land_speed_mps),
+            ("copter.pilot_speed_dn_mps", c.pilot_speed_dn_mps),
+            ("copter.brake_decel_mps2", c.brake_decel_mps2),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(field, v.to_string(), "> 0");

@@ -159,6 +159,9 @@ pub struct Sitl {
     power_by_slot: Vec<f32>,
     last_power: f32,
     takeover_done: bool,
+    /// A pilot holds the sticks (after `pilot_takeover_s`): LOITER holds
+    /// altitude; without one, ArduPilot's LOITER sinks.
+    pilot: bool,
     landed_at: Option<f64>,
     // queues for latency: (release time, message)
     inbound: VecDeque<(f64, MavMessage)>,
@@ -204,6 +207,7 @@ impl Sitl {
             distance_m: 0.0,
             max_speed_mps: 0.0,
             final_mode: String::new(),
+            final_alt_m: 0.0,
             armed: false,
             landed: true,
             link: LinkStats::default(),
@@ -241,6 +245,7 @@ impl Sitl {
             power_by_slot: vec![f32::NAN; cfg.scenario.slots as usize + 2],
             last_power: cfg.scenario.p_u_min_w,
             takeover_done: false,
+            pilot: false,
             landed_at: None,
             inbound: VecDeque::new(),
             outbound: VecDeque::new(),

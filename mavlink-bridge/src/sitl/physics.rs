@@ -39,6 +39,9 @@ impl Sitl {
             }
             return;
         }
+        // ArduCopter's LOITER with no pilot on the throttle sinks at
+        // PILOT_SPEED_DN and lands where it is
+        let sinking = self.unpiloted_loiter();
         // the horizontal reference (position, feed-forward) and the
         // altitude goal (None: land here)
         let here = [self.pos[0], self.pos[1]];
@@ -85,11 +88,19 @@ impl Sitl {
                 t[1] += v[1] * dt;
                 self.target = Some(t);
             }
-            ([t[0], t[1]], v, Some(t[2]))
+            ([t[0], t[1]], v, (!sinking).then_some(t[2]))
         };
         // horizontal: only in the air (a copter on the ground does not slide)
         if self.airborne() {
-            self.xy.step(&p.horizontal, r_xy, r_v, dt);
+            let lim = if ap == Autopilot::ArduPilot && self.mode == copter::BRAKE {
+                CopterLimits {
+                    accel_mps2: p.brake_decel_mps2,
+                    ..p.horizontal
+                }
+            } else {
+                p.horizontal
+            };
+            self.xy.step(&lim, r_xy, r_v, dt);
         } else {
             self.xy = CopterState::at_rest(here);
         }
@@ -104,6 +115,7 @@ impl Sitl {
             .is_some_and(|t| now < t + p.takeoff_delay_s && !self.airborne());
         let vz_want = match z_goal {
             _ if spooling => 0.0,
+            None if sinking => p.pilot_speed_dn_mps,
             None => {
                 if -self.pos[2] > p.land_alt_low_m {
                     p.descent_mps
@@ -140,6 +152,12 @@ impl Sitl {
         self.record_motion(before);
     }
 
+    /// ArduPilot's LOITER with no pilot: the throttle stick is low (or
+    /// absent), so it descends and lands where it is.
+    pub(super) fn unpiloted_loiter(&self) -> bool {
+        self.cfg.flavour == Autopilot::ArduPilot && self.mode == copter::LOITER && !self.pilot
+    }
+
     /// [`Dynamics::Agile`]: the speed- and acceleration-limited point.
     pub(super) fn physics_agile(&mut self, dt: f32, now: f64) {
         let ap = self.cfg.flavour;
@@ -157,6 +175,8 @@ impl Sitl {
             })
         } else if self.mode == copter::STABILIZE && ap == Autopilot::ArduPilot {
             None
+        } else if self.unpiloted_loiter() {
+            Some(land_target(self.pos))
         } else {
             self.target
         };
@@ -209,7 +229,9 @@ impl Sitl {
             self.vel[2] = self.vel[2].min(0.0);
             if goal[2] >= 0.0 && self.vel[2] >= 0.0 {
                 self.vel = [0.0; 3];
-                let landing = self.mode == ap.land_mode() || self.mode == ap.rtl_mode();
+                let landing = self.mode == ap.land_mode()
+                    || self.mode == ap.rtl_mode()
+                    || self.unpiloted_loiter();
                 if landing && self.armed {
                     self.armed = false;
                     self.event(now, VehicleEventKind::Arming, "landed, disarmed".into());
@@ -411,15 +433,75 @@ mod tests {
         let (big, big_max, big_end) = lag_behind_steps(8.0, 40, false);
         let (_, _, ff_end) = lag_behind_steps(8.0, 40, true);
         eprintln!(
-            "lag, position only: 3.5 m steps mean {small:.2} m (ArduPilot 4.4); 8 m steps mean \
-             {big:.2} m, max {big_max:.2} m (15.9, 19.7); at the slot's end {small_end:.2} m and \
-             {big_end:.2} m; with the velocity feed-forward {ff_end:.2} m"
+            "lag, position only: 3.5 m steps mean {small:.2} m; 8 m steps mean {big:.2} m, max \
+             {big_max:.2} m; at the slot's end {small_end:.2} m (ArduPilot 4.4) and {big_end:.2} m \
+             (26.4); with the velocity feed-forward {ff_end:.2} m (0.20)"
         );
-        assert!(within(f64::from(small), 4.4, 0.25), "{small}");
-        assert!(within(f64::from(big), 15.9, 0.25), "{big}");
-        assert!(within(f64::from(big_max), 19.7, 0.25), "{big_max}");
+        // ArduCopter 4.7 SITL, at each slot's end (docs/mavlink.md): the
+        // bridge's own measurement adds the telemetry's age to these
+        assert!(within(f64::from(small_end), 4.4, 0.15), "{small_end}");
+        assert!(within(f64::from(big_end), 26.4, 0.15), "{big_end}");
+        // the whole acceleration in the correction (the model before the
+        // fix) would hold 8 m/s at about 14 m
+        assert!(big_end > 20.0, "{big_end}");
         // the velocity feed-forward along the moving target leads: the
         // copter ends each slot near where the policy wanted it
         assert!(ff_end < 0.1 * big_end, "{ff_end} vs {big_end}");
+    }
+
+    /// Flies `secs` of physics in the current mode (watchdogs off).
+    fn run_for(s: &mut Sitl, t: &mut f64, secs: f64) {
+        let end = *t + secs;
+        while *t < end {
+            *t += f64::from(DT);
+            s.physics(DT, *t);
+        }
+    }
+
+    #[test]
+    fn arducopters_loiter_sinks_and_lands_without_a_pilot() {
+        // what a real ArduCopter SITL did after `--on-signal loiter`: with
+        // no pilot on the throttle it descended at 2.5 m/s, touched down
+        // and disarmed where it was
+        let mut s = guided_airborne_in(copter(), 50.0);
+        s.pos[0] = 100.0;
+        s.target = Some(s.pos);
+        let mut t = 0.0;
+        s.set_mode(t, copter::LOITER, "test");
+        run_for(&mut s, &mut t, 10.0);
+        // 2.5 m/s after the 1 m/s^2 ramp: about 22 m down in 10 s
+        let down = 50.0 + s.pos[2];
+        assert!((down - 22.0).abs() < 1.5, "{down}");
+        run_for(&mut s, &mut t, 30.0);
+        assert!(!s.airborne() && !s.armed, "landed and disarmed");
+        assert!((s.pos[0] - 100.0).abs() < 0.5, "where it was: {:?}", s.pos);
+        // with a pilot on the sticks LOITER holds its altitude
+        let mut s = guided_airborne_in(copter(), 50.0);
+        s.pilot = true;
+        s.set_mode(0.0, copter::LOITER, "test");
+        let mut t = 0.0;
+        run_for(&mut s, &mut t, 30.0);
+        assert!((s.pos[2] + 50.0).abs() < 0.1 && s.armed, "{:?}", s.pos);
+    }
+
+    #[test]
+    fn brake_stops_at_once_and_holds_position_and_altitude() {
+        let mut s = guided_airborne_in(copter(), 50.0);
+        s.target = Some([400.0, 0.0, -50.0]);
+        let mut t = 0.0;
+        run_for(&mut s, &mut t, 25.0);
+        let v = s.vel[0].hypot(s.vel[1]);
+        assert!((v - 10.0).abs() < 0.05, "cruising: {v}");
+        let at = s.pos[0];
+        s.set_mode(t, copter::BRAKE, "test");
+        run_for(&mut s, &mut t, 60.0);
+        // v^2 / (2 a) = 6.7 m at 7.5 m/s^2, plus the jerk-limited ramp
+        // into it (5 m/s^3: 1.5 s at up to 10 m/s)
+        let d = s.pos[0] - at;
+        assert!(d > 6.0 && d < 25.0, "stopped {d} m on");
+        assert!(s.vel[0].hypot(s.vel[1]) < 0.01);
+        assert!((s.pos[2] + 50.0).abs() < 0.1 && s.armed, "{:?}", s.pos);
+        // the GUIDED-flown 2.5 m/s^2 would need v^2 / (2 a) = 20 m and more
+        assert_eq!(s.mode, copter::BRAKE);
     }
 }

@@ -98,6 +98,8 @@ pub struct SitlReport {
     pub armed: bool,
     /// On the ground at the end.
     pub landed: bool,
+    /// Altitude above home at the end, m.
+    pub final_alt_m: f32,
     /// Link counters.
     pub link: LinkStats,
     /// Link read and write errors (the vehicle goes on).

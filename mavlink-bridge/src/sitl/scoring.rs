@@ -60,6 +60,7 @@ impl Sitl {
         self.report.final_mode = self.cfg.flavour.mode_name(self.mode);
         self.report.armed = self.armed;
         self.report.landed = !self.airborne();
+        self.report.final_alt_m = -self.pos[2];
         self.report.link = link;
         self.report.frozen_s = self.clock.frozen().as_secs_f64();
         self.report

@@ -3,10 +3,10 @@
 
 use super::*;
 
-// ArduCopter as measured against a real ArduPilot SITL (issue: take-off
+// ArduCopter as measured against a real ArduPilot SITL (issues: take-off
 // to holding 50 m in 26.9 s, RTL to disarmed 77-81 s from up to 177 m,
-// 4.4 m behind 3.5 m steps, up to 19.7 m (mean 15.9 m) behind 8 m
-// steps); the copter dynamics must land within 25 % of each.
+// within 25 %; at each slot's end 4.4 m behind 3.5 m steps and 26.4 m
+// behind 8 m steps without the feed-forward, within 15 %).
 
 /// The physics step of the tests, s.
 pub(super) const DT: f32 = 1.0 / 200.0;
