@@ -27,6 +27,12 @@ pub enum ExportError {
     /// The kernel refused an observation.
     #[error(transparent)]
     Kernel(#[from] KernelError),
+    /// The scenario of a comparison is invalid.
+    #[error(transparent)]
+    Scenario(#[from] aerocharge_core::ScenarioError),
+    /// A comparison's evaluation failed.
+    #[error(transparent)]
+    Eval(#[from] crate::evaluate::EvalError),
 }
 
 /// Encodes `actor` (its parameters already in the kernel's layout) as a
@@ -249,7 +255,7 @@ pub fn compare_kernels(
     scenario: &Scenario,
     samples: usize,
     episodes: usize,
-) -> Result<KernelComparison, crate::train::TrainError> {
+) -> Result<KernelComparison, ExportError> {
     let err = |a: [f32; 3], b: [f32; 3]| (0..3).map(move |j| (a[j] - b[j]).abs());
     let mut r = aerocharge_core::rng::seeded(1);
     let dim = scenario.observation_len();
@@ -266,7 +272,7 @@ pub fn compare_kernels(
         }
     }
     let (mut trajectory_max, mut trajectory_sum, mut n) = (0.0f32, 0.0f64, 0usize);
-    let mut env = Env::new(scenario.clone()).map_err(crate::train::TrainError::Scenario)?;
+    let mut env = Env::new(scenario.clone())?;
     let mut obs = [0.0f32; OBS_MAX];
     let mut seed = 0;
     while n < samples {
@@ -284,7 +290,7 @@ pub fn compare_kernels(
             env.step(a).expect("kernel actions are finite");
         }
     }
-    let f1 = |p: &mut KernelPolicy, name: &str| -> Result<f64, crate::train::TrainError> {
+    let f1 = |p: &mut KernelPolicy, name: &str| -> Result<f64, ExportError> {
         let e = crate::evaluate::evaluate(scenario, name, p, episodes, 0, || {})?;
         Ok(e.get(Metric::F1).map_or(f64::NAN, |s| s.mean))
     };
@@ -309,7 +315,7 @@ pub fn quantize_report(
     scenario: &Scenario,
     samples: usize,
     episodes: usize,
-) -> Result<KernelComparison, crate::train::TrainError> {
+) -> Result<KernelComparison, ExportError> {
     let mut f = KernelPolicy::new(f32_blob, scenario)?;
     let mut q = KernelPolicy::new(q8_blob, scenario)?;
     compare_kernels(&mut f, &mut q, scenario, samples, episodes)
@@ -324,7 +330,7 @@ pub fn math_report(
     math: MathChoice,
     samples: usize,
     episodes: usize,
-) -> Result<KernelComparison, crate::train::TrainError> {
+) -> Result<KernelComparison, ExportError> {
     let mut reference = KernelPolicy::new(blob, scenario)?.with_math(MathChoice::Libm);
     let mut other = KernelPolicy::new(blob, scenario)?.with_math(math);
     compare_kernels(&mut reference, &mut other, scenario, samples, episodes)
