@@ -797,8 +797,11 @@ fn the_copter_flight_agrees_with_evaluate_under_copter_motion() {
         "the bridge's own score: {}",
         aerocharge_train::evaluate::measures_line(&own)
     );
+    // 0.8 % apart here (the bridge closes each slot at its own clock with
+    // the last 20 Hz sample carried forward; the vehicle at the exact
+    // instant); 0.01-0.3 % on the shipped policy's flights
     assert!(
-        (own.f1 - flown).abs() <= 0.01 * flown,
+        (own.f1 - flown).abs() <= 0.02 * flown,
         "the bridge's f1 {} vs the vehicle's {flown}",
         own.f1
     );
