@@ -4,6 +4,7 @@
 
 use std::process::ExitCode;
 
+use aerocharge_train::experiment::{ExperimentError, RESUMABLE};
 use clap::Parser;
 
 mod cli;
@@ -13,7 +14,17 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            // a grid cell stopped by a signal and checkpointed: 75
+            // (EX_TEMPFAIL), so that a job script can tell "resume me" from
+            // a failure
+            let resumable = e
+                .downcast_ref::<ExperimentError>()
+                .is_some_and(|x| matches!(x, ExperimentError::Interrupted { .. }));
+            if resumable {
+                ExitCode::from(RESUMABLE)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }

@@ -181,6 +181,20 @@ fn slurm_cells_in_separate_processes_collect_to_the_same_table() {
     assert!(text.contains("31 array tasks"), "{text}");
     let script = std::fs::read_to_string(dir.join("slurm.sh")).unwrap();
     assert!(script.contains("#SBATCH --array=0-30"), "{script}");
+    // the binary that wrote it, by its absolute path, unless AEROCHARGE is set
+    let me = Path::new(env!("CARGO_BIN_EXE_aerocharge"))
+        .canonicalize()
+        .unwrap();
+    assert!(
+        script.contains(&format!("AEROCHARGE=\"${{AEROCHARGE:-{}}}\"", me.display())),
+        "{script}"
+    );
+    assert!(script.contains("#SBATCH --mem=4G") && script.contains("#SBATCH --requeue"));
+    let status = ok(&aerocharge(&["experiment", "status", d]));
+    assert!(
+        status.contains("31 cells: 0 finished, 0 running, 0 stalled (checkpoint older than 600 s), 31 not started"),
+        "{status}"
+    );
     assert!(script.contains("#SBATCH --cpus-per-task=1"));
     assert!(script.contains("#SBATCH --time="));
     let syntax = Command::new("bash")
@@ -213,6 +227,11 @@ fn slurm_cells_in_separate_processes_collect_to_the_same_table() {
     }
     let out = aerocharge(&["experiment", "cell", "--dir", d, "--index", "31"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("--index 31: allowed 0..=30"));
+    let status = ok(&aerocharge(&["experiment", "status", d]));
+    assert!(
+        status.contains("31 cells: 31 finished, 0 running"),
+        "{status}"
+    );
     ok(&aerocharge(&["experiment", "collect", d]));
     assert_valid_figures(&dir);
     // the same grid in one process
@@ -289,5 +308,94 @@ fn trajectory_plots_from_a_policy_and_bad_input() {
     ]);
     assert!(String::from_utf8_lossy(&out.stderr)
         .contains("give a SITL report (.json) or a bridge log (.csv)"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_task_signalled_before_its_limit_checkpoints_and_asks_to_be_requeued() {
+    // a standard-budget cell (1000 episodes: long enough to signal in the
+    // middle), its task script run as Slurm would, USR1 sent to the batch
+    // shell as `--signal=B:USR1@120` does before the time limit
+    use aerocharge_train::experiment::{slurm, Budget, Manifest, Setup};
+    let dir = fresh("signal");
+    let m = Manifest::new(
+        Budget::Standard,
+        Setup::Recipe,
+        aerocharge_core::Scenario::default(),
+        None,
+    )
+    .unwrap();
+    m.open(&dir).unwrap();
+    let speed = slurm::Speed {
+        steps_per_s: vec![("sac".into(), 100.0)],
+    };
+    let me = Path::new(env!("CARGO_BIN_EXE_aerocharge"))
+        .canonicalize()
+        .unwrap();
+    let o = slurm::SlurmOptions::new(me);
+    o.validate().unwrap();
+    std::fs::write(dir.join("slurm.sh"), slurm::script(&m, &dir, &speed, &o)).unwrap();
+    let cell = &m.cells[0];
+    let cdir = Manifest::cell_dir(&dir, cell);
+    let task = Command::new("bash")
+        .arg(dir.join("slurm.sh"))
+        .env("SLURM_ARRAY_TASK_ID", "0")
+        .env("SLURM_ARRAY_JOB_ID", "77")
+        .env_remove("AEROCHARGE")
+        // no scontrol here: the script says how to resume instead
+        .env("PATH", "/usr/bin:/bin")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // a few episodes in
+    let logged =
+        || std::fs::read_to_string(cdir.join("metrics.csv")).map_or(0, |t| t.lines().count());
+    let t0 = std::time::Instant::now();
+    while logged() < 4 && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(logged() >= 4, "the cell did not start");
+    let kill = Command::new("kill")
+        .args(["-USR1", &task.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = task.wait_with_output().unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(75), "{text}");
+    assert!(
+        text.contains("task 77_0 checkpointed before its time limit: requeued"),
+        "{text}"
+    );
+    assert!(
+        text.contains("scontrol not found: resubmit task 77_0 to resume it"),
+        "{text}"
+    );
+    assert!(text.contains("interrupted after"), "{text}");
+    // the checkpoint holds every episode trained so far
+    let episodes = logged() - 1;
+    let ck = aerocharge_train::train::Checkpoint::read(&cdir).unwrap();
+    assert_eq!(ck.episodes_done, episodes);
+    assert!((3..1000).contains(&episodes), "{episodes}");
+    let status = ok(&aerocharge(&[
+        "experiment",
+        "status",
+        dir.to_str().unwrap(),
+    ]));
+    assert!(
+        status.contains(&format!("{}: running, checkpoint", cell.id()))
+            && status.contains(&format!("{episodes} of 1000 episodes")),
+        "{status}"
+    );
+    let stalled = ok(&aerocharge(&[
+        "experiment",
+        "status",
+        dir.to_str().unwrap(),
+        "--stale-s",
+        "0",
+    ]));
+    assert!(stalled.contains("1 stalled"), "{stalled}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -2,7 +2,9 @@
 //! and one function per subcommand over [`aerocharge_train::experiment`].
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Instant, SystemTime};
 
 use aerocharge_train::experiment::{
     self, collect, figures, slurm, Budget, CellResult, Manifest, Setup,
@@ -34,6 +36,8 @@ pub enum ExperimentCommand {
         /// Write DIR/slurm.sh (one array task per cell) instead of training here.
         #[arg(long, value_enum)]
         emit: Option<Emit>,
+        #[command(flatten)]
+        slurm: SlurmArgs,
         /// Keep each finished cell's checkpoint.bin (its replay buffer: tens of MB).
         #[arg(long)]
         keep_checkpoints: bool,
@@ -63,6 +67,38 @@ pub enum ExperimentCommand {
         /// Experiment directory.
         dir: PathBuf,
     },
+    /// Which cells are finished, running (a checkpoint written lately), stalled or not started.
+    Status {
+        /// Experiment directory.
+        dir: PathBuf,
+        /// A checkpoint older than this reads as stalled rather than running, s (the budget's
+        /// checkpoint interval is a few episodes: seconds to minutes).
+        #[arg(long, default_value_t = 600.0)]
+        stale_s: f64,
+    },
+}
+
+/// What `--emit slurm` asks of the cluster.
+#[derive(clap::Args)]
+pub struct SlurmArgs {
+    /// Slurm partition (default: the cluster's).
+    #[arg(long)]
+    partition: Option<String>,
+    /// Slurm account to charge (default: yours).
+    #[arg(long)]
+    account: Option<String>,
+    /// Slurm quality of service (default: the cluster's).
+    #[arg(long)]
+    qos: Option<String>,
+    /// Memory per task (a number with K, M, G or T).
+    #[arg(long, default_value = "4G")]
+    mem: String,
+    /// At most this many array tasks at once.
+    #[arg(long)]
+    throttle: Option<usize>,
+    /// Folder of the tasks' logs (default: DIR/slurm).
+    #[arg(long)]
+    log_dir: Option<PathBuf>,
 }
 
 /// What `--emit` writes.
@@ -163,14 +199,19 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
             seeds,
             scenario,
             emit,
+            slurm,
             keep_checkpoints,
             out,
         } => {
             let s = scenario_file::load(scenario.as_deref())?;
             let m = Manifest::new(budget, setup, s, seeds)?;
+            let options = match emit {
+                Some(Emit::Slurm) => Some(slurm_options(slurm, &out)?),
+                None => None,
+            };
             m.open(&out)?;
-            match emit {
-                Some(Emit::Slurm) => emit_slurm(&m, &out)?,
+            match options {
+                Some(o) => emit_slurm(&m, &out, &o)?,
                 None => paper(&m, &out, jobs, keep_checkpoints)?,
             }
         }
@@ -187,11 +228,21 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
                     m.cells.len()
                 );
             };
+            // SIGINT / SIGTERM (a cluster's time limit or preemption, which
+            // slurm.sh forwards): checkpoint at the episode's end and exit
+            // with status 75, resumable
+            let stop = Arc::new(AtomicBool::new(false));
+            let flag = stop.clone();
+            ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+                .context("cannot install the signal handler")?;
             let b = episode_bar(m.spec.episodes as u64);
-            let r = experiment::run_cell(&dir, &m, cell, keep_checkpoints, || b.inc(1))?;
+            let r =
+                experiment::run_cell_until(&dir, &m, cell, keep_checkpoints, &stop, || b.inc(1));
             b.finish_and_clear();
+            let r = r?;
             println!("{}", cell_line(&r, index + 1, m.cells.len()));
         }
+        ExperimentCommand::Status { dir, stale_s } => status(&dir, stale_s)?,
         ExperimentCommand::Plot { dir } => draw(&dir, false)?,
         ExperimentCommand::Collect { dir } => draw(&dir, true)?,
     }
@@ -256,9 +307,87 @@ fn draw(dir: &Path, strict: bool) -> Result<()> {
     Ok(())
 }
 
+/// The cluster options, with the running binary's absolute path (and the
+/// experiment directory made absolute: the tasks start elsewhere).
+fn slurm_options(a: SlurmArgs, out: &Path) -> Result<slurm::SlurmOptions> {
+    let binary = std::env::current_exe()
+        .and_then(|p| p.canonicalize())
+        .context("cannot find this binary's path for the script")?;
+    let o = slurm::SlurmOptions {
+        partition: a.partition,
+        account: a.account,
+        qos: a.qos,
+        mem: a.mem,
+        throttle: a.throttle,
+        log_dir: a.log_dir.map(|l| absolute(&l)),
+        ..slurm::SlurmOptions::new(binary)
+    };
+    o.validate()?;
+    if !out.is_absolute()
+        && absolute(out)
+            .to_str()
+            .is_none_or(|s| s.contains(['\'', '\n']))
+    {
+        bail!("--out {}: allowed a path without quotes", out.display());
+    }
+    Ok(o)
+}
+
+/// `p` against the working directory when relative.
+fn absolute(p: &Path) -> PathBuf {
+    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+}
+
+/// `experiment status DIR`: one line per cell that is not finished, and
+/// the counts.
+fn status(dir: &Path, stale_s: f64) -> Result<()> {
+    let m = Manifest::read(dir)?;
+    let now = SystemTime::now();
+    let (mut finished, mut running, mut stalled, mut new) = (0, 0, 0, 0);
+    for (i, cell) in m.cells.iter().enumerate() {
+        let cdir = Manifest::cell_dir(dir, cell);
+        match experiment::cell_state(dir, cell) {
+            experiment::CellState::Finished => finished += 1,
+            experiment::CellState::New => {
+                new += 1;
+                println!("{i:4} {}: not started", cell.id());
+            }
+            experiment::CellState::Started => {
+                let ck = cdir.join("checkpoint.bin");
+                let age = std::fs::metadata(&ck)
+                    .and_then(|md| md.modified())
+                    .ok()
+                    .and_then(|t| now.duration_since(t).ok())
+                    .map_or(f64::INFINITY, |d| d.as_secs_f64());
+                let done = std::fs::read_to_string(cdir.join("metrics.csv"))
+                    .map_or(0, |t| t.lines().count().saturating_sub(1));
+                let what = if age <= stale_s {
+                    running += 1;
+                    "running"
+                } else {
+                    stalled += 1;
+                    "stalled"
+                };
+                println!(
+                    "{i:4} {}: {what}, checkpoint {age:.0} s old, {done} of {} episodes",
+                    cell.id(),
+                    m.spec.episodes
+                );
+            }
+        }
+    }
+    println!(
+        "{} cells: {finished} finished, {running} running, {stalled} stalled (checkpoint older than \
+         {stale_s:.0} s), {new} not started",
+        m.cells.len()
+    );
+    Ok(())
+}
+
 /// Measures each algorithm's single-core speed at the budget's width and
 /// writes `DIR/slurm.sh`.
-fn emit_slurm(m: &Manifest, dir: &Path) -> Result<()> {
+fn emit_slurm(m: &Manifest, dir: &Path, o: &slurm::SlurmOptions) -> Result<()> {
+    let dir = &absolute(dir);
     let mut speeds = Vec::new();
     for algo in experiment::ALGORITHMS {
         // PPO updates once per 2048-step rollout: time whole rollouts
@@ -274,8 +403,9 @@ fn emit_slurm(m: &Manifest, dir: &Path) -> Result<()> {
         steps_per_s: speeds,
     };
     let path = dir.join("slurm.sh");
-    std::fs::create_dir_all(dir.join("slurm")).with_context(|| dir.display().to_string())?;
-    std::fs::write(&path, slurm::script(m, dir, &speed))
+    let log = o.log_dir.clone().unwrap_or_else(|| dir.join("slurm"));
+    std::fs::create_dir_all(&log).with_context(|| log.display().to_string())?;
+    std::fs::write(&path, slurm::script(m, dir, &speed, o))
         .with_context(|| format!("{}: cannot write", path.display()))?;
     println!(
         "wrote {} ({} array tasks); then: aerocharge experiment collect {}",

@@ -24,7 +24,7 @@ pub mod figures;
 pub mod slurm;
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use aerocharge_core::{Metric, ObservationMode, RewardMode, Scenario};
@@ -294,9 +294,30 @@ impl FinalMetrics {
     }
 }
 
+/// The exit status of `experiment cell` stopped by a signal with its
+/// checkpoint written ([`ExperimentError::Interrupted`]): `EX_TEMPFAIL`,
+/// "try again", which `slurm.sh` reads as "requeue me".
+pub const RESUMABLE: u8 = 75;
+
 /// Why an experiment stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
+    /// A cell's training was asked to stop (a signal: a cluster's time
+    /// limit, a preemption) and stopped at an episode boundary with its
+    /// checkpoint written: running the cell again resumes there, with no
+    /// episode lost or trained twice.
+    #[error(
+        "cell {cell}: interrupted after {episodes} of {total} episodes, checkpointed; \
+         run it again to resume"
+    )]
+    Interrupted {
+        /// The cell's id.
+        cell: String,
+        /// Episodes in the checkpoint.
+        episodes: usize,
+        /// Episodes the cell trains.
+        total: usize,
+    },
     /// A cell's training or evaluation failed.
     #[error("cell {cell}: {error}")]
     Cell {
@@ -594,6 +615,22 @@ pub fn run_cell(
     m: &Manifest,
     cell: &Cell,
     keep_checkpoint: bool,
+    tick: impl FnMut(),
+) -> Result<CellResult, ExperimentError> {
+    run_cell_until(dir, m, cell, keep_checkpoint, &AtomicBool::new(false), tick)
+}
+
+/// [`run_cell`], stopping at the next episode boundary once `stop` is set:
+/// the checkpoint is written there and [`ExperimentError::Interrupted`]
+/// returned, so that the next run of the cell resumes exactly where this
+/// one stopped (what a Slurm task does at its time limit or when
+/// preempted: `slurm.sh` forwards the signal).
+pub fn run_cell_until(
+    dir: &Path,
+    m: &Manifest,
+    cell: &Cell,
+    keep_checkpoint: bool,
+    stop: &AtomicBool,
     mut tick: impl FnMut(),
 ) -> Result<CellResult, ExperimentError> {
     let wrap = |error: TrainError| ExperimentError::Cell {
@@ -610,6 +647,14 @@ pub fn run_cell(
         }
     };
     while !t.finished() {
+        if stop.load(Ordering::Relaxed) {
+            t.checkpoint().map_err(wrap)?;
+            return Err(ExperimentError::Interrupted {
+                cell: cell.id(),
+                episodes: t.ck.episodes_done,
+                total: t.ck.config.episodes,
+            });
+        }
         t.episode().map_err(wrap)?;
         tick();
     }
@@ -786,5 +831,58 @@ mod tests {
         assert!(e.contains("smoke/recipe (2 seeds"), "{e}");
         assert!(Manifest::new(Budget::Smoke, Setup::Recipe, Scenario::default(), Some(0)).is_err());
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn an_interrupted_cell_resumes_with_nothing_lost_or_trained_twice() {
+        // what a Slurm task killed at its time limit goes through: stopped
+        // after episode 3 of 4 (past the 400 warm-up steps: the learner has
+        // updated), checkpointed, run again; against the same cell run
+        // straight through in another directory
+        let root = std::env::temp_dir().join(format!("aerocharge-int-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let m = Manifest::new(Budget::Smoke, Setup::Recipe, Scenario::default(), None).unwrap();
+        let cell = &m.cells[0];
+        let (cut, whole) = (root.join("cut"), root.join("whole"));
+        for d in [&cut, &whole] {
+            m.open(d).unwrap();
+        }
+        let stop = AtomicBool::new(false);
+        let mut episodes = 0;
+        let e = run_cell_until(&cut, &m, cell, false, &stop, || {
+            episodes += 1;
+            if episodes == 3 {
+                stop.store(true, Ordering::Relaxed);
+            }
+        })
+        .unwrap_err();
+        match e {
+            ExperimentError::Interrupted {
+                episodes, total, ..
+            } => assert_eq!((episodes, total), (3, 4)),
+            other => panic!("{other}"),
+        }
+        assert_eq!(cell_state(&cut, cell), CellState::Started);
+        let mut resumed = 0;
+        let a = run_cell(&cut, &m, cell, false, || resumed += 1).unwrap();
+        assert_eq!(resumed, 1, "only the episode left is trained");
+        let b = run_cell(&whole, &m, cell, false, || {}).unwrap();
+        assert_eq!((a.episodes, a.steps), (b.episodes, b.steps));
+        assert_eq!(a.mean.f1.to_bits(), b.mean.f1.to_bits());
+        assert_eq!(a.mean.f2.to_bits(), b.mean.f2.to_bits());
+        // every metrics.csv row but its wall-clock column
+        let rows = |d: &Path| -> Vec<String> {
+            std::fs::read_to_string(Manifest::cell_dir(d, cell).join("metrics.csv"))
+                .unwrap()
+                .lines()
+                .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_owned())
+                .collect()
+        };
+        assert_eq!(rows(&cut), rows(&whole));
+        assert_eq!(rows(&cut).len(), 5);
+        let blob =
+            |d: &Path| std::fs::read(Manifest::cell_dir(d, cell).join("policy.bin")).unwrap();
+        assert_eq!(blob(&cut), blob(&whole));
+        let _ = std::fs::remove_dir_all(&root);
     }
 }
