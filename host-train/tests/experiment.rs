@@ -14,6 +14,72 @@ fn ok(out: &Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned() + &err
 }
 
+/// A Slurm cluster that answers with a node up (`scripts/slurm-local.sh`
+/// starts one; `scripts/test.sh` does so and sets `AEROCHARGE_SLURM=required`,
+/// under which a missing cluster fails the test instead of skipping it).
+fn slurm_cluster() -> Result<(), String> {
+    let up = Command::new("sinfo")
+        .args(["-h", "-N", "-o", "%T"])
+        .output()
+        .map_err(|e| format!("sinfo: {e}"))
+        .and_then(|o| {
+            let t = String::from_utf8_lossy(&o.stdout).into_owned();
+            if o.status.success()
+                && t.lines()
+                    .any(|l| ["idle", "mixed", "allocated"].contains(&l.trim()))
+            {
+                Ok(())
+            } else {
+                Err(format!(
+                    "sinfo: no node up: {}{}",
+                    t.trim(),
+                    String::from_utf8_lossy(&o.stderr).trim()
+                ))
+            }
+        });
+    if let (Err(why), Ok("required")) = (&up, std::env::var("AEROCHARGE_SLURM").as_deref()) {
+        panic!("AEROCHARGE_SLURM=required but {why}");
+    }
+    up
+}
+
+/// `sbatch --parsable ARGS`: the job id.
+fn sbatch(args: &[&str]) -> String {
+    let out = Command::new("sbatch")
+        .arg("--parsable")
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let id = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+    id.split(';').next().unwrap().to_owned()
+}
+
+/// Waits until no task of `job` is pending or running (`squeue`), at most
+/// `limit_s`.
+fn wait_gone(job: &str, limit_s: u64) {
+    let t0 = std::time::Instant::now();
+    loop {
+        let out = Command::new("squeue")
+            .args(["-h", "-j", job, "-o", "%i %T"])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        if out.status.success() && text.trim().is_empty() {
+            return;
+        }
+        assert!(
+            t0.elapsed().as_secs() < limit_s,
+            "job {job} still queued after {limit_s} s: {text}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    }
+}
+
 fn fresh(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("aerocharge-exp-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -211,19 +277,40 @@ fn slurm_cells_in_separate_processes_collect_to_the_same_table() {
     let out = aerocharge(&["experiment", "collect", d]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("31 of 31 cells not finished"));
-    // each array task as its own process, as Slurm would run them
-    for i in 0..31 {
-        let out = Command::new("bash")
-            .arg(dir.join("slurm.sh"))
-            .env("AEROCHARGE", env!("CARGO_BIN_EXE_aerocharge"))
-            .env("SLURM_ARRAY_TASK_ID", i.to_string())
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "task {i}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+    match slurm_cluster() {
+        Ok(()) => {
+            // the real thing: the array submitted with sbatch, every task
+            // waited for with squeue
+            let job = sbatch(&[dir.join("slurm.sh").to_str().unwrap()]);
+            wait_gone(&job, 900);
+            for i in 0..31 {
+                let log = dir.join("slurm").join(format!("{job}_{i}.out"));
+                let text = std::fs::read_to_string(&log).unwrap_or_default();
+                assert!(
+                    text.contains(&format!("[{}/31]", i + 1)),
+                    "{}: {text}",
+                    log.display()
+                );
+            }
+            eprintln!("Slurm job {job}: 31 array tasks finished");
+        }
+        Err(why) => {
+            // each array task as its own process, as Slurm would run them
+            eprintln!("no Slurm cluster ({why}): each array task run by bash instead");
+            for i in 0..31 {
+                let out = Command::new("bash")
+                    .arg(dir.join("slurm.sh"))
+                    .env("AEROCHARGE", env!("CARGO_BIN_EXE_aerocharge"))
+                    .env("SLURM_ARRAY_TASK_ID", i.to_string())
+                    .output()
+                    .unwrap();
+                assert!(
+                    out.status.success(),
+                    "task {i}: {}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+        }
     }
     let out = aerocharge(&["experiment", "cell", "--dir", d, "--index", "31"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("--index 31: allowed 0..=30"));
@@ -337,13 +424,21 @@ fn a_task_signalled_before_its_limit_checkpoints_and_asks_to_be_requeued() {
     std::fs::write(dir.join("slurm.sh"), slurm::script(&m, &dir, &speed, &o)).unwrap();
     let cell = &m.cells[0];
     let cdir = Manifest::cell_dir(&dir, cell);
-    let task = Command::new("bash")
+    // an empty PATH: no scontrol (there is one where scripts/test.sh has
+    // started a cluster, and job 77 is not in it), so the script says how to
+    // resume instead; the script needs nothing but bash's builtins
+    let empty = dir.join("no-bin");
+    std::fs::create_dir_all(&empty).unwrap();
+    let bash = ["/bin/bash", "/usr/bin/bash"]
+        .into_iter()
+        .find(|b| Path::new(b).is_file())
+        .expect("bash");
+    let task = Command::new(bash)
         .arg(dir.join("slurm.sh"))
         .env("SLURM_ARRAY_TASK_ID", "0")
         .env("SLURM_ARRAY_JOB_ID", "77")
         .env_remove("AEROCHARGE")
-        // no scontrol here: the script says how to resume instead
-        .env("PATH", "/usr/bin:/bin")
+        .env("PATH", &empty)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -398,4 +493,130 @@ fn a_task_signalled_before_its_limit_checkpoints_and_asks_to_be_requeued() {
     ]));
     assert!(stalled.contains("1 stalled"), "{stalled}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_task_signalled_under_slurm_is_requeued_and_resumes_with_nothing_lost() {
+    // a real Slurm task of a 30-episode cell signalled as the time limit
+    // nears (`scancel --signal=USR1 --batch`, what `--signal=B:USR1@120`
+    // sends): the script checkpoints the cell and requeues the task, which
+    // Slurm runs again to the end; against the same cell trained straight
+    // through in this process
+    use aerocharge_train::experiment::{run_cell, slurm, Budget, Manifest, Setup};
+    if let Err(why) = slurm_cluster() {
+        eprintln!("skipped: no Slurm cluster ({why}); scripts/slurm-local.sh starts one");
+        return;
+    }
+    let dir = fresh("requeue");
+    let mut m = Manifest::new(
+        Budget::Smoke,
+        Setup::Recipe,
+        aerocharge_core::Scenario::default(),
+        None,
+    )
+    .unwrap();
+    m.spec.episodes = 30;
+    m.open(&dir).unwrap();
+    let me = Path::new(env!("CARGO_BIN_EXE_aerocharge"))
+        .canonicalize()
+        .unwrap();
+    let speed = slurm::Speed {
+        steps_per_s: vec![("sac".into(), 100.0)],
+    };
+    let o = slurm::SlurmOptions::new(me);
+    std::fs::write(dir.join("slurm.sh"), slurm::script(&m, &dir, &speed, &o)).unwrap();
+    std::fs::create_dir_all(dir.join("slurm")).unwrap();
+    // the cheapest cell, SAC at N = 10, is task `index`
+    let index = m
+        .cells
+        .iter()
+        .position(|c| c.variant == "sac" && c.n == 10)
+        .expect("a SAC cell at N = 10");
+    let cell = &m.cells[index];
+    let cdir = Manifest::cell_dir(&dir, cell);
+    let job = sbatch(&[
+        &format!("--array={index}"),
+        dir.join("slurm.sh").to_str().unwrap(),
+    ]);
+    let logged =
+        || std::fs::read_to_string(cdir.join("metrics.csv")).map_or(0, |t| t.lines().count());
+    let t0 = std::time::Instant::now();
+    while logged() < 6 && t0.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(logged() >= 6, "the task did not start");
+    let task = format!("{job}_{index}");
+    let signal = Command::new("scancel")
+        .args(["--signal=USR1", "--batch", &task])
+        .output()
+        .unwrap();
+    assert!(
+        signal.status.success(),
+        "{}",
+        String::from_utf8_lossy(&signal.stderr)
+    );
+    // requeued, run again, finished. Slurm holds a requeued job for a
+    // couple of minutes (its begin time); the test lets it start at once
+    let t0 = std::time::Instant::now();
+    let mut released = false;
+    while !cdir.join("final.json").is_file() && t0.elapsed().as_secs() < 600 {
+        if !released {
+            let q = Command::new("squeue")
+                .args(["-h", "-j", &task, "-o", "%T %r"])
+                .output()
+                .unwrap();
+            let q = String::from_utf8_lossy(&q.stdout);
+            if q.contains("PENDING") && q.contains("BeginTime") {
+                let u = Command::new("scontrol")
+                    .args(["update", &format!("JobId={task}"), "StartTime=now"])
+                    .output()
+                    .unwrap();
+                assert!(u.status.success(), "{}", String::from_utf8_lossy(&u.stderr));
+                released = true;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    wait_gone(&job, 60);
+    let log = std::fs::read_to_string(dir.join("slurm").join(format!("{task}.out"))).unwrap();
+    assert!(
+        log.contains(&format!(
+            "task {task} checkpointed before its time limit: requeued"
+        )),
+        "{log}"
+    );
+    assert!(log.contains("interrupted after"), "{log}");
+    assert!(
+        log.contains(&format!("[{}/", index + 1)),
+        "the requeued task finished the cell: {log}"
+    );
+    let show = Command::new("scontrol")
+        .args(["show", "job", &task])
+        .output()
+        .unwrap();
+    let show = String::from_utf8_lossy(&show.stdout);
+    assert!(show.contains("Restarts=1"), "{show}");
+    // nothing lost or trained twice: the same rows (but wall time), the
+    // same policy, as one uninterrupted run of the cell
+    let whole = fresh("requeue-whole");
+    m.open(&whole).unwrap();
+    run_cell(&whole, &m, cell, false, || {}).unwrap();
+    let rows = |d: &Path| -> Vec<String> {
+        std::fs::read_to_string(Manifest::cell_dir(d, cell).join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_owned())
+            .collect()
+    };
+    assert_eq!(rows(&dir).len(), 31);
+    assert_eq!(rows(&dir), rows(&whole));
+    let blob = |d: &Path| std::fs::read(Manifest::cell_dir(d, cell).join("policy.bin")).unwrap();
+    assert_eq!(blob(&dir), blob(&whole));
+    let stopped = log
+        .lines()
+        .find(|l| l.contains("interrupted after"))
+        .unwrap_or_default();
+    eprintln!("Slurm task {task}: {stopped}; requeued (Restarts=1) and finished");
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&whole);
 }

@@ -51,6 +51,16 @@ fn hms(seconds: f64) -> String {
     format!("{:02}:{:02}:00", minutes / 60, minutes % 60)
 }
 
+/// A task's time limit, s: twice the longest cell at `speed`, and never
+/// less than ten minutes nor than three times the grace, because Slurm may
+/// send the `--signal` up to 60 s early and a limit inside the grace would
+/// signal (and requeue) every task as soon as it starts.
+pub fn time_limit_s(m: &Manifest, speed: &Speed, grace_s: u32) -> f64 {
+    (2.0 * longest_cell_s(m, speed))
+        .max(600.0)
+        .max(3.0 * f64::from(grace_s) + 60.0)
+}
+
 /// What a cluster asks of a job, beyond the grid itself.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SlurmOptions {
@@ -158,7 +168,7 @@ impl SlurmOptions {
 /// itself.
 pub fn script(m: &Manifest, dir: &Path, speed: &Speed, o: &SlurmOptions) -> String {
     let k = m.cells.len();
-    let limit = 2.0 * longest_cell_s(m, speed);
+    let limit = time_limit_s(m, speed, o.grace_s);
     let log = o.log_dir.clone().unwrap_or_else(|| dir.join("slurm"));
     let log = log.display();
     let dir = dir.display();
@@ -183,8 +193,8 @@ pub fn script(m: &Manifest, dir: &Path, speed: &Speed, o: &SlurmOptions) -> Stri
     }
     let _ = writeln!(
         s,
-        "# Time limit: twice the longest cell at that speed ({:.0} s).",
-        limit / 2.0
+        "# Time limit: twice the longest cell at that speed ({:.0} s), at least 10 minutes.",
+        longest_cell_s(m, speed)
     );
     let _ = writeln!(s, "# Submit: sbatch {dir}/slurm.sh ; when every task is done: aerocharge experiment collect {dir}");
     let _ = writeln!(s, "# Progress: aerocharge experiment status {dir}");
@@ -287,6 +297,17 @@ mod tests {
             )),
             "{s}"
         );
+        // a grid of short cells still gets ten minutes: the signal comes
+        // 120 s (and up to 60 s more) before the limit
+        let smoke = Manifest::new(
+            Budget::Smoke,
+            Setup::Recipe,
+            aerocharge_core::Scenario::default(),
+            None,
+        )
+        .unwrap();
+        assert_eq!(time_limit_s(&smoke, &speed, 120), 600.0);
+        assert_eq!(time_limit_s(&smoke, &speed, 300), 960.0);
         assert_eq!(hms(59.0), "00:01:00");
         assert_eq!(hms(3601.0), "01:01:00");
     }
