@@ -229,6 +229,26 @@ mod tests {
     }
 
     #[test]
+    fn the_corner_limit_by_hand() {
+        let close =
+            |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).abs() < 1e-5 && (a[1] - b[1]).abs() < 1e-5;
+        // along-track dominates: the cross-track 1 stays (below 2.5 / sqrt 2
+        // = 1.768), the along-track part gets sqrt(2.5^2 - 1) = 2.2913
+        let a = limit_accel_corner([3.0, 0.0], [5.0, 1.0], 2.5);
+        assert!(close(a, [2.291_288, 1.0]), "{a:?}");
+        // a large cross-track part is cut to 1.768 first
+        let a = limit_accel_corner([1.0, 0.0], [9.0, 4.0], 2.5);
+        assert!(close(a, [1.767_767, 1.767_767]), "{a:?}");
+        // cross-track dominates, or no direction: a plain norm cap
+        let a = limit_accel_corner([1.0, 0.0], [3.0, 4.0], 2.5);
+        assert!(close(a, [1.5, 2.0]), "{a:?}");
+        let a = limit_accel_corner([0.0, 0.0], [6.0, 8.0], 2.5);
+        assert!(close(a, [1.5, 2.0]), "{a:?}");
+        // within the limit: unchanged
+        assert_eq!(limit_accel_corner([1.0, 0.0], [1.0, 0.5], 2.5), [1.0, 0.5]);
+    }
+
+    #[test]
     fn never_exceeds_speed_accel_and_jerk() {
         let mut s = CopterState::at_rest([0.0, 0.0]);
         let dt = 0.01;
