@@ -234,6 +234,45 @@ fn smoke_budget_draws_every_figure_and_resumes_without_training() {
 fn slurm_cells_in_separate_processes_collect_to_the_same_table() {
     let dir = fresh("slurm");
     let d = dir.to_str().unwrap();
+    // cluster options are checked before anything is written
+    let quoted = format!("{d}'q");
+    for (flag, value, out, says) in [
+        (
+            "--mem",
+            "4GB",
+            d,
+            "--mem `4GB`: allowed a positive whole number",
+        ),
+        ("--throttle", "0", d, "--throttle 0: allowed 1 or more"),
+        (
+            "--partition",
+            "a;b",
+            d,
+            "--partition `a;b`: allowed letters",
+        ),
+        (
+            "--mem",
+            "4G",
+            quoted.as_str(),
+            "allowed a path without quotes",
+        ),
+    ] {
+        let out = aerocharge(&[
+            "experiment",
+            "paper",
+            "--budget",
+            "smoke",
+            "--emit",
+            "slurm",
+            flag,
+            value,
+            "--out",
+            out,
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(says), "{err}");
+    }
+    assert!(!dir.exists());
     let text = ok(&aerocharge(&[
         "experiment",
         "paper",

@@ -323,10 +323,10 @@ fn slurm_options(a: SlurmArgs, out: &Path) -> Result<slurm::SlurmOptions> {
         ..slurm::SlurmOptions::new(binary)
     };
     o.validate()?;
-    if !out.is_absolute()
-        && absolute(out)
-            .to_str()
-            .is_none_or(|s| s.contains(['\'', '\n']))
+    // the script quotes DIR in single quotes
+    if absolute(out)
+        .to_str()
+        .is_none_or(|s| s.contains(['\'', '\n']))
     {
         bail!("--out {}: allowed a path without quotes", out.display());
     }
