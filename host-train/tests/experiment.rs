@@ -594,26 +594,12 @@ fn a_task_signalled_under_slurm_is_requeued_and_resumes_with_nothing_lost() {
         "{}",
         String::from_utf8_lossy(&signal.stderr)
     );
-    // requeued, run again, finished. Slurm holds a requeued job for a
-    // couple of minutes (its begin time); the test lets it start at once
+    // requeued, run again, finished. Slurm holds a requeued job until its
+    // old credential has expired (about 150 s here); releasing it sooner
+    // (`scontrol update StartTime=now`) was tried and got the task killed
+    // at launch with "Job credential revoked"
     let t0 = std::time::Instant::now();
-    let mut released = false;
     while !cdir.join("final.json").is_file() && t0.elapsed().as_secs() < 600 {
-        if !released {
-            let q = Command::new("squeue")
-                .args(["-h", "-j", &task, "-o", "%T %r"])
-                .output()
-                .unwrap();
-            let q = String::from_utf8_lossy(&q.stdout);
-            if q.contains("PENDING") && q.contains("BeginTime") {
-                let u = Command::new("scontrol")
-                    .args(["update", &format!("JobId={task}"), "StartTime=now"])
-                    .output()
-                    .unwrap();
-                assert!(u.status.success(), "{}", String::from_utf8_lossy(&u.stderr));
-                released = true;
-            }
-        }
         std::thread::sleep(std::time::Duration::from_millis(200));
     }
     wait_gone(&job, 60);
