@@ -80,6 +80,21 @@ fn wait_gone(job: &str, limit_s: u64) {
     }
 }
 
+/// Lines in a cell's `metrics.csv` (its header and one per episode).
+fn logged_rows(cdir: &Path) -> usize {
+    std::fs::read_to_string(cdir.join("metrics.csv")).map_or(0, |t| t.lines().count())
+}
+
+/// Waits until a cell's `metrics.csv` has `rows` lines, at most `limit_s`;
+/// the lines it has then.
+fn wait_for_rows(cdir: &Path, rows: usize, limit_s: u64) -> usize {
+    let t0 = std::time::Instant::now();
+    while logged_rows(cdir) < rows && t0.elapsed().as_secs() < limit_s {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    logged_rows(cdir)
+}
+
 fn fresh(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("aerocharge-exp-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -483,13 +498,7 @@ fn a_task_signalled_before_its_limit_checkpoints_and_asks_to_be_requeued() {
         .spawn()
         .unwrap();
     // a few episodes in
-    let logged =
-        || std::fs::read_to_string(cdir.join("metrics.csv")).map_or(0, |t| t.lines().count());
-    let t0 = std::time::Instant::now();
-    while logged() < 4 && t0.elapsed().as_secs() < 60 {
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-    assert!(logged() >= 4, "the cell did not start");
+    assert!(wait_for_rows(&cdir, 4, 60) >= 4, "the cell did not start");
     let kill = Command::new("kill")
         .args(["-USR1", &task.id().to_string()])
         .status()
@@ -509,7 +518,7 @@ fn a_task_signalled_before_its_limit_checkpoints_and_asks_to_be_requeued() {
     );
     assert!(text.contains("interrupted after"), "{text}");
     // the checkpoint holds every episode trained so far
-    let episodes = logged() - 1;
+    let episodes = logged_rows(&cdir) - 1;
     let ck = aerocharge_train::train::Checkpoint::read(&cdir).unwrap();
     assert_eq!(ck.episodes_done, episodes);
     assert!((3..1000).contains(&episodes), "{episodes}");
@@ -577,13 +586,7 @@ fn a_task_signalled_under_slurm_is_requeued_and_resumes_with_nothing_lost() {
         &format!("--array={index}"),
         dir.join("slurm.sh").to_str().unwrap(),
     ]);
-    let logged =
-        || std::fs::read_to_string(cdir.join("metrics.csv")).map_or(0, |t| t.lines().count());
-    let t0 = std::time::Instant::now();
-    while logged() < 6 && t0.elapsed().as_secs() < 120 {
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-    assert!(logged() >= 6, "the task did not start");
+    assert!(wait_for_rows(&cdir, 6, 120) >= 6, "the task did not start");
     let task = format!("{job}_{index}");
     let signal = Command::new("scancel")
         .args(["--signal=USR1", "--batch", &task])
