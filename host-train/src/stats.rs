@@ -175,6 +175,137 @@ pub fn permutation_p(a: &[f64], b: &[f64]) -> Option<f64> {
     Some(hits as f64 / splits as f64)
 }
 
+/// Monte-Carlo two-sided permutation test of equal means, for samples too
+/// large to enumerate: `resamples` random splits of the pooled values (a
+/// seeded Fisher-Yates shuffle), and `(hits + 1) / (resamples + 1)` with the
+/// observed split counted (Phipson and Smyth 2010: never 0). `None` for an
+/// empty side or no resamples.
+pub fn permutation_p_mc(a: &[f64], b: &[f64], resamples: usize, seed: u64) -> Option<f64> {
+    use rand_core::RngCore;
+    let (na, n) = (a.len(), a.len() + b.len());
+    if a.is_empty() || b.is_empty() || resamples == 0 {
+        return None;
+    }
+    let mut pooled: Vec<f64> = a.iter().chain(b).copied().collect();
+    let total: f64 = pooled.iter().sum();
+    let diff = |sum_a: f64| (sum_a / na as f64 - (total - sum_a) / (n - na) as f64).abs();
+    let observed = diff(a.iter().sum());
+    let mut rng = aerocharge_core::rng::seeded(seed);
+    let mut hits = 0u64;
+    for _ in 0..resamples {
+        // the first na of a partial Fisher-Yates shuffle are a uniform split
+        for i in 0..na {
+            let j = i + ((rng.next_u32() as u64 * (n - i) as u64) >> 32) as usize;
+            pooled.swap(i, j);
+        }
+        if diff(pooled[..na].iter().sum()) >= observed * (1.0 - 1e-12) {
+            hits += 1;
+        }
+    }
+    Some((hits + 1) as f64 / (resamples + 1) as f64)
+}
+
+/// The permutation test's two-sided p: exact where the pooled sample has at
+/// most 20 values ([`permutation_p`]), otherwise Monte-Carlo with 100 000
+/// splits ([`permutation_p_mc`]); with which of the two it is.
+pub fn permutation_test(a: &[f64], b: &[f64], seed: u64) -> Option<(f64, &'static str)> {
+    if a.len() + b.len() <= 20 {
+        permutation_p(a, b).map(|p| (p, "exact"))
+    } else {
+        permutation_p_mc(a, b, 100_000, seed).map(|p| (p, "Monte-Carlo"))
+    }
+}
+
+/// Percentile bootstrap interval of the relative difference of means,
+/// `100 (mean a / mean b - 1)` %: each sample resampled with replacement on
+/// its own (the two arms are independent), `resamples` times from a
+/// generator seeded with `seed`. `None` for an empty side.
+pub fn bootstrap_ratio_ci(
+    a: &[f64],
+    b: &[f64],
+    level: f64,
+    resamples: usize,
+    seed: u64,
+) -> Option<(f64, f64)> {
+    use rand_core::RngCore;
+    if a.is_empty() || b.is_empty() || resamples == 0 {
+        return None;
+    }
+    let mut rng = aerocharge_core::rng::seeded(seed);
+    let mut mean_of = |xs: &[f64]| {
+        let n = xs.len();
+        let mut sum = 0.0;
+        for _ in 0..n {
+            sum += xs[((rng.next_u32() as u64 * n as u64) >> 32) as usize];
+        }
+        sum / n as f64
+    };
+    let mut ratios: Vec<f64> = (0..resamples)
+        .map(|_| {
+            let ma = mean_of(a);
+            100.0 * (ma / mean_of(b) - 1.0)
+        })
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        let h = p * (resamples - 1) as f64;
+        let (lo, frac) = (h.floor() as usize, h - h.floor());
+        let hi = (lo + 1).min(resamples - 1);
+        ratios[lo] + frac * (ratios[hi] - ratios[lo])
+    };
+    Some((q((1.0 - level) / 2.0), q((1.0 + level) / 2.0)))
+}
+
+/// Student's t cumulative distribution `P(T <= t)` with `df` degrees of
+/// freedom: `1 - I_{df / (df + t^2)}(df / 2, 1 / 2) / 2` for `t >= 0`.
+pub fn t_cdf(t: f64, df: f64) -> f64 {
+    let tail = 0.5 * incomplete_beta(df / 2.0, 0.5, df / (df + t * t));
+    if t >= 0.0 {
+        1.0 - tail
+    } else {
+        tail
+    }
+}
+
+/// The `p` quantile of Student's t with `df` (real) degrees of freedom, by
+/// bisection on [`t_cdf`] (to 1e-10, except within 1e-8 of the median, where
+/// `df / (df + t^2)` rounds to 1).
+pub fn t_quantile(p: f64, df: f64) -> f64 {
+    if !(0.0..1.0).contains(&p) || p == 0.0 || df <= 0.0 {
+        return f64::NAN;
+    }
+    let (mut lo, mut hi) = (-1e3, 1e3);
+    while hi - lo > 1e-10 {
+        let mid = 0.5 * (lo + hi);
+        if t_cdf(mid, df) < p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// The smallest difference of means that Welch's two-sided test at level
+/// `alpha` detects with probability `power`, for samples of these sizes and
+/// spreads: `(t_{1 - alpha/2, df} + t_{power, df}) sqrt(s_a^2/n_a + s_b^2/n_b)`
+/// with Welch's df (the normal-approximation power formula with t
+/// quantiles). `None` unless both sides have two values.
+pub fn detectable_difference(a: &[f64], b: &[f64], alpha: f64, power: f64) -> Option<f64> {
+    let (sa, sb) = (summarize(a)?, summarize(b)?);
+    if sa.n < 2 || sb.n < 2 {
+        return None;
+    }
+    let (va, vb) = (sa.std * sa.std / sa.n as f64, sb.std * sb.std / sb.n as f64);
+    let se = (va + vb).sqrt();
+    let df = if va + vb == 0.0 {
+        (sa.n + sb.n - 2) as f64
+    } else {
+        (va + vb).powi(2) / (va * va / (sa.n - 1) as f64 + vb * vb / (sb.n - 1) as f64)
+    };
+    Some((t_quantile(1.0 - alpha / 2.0, df) + t_quantile(power, df)) * se)
+}
+
 /// `ln Gamma(x)` for `x > 0` (Lanczos, g = 7, 9 terms; about 15 digits).
 fn ln_gamma(x: f64) -> f64 {
     const G: [f64; 9] = [
@@ -334,5 +465,64 @@ mod tests {
         assert_eq!(iqm(&xs), Some(3.0));
         assert_eq!(iqm(&[1.0, 2.0, 6.0]), Some(3.0));
         assert_eq!(iqm(&[]), None);
+    }
+
+    #[test]
+    fn t_quantiles_by_bisection() {
+        // t_{0.975, 10} = 2.228139, t_{0.8, 10} = 0.879058, t_{0.8, 18} = 0.862049
+        // (SciPy: t.ppf)
+        assert!((t_quantile(0.975, 10.0) - 2.228_139).abs() < 1e-5);
+        assert!((t_quantile(0.8, 10.0) - 0.879_058).abs() < 1e-5);
+        assert!((t_quantile(0.8, 18.0) - 0.862_049).abs() < 1e-5);
+        // (below |t| ~ 1e-8, df / (df + t^2) rounds to 1: the median to 1e-7)
+        assert!((t_quantile(0.5, 7.0)).abs() < 1e-7);
+        assert!((t_cdf(-2.228_139, 10.0) - 0.025).abs() < 1e-6);
+        assert!(t_quantile(1.0, 5.0).is_nan());
+    }
+
+    #[test]
+    fn detectable_difference_by_hand() {
+        // 1..5 and 3..7: s^2 = 2.5 each, se = 1, df = 8:
+        // t_{0.975, 8} + t_{0.8, 8} = 2.306004 + 0.888890 = 3.194894 (SciPy)
+        let d = detectable_difference(
+            &[1.0, 2.0, 3.0, 4.0, 5.0],
+            &[3.0, 4.0, 5.0, 6.0, 7.0],
+            0.05,
+            0.8,
+        )
+        .unwrap();
+        assert!((d - 3.194_894).abs() < 1e-5, "{d}");
+        // four times the seeds: half the detectable difference, near enough
+        let a: Vec<f64> = (0..20).map(|i| (1 + i % 5) as f64).collect();
+        let b: Vec<f64> = a.iter().map(|x| x + 2.0).collect();
+        let d4 = detectable_difference(&a, &b, 0.05, 0.8).unwrap();
+        assert!(d4 < 0.5 * d && d4 > 0.4 * d, "{d4}");
+        assert!(detectable_difference(&[1.0], &[1.0, 2.0], 0.05, 0.8).is_none());
+    }
+
+    #[test]
+    fn monte_carlo_permutation_agrees_with_the_exact_one() {
+        let a = [10.2, 11.0, 9.7, 12.3, 10.9, 11.8];
+        let b = [9.1, 10.4, 8.8, 10.0, 9.5, 11.1];
+        let exact = permutation_p(&a, &b).unwrap();
+        let mc = permutation_p_mc(&a, &b, 200_000, 3).unwrap();
+        // binomial standard error at p ~ 0.03 and 2e5 draws: 4e-4
+        assert!((mc - exact).abs() < 2e-3, "{mc} vs {exact}");
+        assert_eq!(permutation_test(&a, &b, 3).unwrap().1, "exact");
+        let big: Vec<f64> = (0..11).map(|i| i as f64).collect();
+        let (p, how) = permutation_test(&big, &big, 3).unwrap();
+        assert_eq!((p, how), (1.0, "Monte-Carlo"));
+    }
+
+    #[test]
+    fn ratio_interval_covers_the_ratio() {
+        let a = [110.0, 112.0, 108.0, 111.0];
+        let b = [100.0, 101.0, 99.0, 100.0];
+        let (lo, hi) = bootstrap_ratio_ci(&a, &b, 0.95, 10_000, 1).unwrap();
+        // the point estimate 100 (110.25 / 100 - 1) = 10.25 % lies inside,
+        // and the interval within the extremes (108/101, 112/99)
+        assert!(lo < 10.25 && 10.25 < hi, "{lo} {hi}");
+        assert!(lo >= 100.0 * (108.0 / 101.0 - 1.0) && hi <= 100.0 * (112.0 / 99.0 - 1.0));
+        assert!(bootstrap_ratio_ci(&[], &b, 0.95, 10, 1).is_none());
     }
 }

@@ -464,6 +464,7 @@ fn a_task_signalled_before_its_limit_checkpoints_and_asks_to_be_requeued() {
         Setup::Recipe,
         aerocharge_core::Scenario::default(),
         None,
+        None,
     )
     .unwrap();
     m.open(&dir).unwrap();
@@ -560,6 +561,7 @@ fn a_task_signalled_under_slurm_is_requeued_and_resumes_with_nothing_lost() {
         Budget::Smoke,
         Setup::Recipe,
         aerocharge_core::Scenario::default(),
+        None,
         None,
     )
     .unwrap();

@@ -30,6 +30,10 @@ pub enum ExperimentCommand {
         /// Seeds per cell of Figs. 3, 4 and 6 (default: the budget's).
         #[arg(long)]
         seeds: Option<usize>,
+        /// Only these variants, at N = 20 with `--seeds` seeds, comma-separated
+        /// (`sac,sac-ppv`): part of the grid at more seeds. Default: the whole grid.
+        #[arg(long, value_delimiter = ',')]
+        variants: Option<Vec<String>>,
         /// Base scenario TOML (its n_sensors is set per cell).
         #[arg(long)]
         scenario: Option<PathBuf>,
@@ -197,6 +201,7 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
             setup,
             jobs,
             seeds,
+            variants,
             scenario,
             emit,
             slurm,
@@ -204,7 +209,7 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
             out,
         } => {
             let s = scenario_file::load(scenario.as_deref())?;
-            let m = Manifest::new(budget, setup, s, seeds)?;
+            let m = Manifest::new(budget, setup, s, seeds, variants.as_deref())?;
             let options = match emit {
                 Some(Emit::Slurm) => Some(slurm_options(slurm, &out)?),
                 None => None,

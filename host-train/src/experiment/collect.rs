@@ -23,7 +23,10 @@ use super::{
     SWEEP_N,
 };
 use crate::evaluate::evaluate;
-use crate::stats::{bootstrap_ci, iqm, permutation_p, summarize, welch, Welch};
+use crate::stats::{
+    bootstrap_ci, bootstrap_ratio_ci, detectable_difference, iqm, permutation_test, summarize,
+    welch, Welch,
+};
 
 /// Seed of every bootstrap resampling.
 pub const BOOTSTRAP_SEED: u64 = 0xB007;
@@ -107,20 +110,72 @@ impl Row {
     }
 }
 
-/// The SAC-PPV against SAC comparison in `f1` at `N = 20`.
+/// The SAC-PPV against SAC comparison in one measure at `N = 20`, over
+/// the training seeds of each arm.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Gain {
-    /// `100 (mean f1 of SAC-PPV / mean f1 of SAC - 1)`, %.
+    /// The measure (`f1`, `f1 per-slot`, `f1 cumulative`, `total data`).
+    pub metric: String,
+    /// Seeds of SAC-PPV and of SAC.
+    pub seeds: (usize, usize),
+    /// `100 (mean of SAC-PPV / mean of SAC - 1)`, %.
     pub percent: f64,
-    /// The paper's figure, %.
+    /// Its 95 % percentile bootstrap interval (each arm resampled on its
+    /// own, [`RESAMPLES`] times), %.
+    pub percent_ci95: Option<(f64, f64)>,
+    /// The paper's figure for `f1`, %.
     pub paper_percent: f64,
     /// Welch's t-test over the seeds (`None` with fewer than two each).
     pub welch: Option<Welch>,
-    /// The exact permutation test's two-sided p.
+    /// The permutation test's two-sided p.
     pub permutation_p: Option<f64>,
+    /// `exact` (up to 20 seeds in all) or `Monte-Carlo`.
+    pub permutation: &'static str,
+    /// The smallest difference Welch's test at 5 % detects with 80 %
+    /// power at these seeds and spreads, as % of SAC's mean.
+    pub detectable_percent: Option<f64>,
     /// "significant at 5 %" or "not significant at 5 %" (by Welch's p).
     pub verdict: String,
 }
+
+/// SAC-PPV (`ppv`) against SAC (`sac`) in `metric`: the relative
+/// difference with its bootstrap interval, Welch's and the permutation
+/// test, and the detectable effect.
+pub fn gain(metric: &str, ppv: &[f64], sac: &[f64]) -> Option<Gain> {
+    if ppv.is_empty() || sac.is_empty() {
+        return None;
+    }
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+    let w = welch(ppv, sac);
+    let verdict = match w {
+        Some(w) if w.p < 0.05 => "significant at 5 %",
+        Some(_) => "not significant at 5 %",
+        None => "not significant at 5 % (too few seeds to test)",
+    };
+    let perm = permutation_test(ppv, sac, BOOTSTRAP_SEED);
+    Some(Gain {
+        metric: metric.to_owned(),
+        seeds: (ppv.len(), sac.len()),
+        percent: 100.0 * (mean(ppv) / mean(sac) - 1.0),
+        percent_ci95: bootstrap_ratio_ci(ppv, sac, 0.95, RESAMPLES, BOOTSTRAP_SEED),
+        paper_percent: PAPER_GAIN_PERCENT,
+        welch: w,
+        permutation_p: perm.map(|p| p.0),
+        permutation: perm.map_or("exact", |p| p.1),
+        detectable_percent: detectable_difference(ppv, sac, 0.05, 0.8)
+            .map(|d| 100.0 * d / mean(sac)),
+        verdict: verdict.into(),
+    })
+}
+
+/// The measures SAC-PPV and SAC are compared in: the paper's `f1` (the
+/// setup's reading), then the operator's.
+pub const GAIN_METRICS: [(Metric, &str); 4] = [
+    (Metric::F1, "f1"),
+    (Metric::F1PerSlot, "f1 per-slot"),
+    (Metric::F1Cumulative, "f1 cumulative"),
+    (Metric::TotalDataBits, "total data"),
+];
 
 /// One training curve: per-episode mean over seeds with its 95 % band.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -144,8 +199,8 @@ pub struct Collected {
     pub missing: Vec<String>,
     /// Rows: every variant at every `N` it has, then the baselines.
     pub rows: Vec<Row>,
-    /// SAC-PPV against SAC.
-    pub gain: Option<Gain>,
+    /// SAC-PPV against SAC, one per [`GAIN_METRICS`] (empty unless both ran).
+    pub gains: Vec<Gain>,
     /// Curves of Fig. 3 (the five algorithms at `N = 20`).
     pub fig3: Vec<Curve>,
     /// Curves of Fig. 6 (the ablation).
@@ -187,36 +242,24 @@ pub fn collect(dir: &Path) -> Result<Collected, ExperimentError> {
                 stats,
             });
         }
+        if !manifest.cells.iter().any(|c| c.n == n) {
+            continue;
+        }
         for b in BASELINES {
             rows.push(baseline_row(&manifest, b, n)?);
         }
     }
-    let f1_of = |v: &str| -> Vec<f64> {
+    let of = |v: &str, m: Metric| -> Vec<f64> {
         results
             .iter()
             .filter(|r| r.cell.variant == v && r.cell.n == MAIN_N)
-            .map(|r| r.mean.f1)
+            .map(|r| r.mean.get(m))
             .collect()
     };
-    let (ppv, sac) = (f1_of("sac-ppv"), f1_of("sac"));
-    let gain = if ppv.is_empty() || sac.is_empty() {
-        None
-    } else {
-        let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
-        let w = welch(&ppv, &sac);
-        let verdict = match w {
-            Some(w) if w.p < 0.05 => "significant at 5 %",
-            Some(_) => "not significant at 5 %",
-            None => "not significant at 5 % (too few seeds to test)",
-        };
-        Some(Gain {
-            percent: 100.0 * (mean(&ppv) / mean(&sac) - 1.0),
-            paper_percent: PAPER_GAIN_PERCENT,
-            welch: w,
-            permutation_p: permutation_p(&ppv, &sac),
-            verdict: verdict.into(),
-        })
-    };
+    let gains = GAIN_METRICS
+        .iter()
+        .filter_map(|(m, name)| gain(name, &of("sac-ppv", *m), &of("sac", *m)))
+        .collect();
     let curves = |vs: &[&str]| -> Result<Vec<Curve>, ExperimentError> {
         let mut out = Vec::new();
         for v in vs {
@@ -238,7 +281,7 @@ pub fn collect(dir: &Path) -> Result<Collected, ExperimentError> {
         results,
         missing,
         rows,
-        gain,
+        gains,
         fig3,
         fig6,
     })
@@ -435,10 +478,9 @@ impl Collected {
             }
             out.push('\n');
         }
-        if let Some(g) = &self.gain {
+        if !self.gains.is_empty() {
             out.push('\n');
-            out += &self.gain_sentence(g);
-            out.push('\n');
+            out += &self.gains_md();
         }
         out += &self.sweep_md();
         if !self.missing.is_empty() {
@@ -491,20 +533,55 @@ impl Collected {
         out
     }
 
-    /// The SAC-PPV against SAC sentence.
+    /// The SAC-PPV against SAC sentence (in `f1`, the first of
+    /// [`Collected::gains`]).
     pub fn gain_sentence(&self, g: &Gain) -> String {
         let test = match (&g.welch, g.permutation_p) {
             (Some(w), Some(p)) => format!(
-                "Welch's t = {:.2}, df = {:.1}, p = {:.3}; exact permutation p = {:.3}",
-                w.t, w.df, w.p, p
+                "Welch's t = {:.2}, df = {:.1}, p = {:.3}; {} permutation p = {:.3}",
+                w.t, w.df, w.p, g.permutation, p
             ),
             (Some(w), None) => format!("Welch's t = {:.2}, df = {:.1}, p = {:.3}", w.t, w.df, w.p),
             (None, _) => "too few seeds for a test".into(),
         };
+        let ci = g
+            .percent_ci95
+            .map(|(lo, hi)| format!(" [95 % bootstrap interval {lo:+.2}, {hi:+.2} %]"))
+            .unwrap_or_default();
+        let mde = g
+            .detectable_percent
+            .map(|d| format!("; the smallest effect these seeds detect at 80 % power: {d:.2} %"))
+            .unwrap_or_default();
         format!(
-            "SAC-PPV against SAC in f1 at N = {MAIN_N}: {:+.2} % (the paper: +{:.2} %); {test}: {}.",
-            g.percent, g.paper_percent, g.verdict
+            "SAC-PPV against SAC in {} at N = {MAIN_N}, {} and {} seeds: {:+.2} %{ci} (the paper, in f1: +{:.2} %); {test}: {}{mde}.",
+            g.metric, g.seeds.0, g.seeds.1, g.percent, g.paper_percent, g.verdict
         )
+    }
+
+    /// The comparison in every measure of [`GAIN_METRICS`]: the `f1`
+    /// sentence, then one row per measure.
+    pub fn gains_md(&self) -> String {
+        let mut out = String::new();
+        if let Some(g) = self.gains.first() {
+            out += &self.gain_sentence(g);
+            out += "\n\n";
+        }
+        out += "| measure | SAC-PPV vs SAC | 95 % interval | Welch p | permutation p | detectable at 80 % power |\n|---|---|---|---|---|---|\n";
+        for g in &self.gains {
+            let (lo, hi) = g.percent_ci95.unwrap_or((f64::NAN, f64::NAN));
+            let _ = writeln!(
+                out,
+                "| {} | {:+.2} % | [{lo:+.2}, {hi:+.2}] % | {} | {} ({}) | {} |",
+                g.metric,
+                g.percent,
+                g.welch.map_or("-".into(), |w| format!("{:.3}", w.p)),
+                g.permutation_p.map_or("-".into(), |p| format!("{p:.4}")),
+                g.permutation,
+                g.detectable_percent
+                    .map_or("-".into(), |d| format!("{d:.2} %")),
+            );
+        }
+        out
     }
 
     /// Writes `table.csv`, `table.md`, `cells.csv` and `results.json` into `dir`.
@@ -550,6 +627,30 @@ mod tests {
         assert_eq!(smooth(&[1.0, 3.0, 5.0, 7.0], 2), vec![1.0, 2.0, 4.0, 6.0]);
         assert_eq!(smooth(&[1.0, 3.0], 1), vec![1.0, 3.0]);
         assert_eq!(smooth(&[2.0, 4.0, 6.0], 10), vec![2.0, 3.0, 4.0]);
+    }
+
+    #[test]
+    fn gain_by_hand() {
+        // SAC-PPV 110..114 against SAC 100..104: +10.78 %; both variances
+        // 2.5 over 5 seeds: se 1, df 8, t = 10
+        let ppv = [110.0, 111.0, 112.0, 113.0, 114.0];
+        let sac = [100.0, 101.0, 102.0, 103.0, 104.0];
+        let g = gain("f1", &ppv, &sac).unwrap();
+        assert!((g.percent - 100.0 * (112.0 / 102.0 - 1.0)).abs() < 1e-12);
+        let w = g.welch.unwrap();
+        assert!((w.t - 10.0).abs() < 1e-12 && (w.df - 8.0).abs() < 1e-12);
+        // fully separated 5 + 5: 2 of C(10, 5) = 252 splits
+        assert_eq!(g.permutation, "exact");
+        assert!((g.permutation_p.unwrap() - 2.0 / 252.0).abs() < 1e-12);
+        // (t_{0.975, 8} + t_{0.8, 8}) se / mean SAC = 3.194894 / 102
+        assert!((g.detectable_percent.unwrap() - 100.0 * 3.194_894 / 102.0).abs() < 1e-4);
+        let (lo, hi) = g.percent_ci95.unwrap();
+        assert!(
+            lo < g.percent && g.percent < hi && lo > 5.0 && hi < 16.0,
+            "{lo} {hi}"
+        );
+        assert_eq!(g.verdict, "significant at 5 %");
+        assert!(gain("f1", &[], &sac).is_none());
     }
 
     #[test]

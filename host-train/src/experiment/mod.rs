@@ -111,6 +111,10 @@ pub struct BudgetSpec {
     pub final_episodes: usize,
     /// Moving-average window of the training curves, episodes.
     pub smooth: usize,
+    /// Only these variants, at `N = 20` with `seeds` seeds (`--variants`):
+    /// part of the grid at more seeds. `None` is the whole grid.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variants: Option<Vec<String>>,
 }
 
 impl Budget {
@@ -134,6 +138,7 @@ impl Budget {
                 eval_episodes: 2,
                 final_episodes: 10,
                 smooth: 2,
+                variants: None,
             },
             Budget::Standard => BudgetSpec {
                 episodes: 1_000,
@@ -145,6 +150,7 @@ impl Budget {
                 eval_episodes: 5,
                 final_episodes: 100,
                 smooth: 25,
+                variants: None,
             },
             Budget::Full => BudgetSpec {
                 episodes: 12_000,
@@ -156,6 +162,7 @@ impl Budget {
                 eval_episodes: 10,
                 final_episodes: 100,
                 smooth: 100,
+                variants: None,
             },
         }
     }
@@ -336,7 +343,7 @@ pub enum ExperimentError {
     },
     /// `DIR` holds another experiment.
     #[error(
-        "{dir}: holds a {found} experiment; give another --out or the same budget, setup and seeds"
+        "{dir}: holds a {found} experiment; give another --out or the same budget, setup, seeds and variants"
     )]
     Mismatch {
         /// The directory.
@@ -469,6 +476,13 @@ pub fn grid(spec: &BudgetSpec) -> Vec<Cell> {
             }
         }
     };
+    if let Some(vs) = &spec.variants {
+        for v in vs {
+            add(v, MAIN_N, spec.seeds);
+        }
+        cells.sort_by(|a, b| cost(&b.variant, b.n).total_cmp(&cost(&a.variant, a.n)));
+        return cells;
+    }
     for v in ALGORITHMS {
         add(v, MAIN_N, spec.seeds);
     }
@@ -487,14 +501,40 @@ pub fn grid(spec: &BudgetSpec) -> Vec<Cell> {
 
 impl Manifest {
     /// The grid of `budget` under `setup` on `scenario`; `seeds` replaces
-    /// the budget's seeds per cell (and caps the sweep's).
+    /// the budget's seeds per cell (and caps the sweep's); `variants`, where
+    /// given, keeps only those variants at `N = 20` (no sweep).
     pub fn new(
         budget: Budget,
         setup: Setup,
         scenario: Scenario,
         seeds: Option<usize>,
+        variants: Option<&[String]>,
     ) -> Result<Manifest, ExperimentError> {
         let mut spec = budget.spec();
+        if let Some(vs) = variants {
+            let known: Vec<&str> = ALGORITHMS
+                .iter()
+                .chain(ABLATION.iter().filter(|v| !ALGORITHMS.contains(v)))
+                .copied()
+                .collect();
+            if vs.is_empty() {
+                return Err(ExperimentError::Invalid {
+                    what: format!("--variants: give at least one of {}", known.join(", ")),
+                });
+            }
+            let mut kept: Vec<String> = Vec::new();
+            for v in vs {
+                if !known.contains(&v.as_str()) {
+                    return Err(ExperimentError::Invalid {
+                        what: format!("--variants {v}: allowed {}", known.join(", ")),
+                    });
+                }
+                if !kept.contains(v) {
+                    kept.push(v.clone());
+                }
+            }
+            spec.variants = Some(kept);
+        }
         if let Some(k) = seeds {
             if !(1..=100).contains(&k) {
                 return Err(ExperimentError::Invalid {
@@ -539,10 +579,14 @@ impl Manifest {
                 return Err(ExperimentError::Mismatch {
                     dir: dir.to_owned(),
                     found: format!(
-                        "{:?}/{:?} ({} seeds, {} cells)",
+                        "{:?}/{:?} ({} seeds{}, {} cells)",
                         found.budget,
                         found.setup,
                         found.spec.seeds,
+                        match &found.spec.variants {
+                            Some(vs) => format!(" of {}", vs.join(",")),
+                            None => String::new(),
+                        },
                         found.cells.len()
                     )
                     .to_lowercase(),
@@ -819,17 +863,102 @@ mod tests {
     }
 
     #[test]
+    fn variants_keep_part_of_the_grid_at_more_seeds() {
+        let vs = ["sac".to_string(), "sac-ppv".into(), "sac".into()];
+        let m = Manifest::new(
+            Budget::Standard,
+            Setup::Paper,
+            Scenario::default(),
+            Some(10),
+            Some(&vs),
+        )
+        .unwrap();
+        // duplicates dropped; 2 variants x 10 seeds, all at N = 20, SAC-PPV (dearer) first
+        assert_eq!(m.cells.len(), 20);
+        assert!(m.cells.iter().all(|c| c.n == MAIN_N));
+        assert!(m.cells[..10].iter().all(|c| c.variant == "sac-ppv"));
+        let seeds: Vec<u64> = m.cells[10..].iter().map(|c| c.seed).collect();
+        assert_eq!(seeds, (0..10).collect::<Vec<_>>());
+        assert_eq!(
+            m.spec.variants.as_deref(),
+            Some(&["sac".to_string(), "sac-ppv".into()][..])
+        );
+        // the whole grid's manifest has no `variants` key (older ones still read)
+        let whole = Manifest::new(
+            Budget::Smoke,
+            Setup::Recipe,
+            Scenario::default(),
+            None,
+            None,
+        )
+        .unwrap();
+        let json = serde_json::to_string(&whole).unwrap();
+        assert!(!json.contains("variants"));
+        assert_eq!(serde_json::from_str::<Manifest>(&json).unwrap(), whole);
+        // a subset in a directory of another subset is refused by name
+        let dir = std::env::temp_dir().join(format!("aerocharge-var-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        m.open(&dir).unwrap();
+        let other = Manifest::new(
+            Budget::Standard,
+            Setup::Paper,
+            Scenario::default(),
+            Some(10),
+            Some(&["sac".to_string()]),
+        )
+        .unwrap();
+        let e = other.open(&dir).unwrap_err().to_string();
+        assert!(e.contains("(10 seeds of sac,sac-ppv, 20 cells)"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+        for bad in [vec![], vec!["sac".to_string(), "dqn".into()]] {
+            let e = Manifest::new(
+                Budget::Smoke,
+                Setup::Recipe,
+                Scenario::default(),
+                None,
+                Some(&bad),
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(
+                e.contains("--variants") && e.contains("sac-ppv, sac, td3"),
+                "{e}"
+            );
+        }
+    }
+
+    #[test]
     fn manifest_refuses_another_grid_in_the_same_dir() {
         let dir = std::env::temp_dir().join(format!("aerocharge-exp-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let m = Manifest::new(Budget::Smoke, Setup::Recipe, Scenario::default(), None).unwrap();
+        let m = Manifest::new(
+            Budget::Smoke,
+            Setup::Recipe,
+            Scenario::default(),
+            None,
+            None,
+        )
+        .unwrap();
         m.open(&dir).unwrap();
         m.open(&dir).unwrap();
-        let other =
-            Manifest::new(Budget::Smoke, Setup::Recipe, Scenario::default(), Some(3)).unwrap();
+        let other = Manifest::new(
+            Budget::Smoke,
+            Setup::Recipe,
+            Scenario::default(),
+            Some(3),
+            None,
+        )
+        .unwrap();
         let e = other.open(&dir).unwrap_err().to_string();
         assert!(e.contains("smoke/recipe (2 seeds"), "{e}");
-        assert!(Manifest::new(Budget::Smoke, Setup::Recipe, Scenario::default(), Some(0)).is_err());
+        assert!(Manifest::new(
+            Budget::Smoke,
+            Setup::Recipe,
+            Scenario::default(),
+            Some(0),
+            None
+        )
+        .is_err());
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -841,7 +970,14 @@ mod tests {
         // straight through in another directory
         let root = std::env::temp_dir().join(format!("aerocharge-int-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
-        let m = Manifest::new(Budget::Smoke, Setup::Recipe, Scenario::default(), None).unwrap();
+        let m = Manifest::new(
+            Budget::Smoke,
+            Setup::Recipe,
+            Scenario::default(),
+            None,
+            None,
+        )
+        .unwrap();
         let cell = &m.cells[0];
         let (cut, whole) = (root.join("cut"), root.join("whole"));
         for d in [&cut, &whole] {

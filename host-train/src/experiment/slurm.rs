@@ -267,6 +267,7 @@ mod tests {
             Setup::Recipe,
             aerocharge_core::Scenario::default(),
             None,
+            None,
         )
         .unwrap();
         let speed = Speed {
@@ -304,6 +305,7 @@ mod tests {
             Setup::Recipe,
             aerocharge_core::Scenario::default(),
             None,
+            None,
         )
         .unwrap();
         assert_eq!(time_limit_s(&smoke, &speed, 120), 600.0);
@@ -318,6 +320,7 @@ mod tests {
             Budget::Smoke,
             Setup::Recipe,
             aerocharge_core::Scenario::default(),
+            None,
             None,
         )
         .unwrap();
