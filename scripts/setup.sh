@@ -34,3 +34,9 @@ if ! .venv/bin/python -c "import pymavlink" >/dev/null 2>&1; then
     python3 -m venv .venv
     .venv/bin/pip install -q pymavlink==2.4.50
 fi
+
+# The Python package's build and test tools (python/: maturin builds the
+# extension; its tests run Gymnasium's checker under pytest).
+if ! .venv/bin/python -c "import gymnasium, numpy, pytest, maturin" >/dev/null 2>&1; then
+    .venv/bin/pip install -q maturin==1.16.0 numpy==2.2.6 gymnasium==1.2.2 pytest==8.4.2
+fi

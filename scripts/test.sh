@@ -26,3 +26,8 @@ else
     echo "test.sh: not root and no password-less sudo: the Slurm tests run without a cluster" >&2
 fi
 cargo test --workspace "$@"
+# The Python package (python/): a dev build into .venv, which shares every
+# crate `cargo test` just compiled (the test profile is the dev profile), then
+# its pytest suite against the CLI built above.
+VIRTUAL_ENV="$PWD/.venv" .venv/bin/maturin develop -q -m python/Cargo.toml
+AEROCHARGE_BIN="$PWD/target/debug/aerocharge" .venv/bin/python -m pytest -q python/tests

@@ -71,6 +71,12 @@ pub enum ExperimentCommand {
         /// Experiment directory.
         dir: PathBuf,
     },
+    /// Measure every finished cell's policy again and rewrite its final.json
+    /// with every measure this build records (cells from an older build).
+    Remeasure {
+        /// Experiment directory.
+        dir: PathBuf,
+    },
     /// Which cells are finished, running (a checkpoint written lately), stalled or not started.
     Status {
         /// Experiment directory.
@@ -248,6 +254,19 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
             println!("{}", cell_line(&r, index + 1, m.cells.len()));
         }
         ExperimentCommand::Status { dir, stale_s } => status(&dir, stale_s)?,
+        ExperimentCommand::Remeasure { dir } => {
+            let m = Manifest::read(&dir)?;
+            let b = episode_bar(m.cells.len() as u64);
+            let mut done = 0;
+            for c in &m.cells {
+                if experiment::remeasure(&dir, &m, c)? {
+                    done += 1;
+                }
+                b.inc(1);
+            }
+            b.finish_and_clear();
+            eprintln!("{done} finished cells of {} measured again", m.cells.len());
+        }
         ExperimentCommand::Plot { dir } => draw(&dir, false)?,
         ExperimentCommand::Collect { dir } => draw(&dir, true)?,
     }

@@ -724,30 +724,62 @@ fn measure(
     ck: &Checkpoint,
     episodes: usize,
 ) -> Result<CellResult, ExperimentError> {
-    let path = cdir.join("policy.bin");
-    let blob = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
-    let wrap = |error: TrainError| ExperimentError::Cell {
-        cell: cell.id(),
-        error,
-    };
-    let mut p = KernelPolicy::new(&blob, &ck.scenario).map_err(|e| wrap(e.into()))?;
-    let e = evaluate(
-        &ck.scenario,
-        &cell.id(),
-        &mut p,
-        episodes,
-        FINAL_SEED,
-        || {},
-    )
-    .map_err(|e| wrap(e.into()))?;
+    let mean = measure_policy(cdir, cell, &ck.scenario, episodes)?;
     Ok(CellResult {
         cell: cell.clone(),
         episodes: ck.episodes_done,
         steps: ck.steps,
         train_wall_s: ck.wall_s,
         eval_episodes: episodes,
-        mean: FinalMetrics::of(&e.episodes),
+        mean,
     })
+}
+
+/// The final evaluation of the cell's `policy.bin` in `cdir` on `scenario`:
+/// `episodes` episodes from [`FINAL_SEED`] through the kernel.
+fn measure_policy(
+    cdir: &Path,
+    cell: &Cell,
+    scenario: &Scenario,
+    episodes: usize,
+) -> Result<FinalMetrics, ExperimentError> {
+    let path = cdir.join("policy.bin");
+    let blob = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
+    let wrap = |error: TrainError| ExperimentError::Cell {
+        cell: cell.id(),
+        error,
+    };
+    let mut p = KernelPolicy::new(&blob, scenario).map_err(|e| wrap(e.into()))?;
+    let e = evaluate(scenario, &cell.id(), &mut p, episodes, FINAL_SEED, || {})
+        .map_err(|e| wrap(e.into()))?;
+    Ok(FinalMetrics::of(&e.episodes))
+}
+
+/// Measures a finished cell's `policy.bin` again, as [`run_cell`] does, and
+/// rewrites its `final.json` with every measure this build records (a cell
+/// written by an older build lacks the operator's); the training figures
+/// (episodes, steps, wall time) are kept. `Ok(false)` where the cell is not
+/// finished. Training is deterministic, so a cell copied from another
+/// experiment of the same budget, setup and seed is this cell.
+pub fn remeasure(dir: &Path, m: &Manifest, cell: &Cell) -> Result<bool, ExperimentError> {
+    if cell_state(dir, cell) != CellState::Finished {
+        return Ok(false);
+    }
+    let old = read_result(dir, cell)?;
+    let cdir = Manifest::cell_dir(dir, cell);
+    let scenario = cell_scenario(&m.scenario, m.setup, cell.n);
+    let mean = measure_policy(&cdir, cell, &scenario, m.spec.final_episodes)?;
+    let result = CellResult {
+        eval_episodes: m.spec.final_episodes,
+        mean,
+        ..old
+    };
+    let path = cdir.join("final.json");
+    let tmp = cdir.join("final.json.tmp");
+    let text = serde_json::to_string_pretty(&result).expect("a result serialises");
+    std::fs::write(&tmp, text).map_err(|e| io_err(&tmp, e))?;
+    std::fs::rename(&tmp, &path).map_err(|e| io_err(&path, e))?;
+    Ok(true)
 }
 
 /// Runs every unfinished cell of `m` in `dir` on `jobs` worker threads,

@@ -1,0 +1,797 @@
+//! `aerocharge._core`: the Rust half of the Python package.
+//!
+//! Thin bindings, no model code: [`aerocharge_core::Env`] stepped one slot
+//! per call ([`Core`]) or a batch of them per call into NumPy arrays the
+//! caller preallocated ([`VectorCore`]); the `no_std` policy kernel on a
+//! float or int8 blob ([`Policy`]); and `aerocharge evaluate` itself
+//! ([`evaluate`]). The Gymnasium classes (`aerocharge.Env`,
+//! `aerocharge.VectorEnv`) are Python, in `aerocharge/__init__.py`, over
+//! these.
+//!
+//! Every error reaches Python as an exception with the message the CLI
+//! prints (the field and its allowed range for a scenario, the expected
+//! shape for an action): `ValueError` for bad input, `RuntimeError` for a
+//! step after the episode's end. Nothing here panics on what Python hands
+//! it.
+
+use std::path::Path;
+
+use aerocharge_core::{Env, EpisodeMetrics, ObservationMode, Scenario, SlotInfo, OBS_MAX};
+use aerocharge_train::evaluate::{self as eval, Evaluation};
+use aerocharge_train::export::KernelPolicy;
+use aerocharge_train::policy::{baseline, Policy as BaselinePolicy, BASELINES};
+use aerocharge_train::scenario_file;
+use numpy::ndarray::{ArrayView1, ArrayViewMut1};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1,
+    PyReadwriteArray2, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+/// `ValueError` with `msg`.
+fn value_error(msg: impl ToString) -> PyErr {
+    PyValueError::new_err(msg.to_string())
+}
+
+/// A scenario from TOML text (`None`: docs/model.md's defaults), validated
+/// as `aerocharge` validates a file; `source` names it in errors.
+fn parse_scenario(toml: Option<&str>, source: &str) -> PyResult<Scenario> {
+    match toml {
+        None => Ok(Scenario::default()),
+        Some(text) => scenario_file::parse(text, Path::new(source)).map_err(value_error),
+    }
+}
+
+/// The observation's bounds for `scenario`, entry by entry
+/// (docs/model.md "MDP"): positions normalised by the area, in `[0, 1]`;
+/// `ego` offsets `(x_i - x) / w` in `[-1, 1]`; backlogs over `Q_max` and
+/// the fraction of the episode left in `[0, 1]`.
+fn observation_bounds(s: &Scenario) -> (Vec<f32>, Vec<f32>) {
+    let (n, len) = (s.n_sensors, s.observation_len());
+    let mut lo = vec![0.0f32; len];
+    let hi = vec![1.0f32; len];
+    if s.observation == ObservationMode::Ego {
+        for k in 0..n {
+            lo[3 + 3 * k] = -1.0;
+            lo[4 + 3 * k] = -1.0;
+        }
+    }
+    (lo, hi)
+}
+
+/// The mode's name as the scenario file spells it.
+fn mode_name(m: ObservationMode) -> &'static str {
+    match m {
+        ObservationMode::Paper => "paper",
+        ObservationMode::Extended => "extended",
+        ObservationMode::Ego => "ego",
+    }
+}
+
+/// A JSON value as the Python object `json.loads` would give.
+fn to_py<'py>(py: Python<'py>, v: &serde_json::Value) -> PyResult<Bound<'py, PyAny>> {
+    use serde_json::Value as J;
+    Ok(match v {
+        J::Null => py.None().into_bound(py),
+        J::Bool(b) => b.into_pyobject(py)?.to_owned().into_any(),
+        J::Number(x) => match (x.as_u64(), x.as_i64()) {
+            (Some(u), _) => u.into_pyobject(py)?.into_any(),
+            (_, Some(i)) => i.into_pyobject(py)?.into_any(),
+            _ => x.as_f64().unwrap_or(f64::NAN).into_pyobject(py)?.into_any(),
+        },
+        J::String(s) => s.into_pyobject(py)?.into_any(),
+        J::Array(xs) => {
+            let l = PyList::empty(py);
+            for x in xs {
+                l.append(to_py(py, x)?)?;
+            }
+            l.into_any()
+        }
+        J::Object(m) => {
+            let d = PyDict::new(py);
+            for (k, x) in m {
+                d.set_item(k, to_py(py, x)?)?;
+            }
+            d.into_any()
+        }
+    })
+}
+
+/// An episode's measures under the names of `aerocharge evaluate --out`;
+/// without `bound` the upper bound's two keys are left out (not computed).
+fn metrics_dict<'py>(
+    py: Python<'py>,
+    m: &EpisodeMetrics,
+    bound: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let mut v = serde_json::to_value(m).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    if !bound {
+        if let Some(o) = v.as_object_mut() {
+            o.remove("data_bound_bits");
+            o.remove("bound_fraction");
+        }
+    }
+    to_py(py, &v)
+}
+
+/// The slot's measures for Gymnasium's `info`.
+fn slot_dict<'py>(py: Python<'py>, s: &SlotInfo, n: usize) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("slot", s.t)?;
+    d.set_item("data_bits", s.data_total_bits)?;
+    d.set_item("data_bits_per_bls", s.data_bits[..n].to_vec())?;
+    d.set_item("fair_data_bits", s.fair_data_bits)?;
+    d.set_item("jain", s.jain)?;
+    d.set_item("energy_j", s.energy_propulsion_j + s.energy_charging_j)?;
+    d.set_item("energy_propulsion_j", s.energy_propulsion_j)?;
+    d.set_item("energy_charging_j", s.energy_charging_j)?;
+    d.set_item("lost_bits", s.lost_bits)?;
+    d.set_item("p_u_w", s.p_u_w)?;
+    d.set_item("position_m", (s.position_m[0], s.position_m[1]))?;
+    d.set_item("border_hit", s.border_hit)?;
+    Ok(d)
+}
+
+/// An action from anything NumPy can read as three numbers: a float32
+/// array is read in place, anything else through `float()` of each entry.
+fn action_of(a: &Bound<'_, PyAny>) -> PyResult<[f32; 3]> {
+    if let Ok(arr) = a.cast::<PyArray1<f32>>() {
+        if arr.len() != 3 {
+            return Err(value_error(format!(
+                "action: expected shape (3,), got ({},)",
+                arr.len()
+            )));
+        }
+        // element reads: no borrow of the whole array to register
+        let get = |i: usize| arr.get_owned([i]).unwrap_or(f32::NAN);
+        return finite([get(0), get(1), get(2)]);
+    }
+    let seq: Vec<f64> = a.extract().map_err(|_| {
+        value_error("action: expected 3 numbers (a float array of shape (3,))".to_string())
+    })?;
+    if seq.len() != 3 {
+        return Err(value_error(format!(
+            "action: expected shape (3,), got ({},)",
+            seq.len()
+        )));
+    }
+    finite([seq[0] as f32, seq[1] as f32, seq[2] as f32])
+}
+
+/// Refuses a NaN or infinite action component by index.
+fn finite(u: [f32; 3]) -> PyResult<[f32; 3]> {
+    match u.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(value_error(format!(
+            "action[{i}] = {}: allowed a finite number (values outside [-1, 1] are clamped)",
+            u[i]
+        ))),
+        None => Ok(u),
+    }
+}
+
+/// What [`Core::step`] returns: observation, reward, truncated, info.
+type Stepped1<'py> = (Bound<'py, PyArray1<f32>>, f32, bool, Bound<'py, PyDict>);
+
+/// One environment: `reset` and `step` as Gymnasium calls them, the
+/// episode seed chosen by the Python side.
+#[pyclass(module = "aerocharge._core")]
+pub struct Core {
+    env: Env,
+    obs: [f32; OBS_MAX],
+    /// Score the upper bound at each episode's end (milliseconds each).
+    bound: bool,
+}
+
+impl Core {
+    fn observation<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let n = self
+            .env
+            .observe(&mut self.obs)
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        Ok(PyArray1::from_slice(py, &self.obs[..n]))
+    }
+}
+
+#[pymethods]
+impl Core {
+    /// `Core(toml=None, source="<scenario>", bound=False)`: the scenario as
+    /// TOML text; `bound` scores the upper bound of the collectable data at
+    /// each episode's end, as `evaluate` does (a few milliseconds).
+    #[new]
+    #[pyo3(signature = (toml=None, source="<scenario>", bound=false))]
+    fn new(toml: Option<&str>, source: &str, bound: bool) -> PyResult<Self> {
+        let s = parse_scenario(toml, source)?;
+        Ok(Core {
+            env: Env::new(s).map_err(value_error)?,
+            obs: [0.0; OBS_MAX],
+            bound,
+        })
+    }
+
+    /// The effective scenario as TOML (every default and the drawn BLS
+    /// positions spelled out), as `aerocharge scenario` prints it.
+    fn scenario_toml(&self) -> PyResult<String> {
+        let s = scenario_file::with_drawn_sensors(self.env.scenario()).map_err(value_error)?;
+        Ok(scenario_file::to_toml(&s))
+    }
+
+    /// `(low, high)` of the observation, entry by entry.
+    fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {
+        observation_bounds(self.env.scenario())
+    }
+
+    /// `paper`, `extended` or `ego`.
+    #[getter]
+    fn observation_mode(&self) -> &'static str {
+        mode_name(self.env.scenario().observation)
+    }
+
+    /// Slots per episode `T`.
+    #[getter]
+    fn slots(&self) -> u32 {
+        self.env.scenario().slots
+    }
+
+    /// Number of BLSs `N`.
+    #[getter]
+    fn n_sensors(&self) -> usize {
+        self.env.scenario().n_sensors
+    }
+
+    /// BLS positions, m, this episode.
+    fn sensors(&self) -> Vec<(f32, f32)> {
+        self.env.sensors().iter().map(|s| (s[0], s[1])).collect()
+    }
+
+    /// UAV position, m.
+    fn position(&self) -> (f32, f32) {
+        let [x, y] = self.env.position();
+        (x, y)
+    }
+
+    /// Starts the episode of `seed` and returns its first observation.
+    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        self.env.reset(seed);
+        self.observation(py)
+    }
+
+    /// One slot: `(observation, reward, truncated, info)`; after slot `T`
+    /// `truncated` is true and `info["episode"]` holds the episode's
+    /// measures (the upper bound of the collectable data included, as
+    /// `evaluate` scores it).
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &Bound<'py, PyAny>,
+    ) -> PyResult<Stepped1<'py>> {
+        let u = action_of(action)?;
+        let out = self.env.step(u).map_err(|e| match e {
+            aerocharge_core::EnvError::EpisodeOver => PyRuntimeError::new_err(
+                "step after the episode's last slot: call reset() first".to_string(),
+            ),
+            e => value_error(e),
+        })?;
+        let info = slot_dict(py, self.env.last_slot(), self.env.scenario().n_sensors)?;
+        if out.done {
+            if self.bound {
+                self.env.score_bound();
+            }
+            info.set_item("episode", metrics_dict(py, self.env.metrics(), self.bound)?)?;
+        }
+        Ok((self.observation(py)?, out.reward, out.done, info))
+    }
+
+    /// The episode's measures so far (after the last slot: with the bound).
+    fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let scored = self.bound && self.env.is_done();
+        metrics_dict(py, self.env.metrics(), scored)
+    }
+}
+
+/// `num_envs` environments stepped in one call, with Gymnasium's
+/// next-step autoreset: an env whose episode ended at the last call is reset
+/// by this one (its action ignored, reward 0, neither flag set).
+#[pyclass(module = "aerocharge._core")]
+pub struct VectorCore {
+    envs: Vec<Env>,
+    /// The next episode seed of each env, and the stride between its seeds.
+    next_seed: Vec<u64>,
+    stride: u64,
+    /// Envs that ended their episode at the last step.
+    ended: Vec<bool>,
+    threads: usize,
+    bound: bool,
+}
+
+impl VectorCore {
+    fn observe_all(envs: &[Env], mut obs: numpy::ndarray::ArrayViewMut2<'_, f32>) -> PyResult<()> {
+        let mut buf = [0.0f32; OBS_MAX];
+        for (i, e) in envs.iter().enumerate() {
+            let n = e
+                .observe(&mut buf)
+                .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+            for (o, b) in obs.row_mut(i).iter_mut().zip(&buf[..n]) {
+                *o = *b;
+            }
+        }
+        Ok(())
+    }
+
+    fn check_rows(what: &str, got: &[usize], want: &[usize]) -> PyResult<()> {
+        if got != want {
+            return Err(value_error(format!(
+                "{what}: expected shape {want:?}, got {got:?}"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// What one env's step left for the caller.
+#[derive(Clone, Copy, Default)]
+struct Stepped {
+    reward: f32,
+    done: bool,
+    reset: bool,
+    error: Option<usize>,
+}
+
+/// Steps (or resets) one env into its observation row.
+fn step_one(
+    env: &mut Env,
+    ended: &mut bool,
+    next_seed: &mut u64,
+    (stride, bound): (u64, bool),
+    u: ArrayView1<'_, f32>,
+    mut obs: ArrayViewMut1<'_, f32>,
+) -> Stepped {
+    let mut r = Stepped::default();
+    if *ended {
+        env.reset(*next_seed);
+        *next_seed = next_seed.wrapping_add(stride);
+        *ended = false;
+        r.reset = true;
+    } else {
+        let a = [u[0], u[1], u[2]];
+        if let Some(i) = a.iter().position(|x| !x.is_finite()) {
+            r.error = Some(i);
+            return r;
+        }
+        match env.step(a) {
+            Ok(out) => {
+                r.reward = out.reward;
+                r.done = out.done;
+                if out.done {
+                    if bound {
+                        env.score_bound();
+                    }
+                    *ended = true;
+                }
+            }
+            Err(_) => r.error = Some(3),
+        }
+    }
+    let mut buf = [0.0f32; OBS_MAX];
+    if let Ok(n) = env.observe(&mut buf) {
+        for (o, b) in obs.iter_mut().zip(&buf[..n]) {
+            *o = *b;
+        }
+    }
+    r
+}
+
+#[pymethods]
+impl VectorCore {
+    /// `VectorCore(num_envs, toml=None, source="<scenario>", threads=1,
+    /// bound=False)`.
+    #[new]
+    #[pyo3(signature = (num_envs, toml=None, source="<scenario>", threads=1, bound=false))]
+    fn new(
+        num_envs: usize,
+        toml: Option<&str>,
+        source: &str,
+        threads: usize,
+        bound: bool,
+    ) -> PyResult<Self> {
+        if !(1..=65_536).contains(&num_envs) {
+            return Err(value_error(format!(
+                "num_envs = {num_envs}: allowed 1..=65536"
+            )));
+        }
+        if !(1..=256).contains(&threads) {
+            return Err(value_error(format!("threads = {threads}: allowed 1..=256")));
+        }
+        let s = parse_scenario(toml, source)?;
+        let env = Env::new(s).map_err(value_error)?;
+        Ok(VectorCore {
+            envs: vec![env; num_envs],
+            next_seed: (0..num_envs as u64).collect(),
+            stride: num_envs as u64,
+            ended: vec![false; num_envs],
+            threads,
+            bound,
+        })
+    }
+
+    /// Resets every env, env `i` to the episode of `seed + i` (its later
+    /// episodes: `seed + i + k num_envs`), into `obs` of shape
+    /// `(num_envs, obs_len)`.
+    fn reset(&mut self, seed: u64, mut obs: PyReadwriteArray2<'_, f32>) -> PyResult<()> {
+        let k = self.envs.len();
+        let len = self.envs[0].scenario().observation_len();
+        Self::check_rows("obs", obs.shape(), &[k, len])?;
+        for (i, e) in self.envs.iter_mut().enumerate() {
+            let s = seed.wrapping_add(i as u64);
+            e.reset(s);
+            self.next_seed[i] = s.wrapping_add(self.stride);
+            self.ended[i] = false;
+        }
+        Self::observe_all(&self.envs, obs.as_array_mut())
+    }
+
+    /// Steps every env with its row of `actions` `(num_envs, 3)`, writing
+    /// `obs`, `rewards`, `truncated` and `autoreset` (the envs this call
+    /// reset) in place. A NaN or infinite action is refused before any env
+    /// moves. Returns the envs whose episode ended, for their `info`.
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        actions: PyReadonlyArray2<'_, f32>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        mut rewards: PyReadwriteArray1<'_, f32>,
+        mut truncated: PyReadwriteArray1<'_, bool>,
+        mut autoreset: PyReadwriteArray1<'_, bool>,
+    ) -> PyResult<Vec<usize>> {
+        let k = self.envs.len();
+        let len = self.envs[0].scenario().observation_len();
+        Self::check_rows("actions", actions.shape(), &[k, 3])?;
+        Self::check_rows("obs", obs.shape(), &[k, len])?;
+        Self::check_rows("rewards", rewards.shape(), &[k])?;
+        Self::check_rows("truncated", truncated.shape(), &[k])?;
+        Self::check_rows("autoreset", autoreset.shape(), &[k])?;
+        let u = actions.as_array();
+        // refuse before anything moves: the batch stays consistent
+        for (i, row) in u.outer_iter().enumerate() {
+            if self.ended[i] {
+                continue;
+            }
+            if let Some(j) = row.iter().position(|x| !x.is_finite()) {
+                return Err(value_error(format!(
+                    "actions[{i}, {j}] = {}: allowed a finite number (values outside [-1, 1] are clamped)",
+                    row[j]
+                )));
+            }
+        }
+        let mut obs_v = obs.as_array_mut();
+        let mut out = vec![Stepped::default(); k];
+        let stride = (self.stride, self.bound);
+        let work = |envs: &mut [Env],
+                    ended: &mut [bool],
+                    seeds: &mut [u64],
+                    u: numpy::ndarray::ArrayView2<'_, f32>,
+                    mut o: numpy::ndarray::ArrayViewMut2<'_, f32>,
+                    res: &mut [Stepped]| {
+            for i in 0..envs.len() {
+                res[i] = step_one(
+                    &mut envs[i],
+                    &mut ended[i],
+                    &mut seeds[i],
+                    stride,
+                    u.row(i),
+                    o.row_mut(i),
+                );
+            }
+        };
+        if self.threads <= 1 || k < 2 * self.threads {
+            work(
+                &mut self.envs,
+                &mut self.ended,
+                &mut self.next_seed,
+                u,
+                obs_v.view_mut(),
+                &mut out,
+            );
+        } else {
+            let chunk = k.div_ceil(self.threads);
+            let envs = &mut self.envs;
+            let ended = &mut self.ended;
+            let seeds = &mut self.next_seed;
+            py.detach(|| {
+                rayon::scope(|s| {
+                    let mut envs = envs.chunks_mut(chunk);
+                    let mut ended = ended.chunks_mut(chunk);
+                    let mut seeds = seeds.chunks_mut(chunk);
+                    let mut res = out.chunks_mut(chunk);
+                    let mut o = obs_v.view_mut();
+                    let mut start = 0;
+                    while let (Some(e), Some(d), Some(sd), Some(r)) =
+                        (envs.next(), ended.next(), seeds.next(), res.next())
+                    {
+                        let m = e.len();
+                        let (head, tail) = o.split_at(numpy::ndarray::Axis(0), m);
+                        o = tail;
+                        let uu = u.slice(numpy::ndarray::s![start..start + m, ..]);
+                        start += m;
+                        s.spawn(move |_| work(e, d, sd, uu, head, r));
+                    }
+                })
+            });
+        }
+        let mut rw = rewards.as_array_mut();
+        let mut tr = truncated.as_array_mut();
+        let mut ar = autoreset.as_array_mut();
+        let mut done = Vec::new();
+        for (i, r) in out.iter().enumerate() {
+            if r.error.is_some() {
+                return Err(PyRuntimeError::new_err(format!(
+                    "env {i}: the step was refused"
+                )));
+            }
+            rw[i] = r.reward;
+            tr[i] = r.done;
+            ar[i] = r.reset;
+            if r.done {
+                done.push(i);
+            }
+        }
+        Ok(done)
+    }
+
+    /// The last slot's measures of env `i` (`info` of a single env).
+    fn slot_info<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
+        let e = self
+            .envs
+            .get(i)
+            .ok_or_else(|| value_error(format!("env {i}: allowed 0..{}", self.envs.len())))?;
+        slot_dict(py, e.last_slot(), e.scenario().n_sensors)
+    }
+
+    /// The episode's measures of env `i`.
+    fn metrics<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyAny>> {
+        let e = self
+            .envs
+            .get(i)
+            .ok_or_else(|| value_error(format!("env {i}: allowed 0..{}", self.envs.len())))?;
+        metrics_dict(py, e.metrics(), self.bound && e.is_done())
+    }
+}
+
+/// The policy kernel (`aerocharge_core::kernel`, the code a flight
+/// controller runs) on a float or int8 weight blob.
+#[pyclass(module = "aerocharge._core")]
+pub struct Policy {
+    blob: Vec<u8>,
+    obs_dim: usize,
+    observation: ObservationMode,
+    q8: bool,
+}
+
+impl Policy {
+    /// The kernel over the blob, checked against `scenario` where given.
+    fn kernel(&self, scenario: &Scenario) -> PyResult<KernelPolicy<'_>> {
+        KernelPolicy::new(&self.blob, scenario).map_err(value_error)
+    }
+
+    /// A scenario whose observation the blob reads (for `act` alone).
+    fn own_scenario(&self) -> PyResult<Scenario> {
+        let n = match self.observation {
+            ObservationMode::Paper => (self.obs_dim.saturating_sub(2)) / 2,
+            _ => (self.obs_dim.saturating_sub(3)) / 3,
+        };
+        let s = Scenario {
+            n_sensors: n,
+            observation: self.observation,
+            ..Scenario::default()
+        };
+        s.validate().map_err(value_error)?;
+        Ok(s)
+    }
+}
+
+#[pymethods]
+impl Policy {
+    /// `Policy(blob, source="<blob>")`: checks the blob (magic, sizes,
+    /// checksum) before anything runs.
+    #[new]
+    #[pyo3(signature = (blob, source="<blob>"))]
+    fn new(blob: Vec<u8>, source: &str) -> PyResult<Self> {
+        let k = aerocharge_core::kernel::Kernel::from_bytes(&blob)
+            .map_err(|e| value_error(format!("{source}: {e}")))?;
+        let h = k.header().clone();
+        let q8 = k.is_q8();
+        Ok(Policy {
+            obs_dim: usize::from(h.obs_dim),
+            observation: h.observation,
+            q8,
+            blob,
+        })
+    }
+
+    /// Refuses a scenario whose observation the blob was not trained for.
+    #[pyo3(signature = (toml=None, source="<scenario>"))]
+    fn check(&self, toml: Option<&str>, source: &str) -> PyResult<()> {
+        let s = parse_scenario(toml, source)?;
+        self.kernel(&s).map(|_| ())
+    }
+
+    /// Observation length the blob reads.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// `paper`, `extended` or `ego`.
+    #[getter]
+    fn observation_mode(&self) -> &'static str {
+        mode_name(self.observation)
+    }
+
+    /// True for an int8 blob.
+    #[getter]
+    fn quantized(&self) -> bool {
+        self.q8
+    }
+
+    /// The action `tanh(mean)` of one observation `(obs_dim,)` -> `(3,)`.
+    fn act_one<'py>(
+        &self,
+        py: Python<'py>,
+        obs: PyReadonlyArray1<'py, f32>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let s = self.own_scenario()?;
+        let mut k = self.kernel(&s)?;
+        let o = obs.as_array();
+        let v: Vec<f32> = o.iter().copied().collect();
+        let u = k.act_obs(&v).map_err(value_error)?;
+        Ok(PyArray1::from_slice(py, &u))
+    }
+
+    /// The actions of a batch `(B, obs_dim)` -> `(B, 3)`.
+    fn act_batch<'py>(
+        &self,
+        py: Python<'py>,
+        obs: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let s = self.own_scenario()?;
+        let mut k = self.kernel(&s)?;
+        let o = obs.as_array();
+        let mut out = Vec::with_capacity(o.nrows());
+        let mut row = vec![0.0f32; o.ncols()];
+        for (i, r) in o.outer_iter().enumerate() {
+            for (d, x) in row.iter_mut().zip(r.iter()) {
+                *d = *x;
+            }
+            let u = k
+                .act_obs(&row)
+                .map_err(|e| value_error(format!("obs[{i}]: {e}")))?;
+            out.push(u.to_vec());
+        }
+        PyArray2::from_vec2(py, &out).map_err(value_error)
+    }
+}
+
+/// A policy Python hands `evaluate`: a callable of the observation.
+struct Callable<'py> {
+    f: Bound<'py, PyAny>,
+    obs: [f32; OBS_MAX],
+    error: Option<PyErr>,
+}
+
+impl BaselinePolicy for Callable<'_> {
+    fn reset(&mut self, _env: &Env, _seed: u64) {}
+
+    fn act(&mut self, env: &Env) -> [f32; 3] {
+        if self.error.is_some() {
+            return [f32::NAN; 3];
+        }
+        let r = env
+            .observe(&mut self.obs)
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))
+            .and_then(|n| {
+                let py = self.f.py();
+                let o = PyArray1::from_slice(py, &self.obs[..n]);
+                let a = self.f.call1((o,))?;
+                let np = py.import("numpy")?;
+                let a = np.call_method1("asarray", (a, "float32"))?;
+                action_of(&a.call_method1("reshape", (-1,))?)
+            });
+        match r {
+            Ok(u) => u,
+            Err(e) => {
+                // a NaN action stops the episode; the error is raised after
+                self.error = Some(e);
+                [f32::NAN; 3]
+            }
+        }
+    }
+}
+
+/// `evaluate(policy, episodes, toml, source, seed)`: what
+/// `aerocharge evaluate --out` writes, as JSON text. `policy` is a baseline
+/// name, a [`Policy`] or a callable of the observation.
+#[pyfunction]
+#[pyo3(signature = (policy, episodes=100, toml=None, source="<scenario>", seed=0, name=None))]
+fn evaluate(
+    policy: &Bound<'_, PyAny>,
+    episodes: usize,
+    toml: Option<&str>,
+    source: &str,
+    seed: u64,
+    name: Option<String>,
+) -> PyResult<String> {
+    if !(1..=1_000_000).contains(&episodes) {
+        return Err(value_error(format!(
+            "episodes = {episodes}: allowed 1..=1000000"
+        )));
+    }
+    let s = parse_scenario(toml, source)?;
+    let run = |p: &mut dyn BaselinePolicy, name: &str| -> PyResult<Evaluation> {
+        eval::evaluate(&s, name, p, episodes, seed, || {}).map_err(value_error)
+    };
+    let e = if let Ok(n) = policy.extract::<String>() {
+        let Some(mut b) = baseline(&n) else {
+            return Err(value_error(format!(
+                "policy {n:?}: allowed a baseline ({}), an aerocharge.Policy or a callable",
+                BASELINES.join(", ")
+            )));
+        };
+        run(b.as_mut(), name.as_deref().unwrap_or(&n))?
+    } else if let Ok(p) = policy.cast::<Policy>() {
+        let p = p.borrow();
+        let mut k = p.kernel(&s)?;
+        run(&mut k, name.as_deref().unwrap_or("policy"))?
+    } else if policy.is_callable() {
+        let mut c = Callable {
+            f: policy.clone(),
+            obs: [0.0; OBS_MAX],
+            error: None,
+        };
+        let r = run(&mut c, name.as_deref().unwrap_or("callable"));
+        if let Some(e) = c.error {
+            return Err(e);
+        }
+        r?
+    } else {
+        return Err(value_error(
+            "policy: allowed a baseline name, an aerocharge.Policy or a callable",
+        ));
+    };
+    serde_json::to_string(&e).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// `base` TOML with the keys of `overrides` TOML replacing its own, as TOML.
+#[pyfunction]
+#[pyo3(signature = (base, overrides, source="<scenario>"))]
+fn merge_toml(base: &str, overrides: &str, source: &str) -> PyResult<String> {
+    let parse = |text: &str, what: &str| {
+        text.parse::<toml::Table>()
+            .map_err(|e| value_error(format!("{what}: {}", e.message().trim())))
+    };
+    let mut t = parse(base, source)?;
+    for (k, v) in parse(overrides, "overrides")? {
+        t.insert(k, v);
+    }
+    Ok(t.to_string())
+}
+
+/// The baselines' names.
+#[pyfunction]
+fn baselines() -> Vec<&'static str> {
+    BASELINES.to_vec()
+}
+
+/// The module.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Core>()?;
+    m.add_class::<VectorCore>()?;
+    m.add_class::<Policy>()?;
+    m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(baselines, m)?)?;
+    m.add_function(wrap_pyfunction!(merge_toml, m)?)?;
+    m.add("OBS_MAX", OBS_MAX)?;
+    Ok(())
+}

@@ -1,0 +1,117 @@
+"""aerocharge.Policy (the no_std kernel) and aerocharge.evaluate against the
+CLI's `evaluate --out` JSON, and every bad blob refused by name."""
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+import aerocharge
+
+
+def _cli_eval(cli, root, policy, episodes, scenario, tmp_path):
+    out = tmp_path / "e.json"
+    cmd = [str(cli), "evaluate", "--policy", policy, "--episodes", str(episodes), "--out", str(out)]
+    if scenario:
+        cmd += ["--scenario", str(root / scenario)]
+    subprocess.run(cmd, check=True, capture_output=True, cwd=root)
+    return json.loads(out.read_text())
+
+
+@pytest.mark.parametrize(
+    "policy,scenario",
+    [("policies/default.bin", "policies/default.toml"), ("tour", None), ("planner", "policies/default.toml")],
+)
+def test_evaluate_equals_the_clis_json(cli, root, tmp_path, policy, scenario, monkeypatch):
+    monkeypatch.chdir(root)
+    want = _cli_eval(cli, root, policy, 100, scenario, tmp_path)
+    p = aerocharge.Policy.load(policy) if policy.endswith(".bin") else policy
+    got = aerocharge.evaluate(p, episodes=100, scenario=scenario, seed=0)
+    # every episode and every summary equal (the JSON is the same serde output)
+    assert got == want
+
+
+def test_a_python_callable_gets_the_kernels_numbers(root):
+    p = aerocharge.Policy.load(root / "policies/default.bin")
+    sc = root / "policies/default.toml"
+    by_kernel = aerocharge.evaluate(p, episodes=3, scenario=sc)
+    by_callable = aerocharge.evaluate(lambda obs: p.act(obs), episodes=3, scenario=sc)
+    assert by_callable["episodes"] == by_kernel["episodes"]
+    assert by_callable["policy"] == "callable"
+
+
+def test_a_callable_that_fails_raises_its_own_error():
+    def broken(obs):
+        raise KeyError("the agent's own bug")
+
+    with pytest.raises(KeyError, match="the agent's own bug"):
+        aerocharge.evaluate(broken, episodes=1)
+    with pytest.raises(ValueError, match=r"action\[0\] = NaN"):
+        aerocharge.evaluate(lambda o: [np.nan, 0, 0], episodes=1)
+    with pytest.raises(ValueError, match="expected shape"):
+        aerocharge.evaluate(lambda o: [0, 0], episodes=1)
+
+
+def test_act_one_and_a_batch(root):
+    env = aerocharge.Env(root / "policies/default.toml")
+    p = aerocharge.Policy.load(root / "policies/default.bin", env=env)
+    assert p.observation_mode == "ego" and p.obs_dim == 63 and not p.quantized
+    obs, _ = env.reset(seed=0)
+    one = p.act(obs)
+    assert one.shape == (3,) and np.all(np.abs(one) <= 1)
+    batch = np.stack([obs, obs * 0.5])
+    two = p.act(batch)
+    assert two.shape == (2, 3) and np.array_equal(two[0], one)
+    assert np.array_equal(p(obs), one)
+
+
+def test_the_int8_blob_runs_too(root, tmp_path, cli):
+    q8 = tmp_path / "q8.bin"
+    subprocess.run(
+        [str(cli), "quantize", "--policy", str(root / "policies/default.bin"),
+         "--scenario", str(root / "policies/default.toml"), "--out", str(q8)],
+        check=True, capture_output=True,
+    )
+    p = aerocharge.Policy.load(q8)
+    assert p.quantized
+    e = aerocharge.evaluate(p, episodes=2, scenario=root / "policies/default.toml")
+    assert len(e["episodes"]) == 2
+
+
+def test_a_foreign_truncated_or_corrupt_blob_is_refused(root, tmp_path):
+    blob = (root / "policies/default.bin").read_bytes()
+    with pytest.raises(ValueError):
+        aerocharge.Policy(blob[: len(blob) // 2], "half.bin")
+    flipped = bytearray(blob)
+    flipped[len(blob) // 2] ^= 0xFF
+    with pytest.raises(ValueError, match="flipped.bin"):
+        aerocharge.Policy(bytes(flipped), "flipped.bin")
+    with pytest.raises(ValueError):
+        aerocharge.Policy(b"", "empty.bin")
+    with pytest.raises(ValueError, match="blob: allowed bytes"):
+        aerocharge.Policy("policies/default.bin")
+    with pytest.raises(ValueError, match="cannot read the policy"):
+        aerocharge.Policy.load(tmp_path / "missing.bin")
+    # trained for `ego` observations: a paper-observation env is refused by name
+    p = aerocharge.Policy.load(root / "policies/default.bin")
+    with pytest.raises(ValueError, match="Ego observations of 63 values; the scenario gives Paper with 42"):
+        p.check(aerocharge.Env())
+    with pytest.raises(ValueError, match="Ego observations of 63"):
+        aerocharge.evaluate(p, episodes=1)
+    with pytest.raises(ValueError, match=r"expected shape \(63,\)"):
+        p.act(np.zeros(42, np.float32))
+    bad = np.zeros(63, np.float32)
+    bad[4] = np.nan
+    with pytest.raises(ValueError):
+        p.act(bad)
+
+
+def test_evaluate_refuses_bad_arguments():
+    with pytest.raises(ValueError, match="policy \"dqn\": allowed a baseline"):
+        aerocharge.evaluate("dqn", episodes=1)
+    with pytest.raises(ValueError, match="episodes"):
+        aerocharge.evaluate("tour", episodes=0)
+    with pytest.raises(ValueError, match="allowed a baseline name"):
+        aerocharge.evaluate(42, episodes=1)
+    assert "planner" in aerocharge.baselines() and "tour" in aerocharge.baselines()
