@@ -8,11 +8,33 @@ import pytest
 import aerocharge
 
 
-def _sync(num_envs, seed, **kw):
-    # Gymnasium's reference: env i seeded with seed + i, then (our single
-    # env's convention) consecutive seeds; remapped below to the vector's
-    envs = gym.vector.SyncVectorEnv([lambda: aerocharge.Env(**kw) for _ in range(num_envs)])
-    return envs
+def test_matches_gymnasiums_sync_vector_env_through_the_first_autoreset():
+    # Gymnasium's own vector env over single aerocharge.Envs: the same
+    # observations, rewards and flags for a whole episode, and the same
+    # next-step autoreset (reward 0, no flag, the action ignored). After it
+    # the two differ by design only in which episode seed each env runs next
+    # (SyncVectorEnv: s + i + 1; VectorEnv: s + i + num_envs, disjoint).
+    k, slots = 3, 6
+    ours = aerocharge.VectorEnv(k, slots=slots)
+    ref = gym.vector.SyncVectorEnv([lambda: aerocharge.Env(slots=slots) for _ in range(k)])
+    assert ref.metadata["autoreset_mode"] == ours.metadata["autoreset_mode"]
+    o1, _ = ours.reset(seed=40)
+    o2, _ = ref.reset(seed=40)
+    assert np.array_equal(o1, o2)
+    rng = np.random.default_rng(5)
+    for t in range(slots + 1):
+        a = rng.uniform(-1, 1, (k, 3)).astype(np.float32)
+        r1 = ours.step(a)
+        r2 = ref.step(a)
+        if t < slots:
+            assert np.array_equal(r1[0], r2[0]), t
+        assert np.array_equal(r1[1].astype(np.float32), r2[1].astype(np.float32)), t
+        assert np.array_equal(r1[2], r2[2]) and np.array_equal(r1[3], r2[3]), t
+        if t == slots - 1:
+            assert r1[3].all() and r1[4]["_episode"].all()
+            assert np.array_equal(r1[4]["episode"]["f1"], r2[4]["episode"]["f1"])
+    # the autoreset step: reward 0, no flags, on both
+    assert not r1[3].any() and not r1[1].any()
 
 
 def test_spaces_and_metadata():
