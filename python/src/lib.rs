@@ -27,6 +27,7 @@ use numpy::{
     PyReadwriteArray2, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
@@ -116,21 +117,21 @@ fn metrics_dict<'py>(
     to_py(py, &v)
 }
 
-/// The slot's measures for Gymnasium's `info`.
+/// The slot's measures for Gymnasium's `info` (keys interned: built once).
 fn slot_dict<'py>(py: Python<'py>, s: &SlotInfo, n: usize) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("slot", s.t)?;
-    d.set_item("data_bits", s.data_total_bits)?;
-    d.set_item("data_bits_per_bls", s.data_bits[..n].to_vec())?;
-    d.set_item("fair_data_bits", s.fair_data_bits)?;
-    d.set_item("jain", s.jain)?;
-    d.set_item("energy_j", s.energy_propulsion_j + s.energy_charging_j)?;
-    d.set_item("energy_propulsion_j", s.energy_propulsion_j)?;
-    d.set_item("energy_charging_j", s.energy_charging_j)?;
-    d.set_item("lost_bits", s.lost_bits)?;
-    d.set_item("p_u_w", s.p_u_w)?;
-    d.set_item("position_m", (s.position_m[0], s.position_m[1]))?;
-    d.set_item("border_hit", s.border_hit)?;
+    d.set_item(intern!(py, "slot"), s.t)?;
+    d.set_item(intern!(py, "data_bits"), s.data_total_bits)?;
+    d.set_item(intern!(py, "data_bits_per_bls"), s.data_bits[..n].to_vec())?;
+    d.set_item(intern!(py, "fair_data_bits"), s.fair_data_bits)?;
+    d.set_item(intern!(py, "jain"), s.jain)?;
+    d.set_item(intern!(py, "energy_j"), s.energy_propulsion_j + s.energy_charging_j)?;
+    d.set_item(intern!(py, "energy_propulsion_j"), s.energy_propulsion_j)?;
+    d.set_item(intern!(py, "energy_charging_j"), s.energy_charging_j)?;
+    d.set_item(intern!(py, "lost_bits"), s.lost_bits)?;
+    d.set_item(intern!(py, "p_u_w"), s.p_u_w)?;
+    d.set_item(intern!(py, "position_m"), (s.position_m[0], s.position_m[1]))?;
+    d.set_item(intern!(py, "border_hit"), s.border_hit)?;
     Ok(d)
 }
 
