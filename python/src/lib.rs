@@ -21,7 +21,6 @@ use aerocharge_train::evaluate::{self as eval, Evaluation};
 use aerocharge_train::export::KernelPolicy;
 use aerocharge_train::policy::{baseline, Policy as BaselinePolicy, BASELINES};
 use aerocharge_train::scenario_file;
-use numpy::ndarray::{ArrayView1, ArrayViewMut1};
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1,
     PyReadwriteArray2, PyUntypedArrayMethods,
@@ -125,12 +124,18 @@ fn slot_dict<'py>(py: Python<'py>, s: &SlotInfo, n: usize) -> PyResult<Bound<'py
     d.set_item(intern!(py, "data_bits_per_bls"), s.data_bits[..n].to_vec())?;
     d.set_item(intern!(py, "fair_data_bits"), s.fair_data_bits)?;
     d.set_item(intern!(py, "jain"), s.jain)?;
-    d.set_item(intern!(py, "energy_j"), s.energy_propulsion_j + s.energy_charging_j)?;
+    d.set_item(
+        intern!(py, "energy_j"),
+        s.energy_propulsion_j + s.energy_charging_j,
+    )?;
     d.set_item(intern!(py, "energy_propulsion_j"), s.energy_propulsion_j)?;
     d.set_item(intern!(py, "energy_charging_j"), s.energy_charging_j)?;
     d.set_item(intern!(py, "lost_bits"), s.lost_bits)?;
     d.set_item(intern!(py, "p_u_w"), s.p_u_w)?;
-    d.set_item(intern!(py, "position_m"), (s.position_m[0], s.position_m[1]))?;
+    d.set_item(
+        intern!(py, "position_m"),
+        (s.position_m[0], s.position_m[1]),
+    )?;
     d.set_item(intern!(py, "border_hit"), s.border_hit)?;
     Ok(d)
 }
@@ -304,6 +309,8 @@ pub struct VectorCore {
     ended: Vec<bool>,
     threads: usize,
     bound: bool,
+    /// Each env's outcome of the last step (kept: no allocation per step).
+    scratch: Vec<Stepped>,
 }
 
 impl VectorCore {
@@ -336,17 +343,18 @@ struct Stepped {
     reward: f32,
     done: bool,
     reset: bool,
-    error: Option<usize>,
+    error: bool,
 }
 
-/// Steps (or resets) one env into its observation row.
+/// Steps (or resets) one env, its observation written straight into its
+/// row `obs` (exactly the observation's length).
 fn step_one(
     env: &mut Env,
     ended: &mut bool,
     next_seed: &mut u64,
     (stride, bound): (u64, bool),
-    u: ArrayView1<'_, f32>,
-    mut obs: ArrayViewMut1<'_, f32>,
+    u: &[f32],
+    obs: &mut [f32],
 ) -> Stepped {
     let mut r = Stepped::default();
     if *ended {
@@ -355,12 +363,8 @@ fn step_one(
         *ended = false;
         r.reset = true;
     } else {
-        let a = [u[0], u[1], u[2]];
-        if let Some(i) = a.iter().position(|x| !x.is_finite()) {
-            r.error = Some(i);
-            return r;
-        }
-        match env.step(a) {
+        // finite: checked for the whole batch before any env moved
+        match env.step([u[0], u[1], u[2]]) {
             Ok(out) => {
                 r.reward = out.reward;
                 r.done = out.done;
@@ -371,16 +375,18 @@ fn step_one(
                     *ended = true;
                 }
             }
-            Err(_) => r.error = Some(3),
+            Err(_) => r.error = true,
         }
     }
-    let mut buf = [0.0f32; OBS_MAX];
-    if let Ok(n) = env.observe(&mut buf) {
-        for (o, b) in obs.iter_mut().zip(&buf[..n]) {
-            *o = *b;
-        }
+    if env.observe(obs).is_err() {
+        r.error = true;
     }
     r
+}
+
+/// A C-contiguous array's elements, or a `ValueError` naming it.
+fn contiguous<'a>(what: &str, s: Result<&'a [f32], numpy::AsSliceError>) -> PyResult<&'a [f32]> {
+    s.map_err(|_| value_error(format!("{what}: expected a C-contiguous float32 array")))
 }
 
 #[pymethods]
@@ -413,6 +419,7 @@ impl VectorCore {
             ended: vec![false; num_envs],
             threads,
             bound,
+            scratch: Vec::with_capacity(num_envs),
         })
     }
 
@@ -453,9 +460,9 @@ impl VectorCore {
         Self::check_rows("rewards", rewards.shape(), &[k])?;
         Self::check_rows("truncated", truncated.shape(), &[k])?;
         Self::check_rows("autoreset", autoreset.shape(), &[k])?;
-        let u = actions.as_array();
+        let u = contiguous("actions", actions.as_slice())?;
         // refuse before anything moves: the batch stays consistent
-        for (i, row) in u.outer_iter().enumerate() {
+        for (i, row) in u.chunks_exact(3).enumerate() {
             if self.ended[i] {
                 continue;
             }
@@ -466,23 +473,31 @@ impl VectorCore {
                 )));
             }
         }
-        let mut obs_v = obs.as_array_mut();
-        let mut out = vec![Stepped::default(); k];
+        let o = obs
+            .as_slice_mut()
+            .map_err(|_| value_error("obs: expected a C-contiguous float32 array"))?;
+        let mut out = std::mem::take(&mut self.scratch);
+        out.resize(k, Stepped::default());
         let stride = (self.stride, self.bound);
         let work = |envs: &mut [Env],
                     ended: &mut [bool],
                     seeds: &mut [u64],
-                    u: numpy::ndarray::ArrayView2<'_, f32>,
-                    mut o: numpy::ndarray::ArrayViewMut2<'_, f32>,
+                    u: &[f32],
+                    o: &mut [f32],
                     res: &mut [Stepped]| {
-            for i in 0..envs.len() {
-                res[i] = step_one(
-                    &mut envs[i],
-                    &mut ended[i],
-                    &mut seeds[i],
+            for (i, ((e, d), (sd, r))) in envs
+                .iter_mut()
+                .zip(ended.iter_mut())
+                .zip(seeds.iter_mut().zip(res.iter_mut()))
+                .enumerate()
+            {
+                *r = step_one(
+                    e,
+                    d,
+                    sd,
                     stride,
-                    u.row(i),
-                    o.row_mut(i),
+                    &u[3 * i..3 * i + 3],
+                    &mut o[len * i..len * (i + 1)],
                 );
             }
         };
@@ -492,7 +507,7 @@ impl VectorCore {
                 &mut self.ended,
                 &mut self.next_seed,
                 u,
-                obs_v.view_mut(),
+                o,
                 &mut out,
             );
         } else {
@@ -500,23 +515,16 @@ impl VectorCore {
             let envs = &mut self.envs;
             let ended = &mut self.ended;
             let seeds = &mut self.next_seed;
+            let res = &mut out;
             py.detach(|| {
                 rayon::scope(|s| {
-                    let mut envs = envs.chunks_mut(chunk);
-                    let mut ended = ended.chunks_mut(chunk);
-                    let mut seeds = seeds.chunks_mut(chunk);
-                    let mut res = out.chunks_mut(chunk);
-                    let mut o = obs_v.view_mut();
-                    let mut start = 0;
-                    while let (Some(e), Some(d), Some(sd), Some(r)) =
-                        (envs.next(), ended.next(), seeds.next(), res.next())
-                    {
-                        let m = e.len();
-                        let (head, tail) = o.split_at(numpy::ndarray::Axis(0), m);
-                        o = tail;
-                        let uu = u.slice(numpy::ndarray::s![start..start + m, ..]);
-                        start += m;
-                        s.spawn(move |_| work(e, d, sd, uu, head, r));
+                    let parts = envs
+                        .chunks_mut(chunk)
+                        .zip(ended.chunks_mut(chunk))
+                        .zip(seeds.chunks_mut(chunk).zip(res.chunks_mut(chunk)))
+                        .zip(u.chunks(3 * chunk).zip(o.chunks_mut(len * chunk)));
+                    for (((e, d), (sd, r)), (uu, oo)) in parts {
+                        s.spawn(move |_| work(e, d, sd, uu, oo, r));
                     }
                 })
             });
@@ -525,11 +533,10 @@ impl VectorCore {
         let mut tr = truncated.as_array_mut();
         let mut ar = autoreset.as_array_mut();
         let mut done = Vec::new();
+        let mut refused = None;
         for (i, r) in out.iter().enumerate() {
-            if r.error.is_some() {
-                return Err(PyRuntimeError::new_err(format!(
-                    "env {i}: the step was refused"
-                )));
+            if r.error && refused.is_none() {
+                refused = Some(i);
             }
             rw[i] = r.reward;
             tr[i] = r.done;
@@ -537,6 +544,12 @@ impl VectorCore {
             if r.done {
                 done.push(i);
             }
+        }
+        self.scratch = out;
+        if let Some(i) = refused {
+            return Err(PyRuntimeError::new_err(format!(
+                "env {i}: the step was refused"
+            )));
         }
         Ok(done)
     }
