@@ -198,7 +198,12 @@ fn smoke_budget_draws_every_figure_and_resumes_without_training() {
     }
     let md = std::fs::read_to_string(dir.join("table.md")).unwrap();
     assert!(md.contains("| SAC-PPV | 2 |"), "{md}");
-    assert!(md.contains("(the paper: +10.80 %)"), "{md}");
+    assert!(md.contains("(the paper, in f1: +10.80 %)"), "{md}");
+    // the comparison in the operator's measures too, with its interval and power
+    assert!(md.contains("| f1 cumulative | "), "{md}");
+    assert!(md.contains("| total data | "), "{md}");
+    assert!(md.contains("95 % bootstrap interval"), "{md}");
+    assert!(md.contains("at 80 % power"), "{md}");
     assert!(
         md.contains("significant at 5 %"),
         "the verdict sentence: {md}"

@@ -14,6 +14,9 @@ use anyhow::{bail, Context, Result};
 use clap::Subcommand;
 
 /// What `experiment` does.
+// parsed once per process from the command line: the size of `Paper`'s
+// options costs nothing worth an indirection
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 pub enum ExperimentCommand {
     /// Run the paper's grid (Figs. 3-7 and the table) into DIR, resuming what is there.
