@@ -26,8 +26,9 @@ else
     echo "test.sh: not root and no password-less sudo: the Slurm tests run without a cluster" >&2
 fi
 cargo test --workspace "$@"
-# The Python package (python/): a dev build into .venv, which shares every
-# crate `cargo test` just compiled (the test profile is the dev profile), then
-# its pytest suite against the CLI built above.
+# The Python package (python/): a dev build into .venv (the test profile is
+# the dev profile: crates with the same features are shared with the build
+# above; on a fresh clone the rest takes about 3 minutes), then its pytest
+# suite against the CLI built above.
 VIRTUAL_ENV="$PWD/.venv" .venv/bin/maturin develop -q -m python/Cargo.toml
 AEROCHARGE_BIN="$PWD/target/debug/aerocharge" .venv/bin/python -m pytest -q python/tests
