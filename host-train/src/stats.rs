@@ -91,13 +91,20 @@ pub fn bootstrap_ci(xs: &[f64], level: f64, resamples: usize, seed: u64) -> Opti
         })
         .collect();
     means.sort_by(f64::total_cmp);
+    Some(central_interval(&means, level))
+}
+
+/// The `(1 - level) / 2` and `(1 + level) / 2` quantiles of `sorted` (a
+/// non-empty ascending slice), interpolating linearly between order
+/// statistics: a percentile bootstrap's interval.
+fn central_interval(sorted: &[f64], level: f64) -> (f64, f64) {
     let q = |p: f64| {
-        let h = p * (resamples - 1) as f64;
+        let h = p * (sorted.len() - 1) as f64;
         let (lo, frac) = (h.floor() as usize, h - h.floor());
-        let hi = (lo + 1).min(resamples - 1);
-        means[lo] + frac * (means[hi] - means[lo])
+        let hi = (lo + 1).min(sorted.len() - 1);
+        sorted[lo] + frac * (sorted[hi] - sorted[lo])
     };
-    Some((q((1.0 - level) / 2.0), q((1.0 + level) / 2.0)))
+    (q((1.0 - level) / 2.0), q((1.0 + level) / 2.0))
 }
 
 /// Interquartile mean: the mean of what is left after dropping
@@ -247,13 +254,7 @@ pub fn bootstrap_ratio_ci(
         })
         .collect();
     ratios.sort_by(f64::total_cmp);
-    let q = |p: f64| {
-        let h = p * (resamples - 1) as f64;
-        let (lo, frac) = (h.floor() as usize, h - h.floor());
-        let hi = (lo + 1).min(resamples - 1);
-        ratios[lo] + frac * (ratios[hi] - ratios[lo])
-    };
-    Some((q((1.0 - level) / 2.0), q((1.0 + level) / 2.0)))
+    Some(central_interval(&ratios, level))
 }
 
 /// Student's t cumulative distribution `P(T <= t)` with `df` degrees of

@@ -650,6 +650,16 @@ pub fn read_result(dir: &Path, cell: &Cell) -> Result<CellResult, ExperimentErro
     serde_json::from_str(&text).map_err(|e| io_err(&path, e))
 }
 
+/// Writes `cdir/final.json` through a temporary file and a rename, so that
+/// a cell is never seen finished with half a result.
+fn write_result(cdir: &Path, result: &CellResult) -> Result<(), ExperimentError> {
+    let path = cdir.join("final.json");
+    let tmp = cdir.join("final.json.tmp");
+    let text = serde_json::to_string_pretty(result).expect("a result serialises");
+    std::fs::write(&tmp, text).map_err(|e| io_err(&tmp, e))?;
+    std::fs::rename(&tmp, &path).map_err(|e| io_err(&path, e))
+}
+
 /// Trains `cell` to the end (resuming its checkpoint if there is one),
 /// measures its `policy.bin` through the kernel and writes `final.json`;
 /// the checkpoint (replay buffer included) is removed once the result is
@@ -703,11 +713,7 @@ pub fn run_cell_until(
         tick();
     }
     let result = measure(&cdir, cell, &t.ck, m.spec.final_episodes)?;
-    let path = cdir.join("final.json");
-    let tmp = cdir.join("final.json.tmp");
-    let text = serde_json::to_string_pretty(&result).expect("a result serialises");
-    std::fs::write(&tmp, text).map_err(|e| io_err(&tmp, e))?;
-    std::fs::rename(&tmp, &path).map_err(|e| io_err(&path, e))?;
+    write_result(&cdir, &result)?;
     if !keep_checkpoint {
         let ck = cdir.join("checkpoint.bin");
         std::fs::remove_file(&ck).map_err(|e| io_err(&ck, e))?;
@@ -774,11 +780,7 @@ pub fn remeasure(dir: &Path, m: &Manifest, cell: &Cell) -> Result<bool, Experime
         mean,
         ..old
     };
-    let path = cdir.join("final.json");
-    let tmp = cdir.join("final.json.tmp");
-    let text = serde_json::to_string_pretty(&result).expect("a result serialises");
-    std::fs::write(&tmp, text).map_err(|e| io_err(&tmp, e))?;
-    std::fs::rename(&tmp, &path).map_err(|e| io_err(&path, e))?;
+    write_result(&cdir, &result)?;
     Ok(true)
 }
 
@@ -992,6 +994,82 @@ mod tests {
         )
         .is_err());
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    const METRIC_KEYS: [Metric; 12] = [
+        Metric::F1,
+        Metric::F2,
+        Metric::F1OverF2,
+        Metric::FinalJain,
+        Metric::LostBits,
+        Metric::EpisodeReturn,
+        Metric::TotalDataBits,
+        Metric::F1PerSlot,
+        Metric::F1Cumulative,
+        Metric::WorstShare,
+        Metric::UnservedBls,
+        Metric::BorderSlots,
+    ];
+
+    #[test]
+    fn remeasure_restores_the_measures_an_older_build_did_not_record() {
+        let root = std::env::temp_dir().join(format!("aerocharge-rem-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let m = Manifest::new(
+            Budget::Smoke,
+            Setup::Recipe,
+            Scenario::default(),
+            None,
+            None,
+        )
+        .unwrap();
+        m.open(&root).unwrap();
+        let cell = m.cells.last().unwrap();
+        // not finished: nothing to measure
+        assert!(!remeasure(&root, &m, cell).unwrap());
+        let fresh = run_cell(&root, &m, cell, false, || {}).unwrap();
+        // a final.json as an older build wrote it: no operator's measures
+        let path = Manifest::cell_dir(&root, cell).join("final.json");
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        for k in [
+            "f1_cumulative",
+            "worst_share",
+            "unserved_bls",
+            "border_slots",
+        ] {
+            v["mean"].as_object_mut().unwrap().remove(k);
+        }
+        std::fs::write(&path, v.to_string()).unwrap();
+        assert!(read_result(&root, cell)
+            .unwrap()
+            .mean
+            .f1_cumulative
+            .is_nan());
+        assert!(remeasure(&root, &m, cell).unwrap());
+        let again = read_result(&root, cell).unwrap();
+        // the training figures kept; the same policy measures the same (to
+        // the last bits serde_json's float parsing reads back)
+        assert_eq!(
+            (
+                &again.cell,
+                again.episodes,
+                again.steps,
+                again.eval_episodes
+            ),
+            (
+                &fresh.cell,
+                fresh.episodes,
+                fresh.steps,
+                fresh.eval_episodes
+            )
+        );
+        assert_eq!(again.train_wall_s, fresh.train_wall_s);
+        for k in METRIC_KEYS {
+            let (a, b) = (again.mean.get(k), fresh.mean.get(k));
+            assert!((a - b).abs() <= 1e-12 * b.abs(), "{k:?}: {a} vs {b}");
+        }
+        let _ = std::fs::remove_dir_all(&root);
     }
 
     #[test]
