@@ -220,8 +220,7 @@ pub fn collect(dir: &Path) -> Result<Collected, ExperimentError> {
         }
     }
     let mut rows = Vec::new();
-    let mut variants: Vec<&str> = ALGORITHMS.to_vec();
-    variants.extend(ABLATION.iter().filter(|v| !ALGORITHMS.contains(v)));
+    let variants = super::variants();
     for n in SWEEP_N {
         for v in &variants {
             let of: Vec<&CellResult> = results

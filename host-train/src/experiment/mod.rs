@@ -46,6 +46,14 @@ pub const ALGORITHMS: [&str; 5] = ["sac-ppv", "sac", "td3", "tqc", "ppo"];
 /// The ablation of Fig. 6.
 pub const ABLATION: [&str; 5] = ["sac", "sac+pfam", "sac+per", "sac+vrc", "sac-ppv"];
 
+/// Every trained variant of the grid once: the five algorithms, then the
+/// ablation's own (`sac+pfam`, `sac+per`, `sac+vrc`).
+pub fn variants() -> Vec<&'static str> {
+    let mut v = ALGORITHMS.to_vec();
+    v.extend(ABLATION.iter().filter(|a| !ALGORITHMS.contains(a)));
+    v
+}
+
 /// The number of BLSs of Fig. 5.
 pub const SWEEP_N: [usize; 4] = [10, 20, 30, 40];
 
@@ -512,11 +520,7 @@ impl Manifest {
     ) -> Result<Manifest, ExperimentError> {
         let mut spec = budget.spec();
         if let Some(vs) = variants {
-            let known: Vec<&str> = ALGORITHMS
-                .iter()
-                .chain(ABLATION.iter().filter(|v| !ALGORITHMS.contains(v)))
-                .copied()
-                .collect();
+            let known = self::variants();
             if vs.is_empty() {
                 return Err(ExperimentError::Invalid {
                     what: format!("--variants: give at least one of {}", known.join(", ")),
