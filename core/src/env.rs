@@ -61,6 +61,11 @@ pub enum EnvError {
         /// Values the buffer holds.
         got: usize,
     },
+    /// A measured vehicle state ([`Env::set_vehicle`]) held NaN or an
+    /// infinity (component 0-1 the target, 2-3 the velocity); nothing was
+    /// changed.
+    #[error("vehicle state component {0} is not finite")]
+    NonFiniteVehicle(usize),
 }
 
 /// The result of one [`Env::step`].
@@ -329,6 +334,8 @@ struct Derived {
     copter_steps: u32,
     copter_dt: f32,
     inv_slot_s: f32,
+    /// `t_d / a_max`, s/m: a velocity of one step per slot reads 1.
+    inv_v: f32,
 }
 
 /// Controller rate of `motion = "copter"`, Hz (ArduCopter runs its position
@@ -443,6 +450,7 @@ impl Env {
             copter_steps: libm::roundf(sc.slot_s * COPTER_HZ).max(1.0) as u32,
             copter_dt: sc.slot_s / libm::roundf(sc.slot_s * COPTER_HZ).max(1.0),
             inv_slot_s: 1.0 / sc.slot_s,
+            inv_v: sc.slot_s / sc.max_step_m,
         };
         let mut env = Env {
             sc,
@@ -581,7 +589,34 @@ impl Env {
             return Err(EnvError::NonFiniteAction(i));
         }
         let p_u = p_u_w.clamp(self.sc.p_u_min_w, self.sc.p_u_max_w);
-        Ok(self.advance(position_m, p_u, None))
+        let out = self.advance(position_m, p_u, None);
+        // No model of the vehicle flew this slot: it is where it was
+        // measured, its target with it (the `operator` observation's vehicle
+        // entries read 0).
+        self.vehicle = CopterState::at_rest(self.pos);
+        self.goal = self.pos;
+        Ok(out)
+    }
+
+    /// Records a measured vehicle's state after [`Env::step_at`]: the target
+    /// it was last sent and its velocity (area frame, m and m/s), which the
+    /// `operator` observation reads under `motion = "copter"` as it reads
+    /// the copter model's after [`Env::step`]. The bridge calls it with the
+    /// setpoint it streams and the velocity the vehicle reports. Nothing
+    /// else depends on it. Non-finite values are refused with nothing
+    /// changed.
+    pub fn set_vehicle(
+        &mut self,
+        target_m: [f32; 2],
+        velocity_mps: [f32; 2],
+    ) -> Result<(), EnvError> {
+        let input = [target_m[0], target_m[1], velocity_mps[0], velocity_mps[1]];
+        if let Some(i) = input.iter().position(|a| !a.is_finite()) {
+            return Err(EnvError::NonFiniteVehicle(i));
+        }
+        self.goal = target_m;
+        self.vehicle.vel = velocity_mps;
+        Ok(())
     }
 
     /// The slot dynamics after the motion has been decided: the UAV wants to
@@ -873,9 +908,16 @@ impl Env {
         }
         out[0] = self.pos[0] * self.k.inv_w;
         out[1] = self.pos[1] * self.k.inv_h;
-        if self.sc.observation == ObservationMode::Ego {
-            self.observe_ego(&mut out[..need]);
-            return Ok(need);
+        match self.sc.observation {
+            ObservationMode::Ego => {
+                self.observe_ego(&mut out[..need], 3);
+                return Ok(need);
+            }
+            ObservationMode::Operator => {
+                self.observe_operator(&mut out[..need]);
+                return Ok(need);
+            }
+            ObservationMode::Paper | ObservationMode::Extended => {}
         }
         for (i, s) in self.sensors[..n].iter().enumerate() {
             out[2 + 2 * i] = s[0] * self.k.inv_w;
@@ -891,10 +933,9 @@ impl Env {
         Ok(need)
     }
 
-    /// The `ego` observation after the UAV's position (`out[0..2]`, already
-    /// written): time left, then BLSs nearest first. O(N^2) insertion sort
-    /// on the stack, no allocation.
-    fn observe_ego(&self, out: &mut [f32]) {
+    /// BLS indices nearest the UAV first (2-D distance, ties by index).
+    /// O(N^2) insertion sort on the stack, no allocation.
+    fn nearest_first(&self) -> [u8; N_MAX] {
         let n = self.k.n;
         let [x, y] = self.pos;
         let mut d2 = [0.0f32; N_MAX];
@@ -910,13 +951,59 @@ impl Env {
             }
             order[j] = i as u8;
         }
+        order
+    }
+
+    /// The `ego` observation after the UAV's position (`out[0..2]`, already
+    /// written): time left, then BLSs nearest first, `stride` values each
+    /// at the end of `out` (3 for `ego`; `operator` adds a fourth after
+    /// them). Returns the order written.
+    fn observe_ego(&self, out: &mut [f32], stride: usize) -> [u8; N_MAX] {
+        let [x, y] = self.pos;
         out[2] = (self.sc.slots - self.metrics.slots) as f32 * self.k.inv_slots;
-        for (k, &i) in order[..n].iter().enumerate() {
+        let base = out.len() - stride * self.k.n;
+        let order = self.nearest_first();
+        for (k, &i) in order[..self.k.n].iter().enumerate() {
             let i = usize::from(i);
             let [sx, sy] = self.sensors[i];
-            out[3 + 3 * k] = (sx - x) * self.k.inv_w;
-            out[4 + 3 * k] = (sy - y) * self.k.inv_h;
-            out[5 + 3 * k] = self.backlog[i] * self.k.inv_q_max;
+            let o = base + stride * k;
+            out[o] = (sx - x) * self.k.inv_w;
+            out[o + 1] = (sy - y) * self.k.inv_h;
+            out[o + 2] = self.backlog[i] * self.k.inv_q_max;
+        }
+        order
+    }
+
+    /// The `operator` observation (`docs/model.md` "MDP", options): `ego`'s,
+    /// with the vehicle's state after the time left and each BLS's
+    /// delivered share after its backlog.
+    fn observe_operator(&self, out: &mut [f32]) {
+        let n = self.k.n;
+        let order = self.observe_ego(out, 4);
+        // The target's offset from the vehicle and the vehicle's velocity:
+        // what a position controller's lag hides from `ego`. Nothing lags
+        // under ideal motion.
+        let (offset, vel) = match self.sc.motion {
+            MotionMode::Copter => (
+                [
+                    (self.goal[0] - self.pos[0]) * self.k.inv_w,
+                    (self.goal[1] - self.pos[1]) * self.k.inv_h,
+                ],
+                [
+                    self.vehicle.vel[0] * self.k.inv_v,
+                    self.vehicle.vel[1] * self.k.inv_v,
+                ],
+            ),
+            MotionMode::Ideal => ([0.0; 2], [0.0; 2]),
+        };
+        out[3..7].copy_from_slice(&[offset[0], offset[1], vel[0], vel[1]]);
+        // Delivered share C_i / (C_i + mean C): 0 for a BLS that sent
+        // nothing, 1/2 at the mean, towards 1 for the best served; 1/2 for
+        // all while nothing was delivered (all alike).
+        let mean = self.delivered[..n].iter().sum::<f32>() / n as f32;
+        for (k, &i) in order[..n].iter().enumerate() {
+            let c = self.delivered[usize::from(i)];
+            out[7 + 4 * k + 3] = if mean > 0.0 { c / (c + mean) } else { 0.5 };
         }
     }
 
@@ -1152,6 +1239,85 @@ mod tests {
         assert_eq!(env.steered_position()[0], 400.0);
         assert!(pushed > 100 && env.metrics().border_slots == pushed);
         assert!((env.position()[0] - 400.0).abs() < 0.01, "it arrived");
+    }
+
+    #[test]
+    fn operator_observation_by_hand() {
+        let mut s = Scenario {
+            observation: ObservationMode::Operator,
+            traffic: TrafficMode::FullBuffer,
+            uav_start_m: [100.0, 100.0],
+            slots: 4,
+            ..Scenario::default()
+        };
+        for p in [[300.0, 100.0], [100.0, 140.0], [60.0, 100.0], [100.0, 60.0]] {
+            s.sensors.push(p).unwrap();
+        }
+        s.n_sensors = 4;
+        let mut env = Env::new(s.clone()).unwrap();
+        let mut o = [9.0f32; 24];
+        assert_eq!(env.observe(&mut o).unwrap(), 23); // 7 + 4 N
+                                                      // UAV (0.25, 0.25), 4 of 4 slots left, no lag, no velocity
+        assert_eq!(&o[..7], &[0.25, 0.25, 1.0, 0.0, 0.0, 0.0, 0.0]);
+        // nearest first as in `ego` (BLSs 1, 2, 3, 0); nothing delivered
+        // yet: every share 1/2
+        let want = [
+            [0.0, 0.1, 1.0, 0.5],
+            [-0.1, 0.0, 1.0, 0.5],
+            [0.0, -0.1, 1.0, 0.5],
+            [0.5, 0.0, 1.0, 0.5],
+        ];
+        for (k, w) in want.iter().enumerate() {
+            let got = &o[7 + 4 * k..11 + 4 * k];
+            // 40 m * (1 / 400 m) is 0.1 to f32 rounding
+            assert!(
+                got.iter().zip(w).all(|(g, w)| (g - w).abs() < 1e-6),
+                "rank {k}: {got:?}"
+            );
+        }
+        assert_eq!(o[23], 9.0, "nothing written past the observation");
+        // C = (0, 100, 300, 0) bit: mean 100, C_i / (C_i + 100) =
+        // (0, 1/2, 3/4, 0), written by rank (BLSs 1, 2, 3, 0)
+        env.delivered[..4].copy_from_slice(&[0.0, 100.0, 300.0, 0.0]);
+        env.observe(&mut o).unwrap();
+        let shares: [f32; 4] = core::array::from_fn(|k| o[10 + 4 * k]);
+        assert_eq!(shares, [0.5, 0.75, 0.0, 0.0]);
+
+        // Copter: a full step east moves the target 20 m; the vehicle lags
+        // behind it, moving east
+        s.motion = MotionMode::Copter;
+        let mut env = Env::new(s).unwrap();
+        env.step([1.0, 0.0, 1.0]).unwrap();
+        env.observe(&mut o).unwrap();
+        let [x, y] = env.position();
+        assert_eq!(env.goal, [120.0, 100.0]);
+        // the reciprocals are hoisted as the env hoists them
+        let (inv_w, inv_v) = (1.0f32 / 400.0, 1.0f32 / 20.0);
+        assert_eq!((o[0], o[1]), (x * inv_w, y * inv_w));
+        assert!(x > 100.0 && x < 120.0, "the vehicle lags: x = {x}");
+        assert_eq!((o[3], o[4]), ((120.0 - x) * inv_w, (100.0 - y) * inv_w));
+        // v t_d / a_max with t_d = 1 s, a_max = 20 m
+        let v = env.vehicle.vel;
+        assert!(v[0] > 0.0);
+        assert_eq!((o[5], o[6]), (v[0] * inv_v, v[1] * inv_v));
+        // a measured slot (the bridge's) leaves no model state behind ...
+        env.step_at([130.0, 100.0], 10.0).unwrap();
+        env.observe(&mut o).unwrap();
+        assert_eq!(&o[3..7], &[0.0; 4]);
+        // ... until the measured vehicle's state is recorded: sent to
+        // (150, 90), flying (4, -2) m/s
+        env.set_vehicle([150.0, 90.0], [4.0, -2.0]).unwrap();
+        env.observe(&mut o).unwrap();
+        assert_eq!(
+            &o[3..7],
+            &[20.0 * inv_w, -10.0 * inv_w, 4.0 * inv_v, -2.0 * inv_v]
+        );
+        assert_eq!(
+            env.set_vehicle([150.0, 90.0], [4.0, f32::NAN]),
+            Err(EnvError::NonFiniteVehicle(3))
+        );
+        env.observe(&mut o).unwrap();
+        assert_eq!(o[6], -2.0 * inv_v, "nothing changed");
     }
 
     #[test]

@@ -71,9 +71,9 @@ pub use scenario::{
 /// Largest number of BLSs a scenario may hold; fixes every per-sensor array.
 pub const N_MAX: usize = 64;
 
-/// Largest observation: the `extended` layout for [`N_MAX`] sensors,
-/// `2 + 2 N + N + 1` values.
-pub const OBS_MAX: usize = 3 + 3 * N_MAX;
+/// Largest observation: the `operator` layout for [`N_MAX`] sensors,
+/// `7 + 4 N` values.
+pub const OBS_MAX: usize = 7 + 4 * N_MAX;
 
 /// Size of the action: `(u_1, u_2, u_3)` in `[-1, 1]^3`.
 pub const ACTION_DIM: usize = 3;

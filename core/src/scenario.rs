@@ -66,6 +66,15 @@ pub enum ObservationMode {
     /// `((x_i - x) / w, (y_i - y) / h)` and its backlog / `Q_max`:
     /// `3 + 3 N` values. The same policy reads any layout of `N` BLSs.
     Ego,
+    /// `Ego` plus what long-term fairness and a lagging vehicle need (an
+    /// option beyond the paper, issue 20): UAV `(x, y)` normalised, the
+    /// fraction of the episode left, the target's offset from the vehicle
+    /// `((g_x - x) / w, (g_y - y) / h)` and the vehicle's velocity
+    /// `v t_d / a_max` per axis (both 0 under `motion = "ideal"`), then for
+    /// every BLS, nearest first, its offset, its backlog / `Q_max` and its
+    /// delivered share `C_i / (C_i + mean C)` (1/2 while nothing was
+    /// delivered): `7 + 4 N` values.
+    Operator,
 }
 
 impl ObservationMode {
@@ -74,6 +83,7 @@ impl ObservationMode {
         match self {
             ObservationMode::Paper => 2 + 2 * n,
             ObservationMode::Extended | ObservationMode::Ego => 3 + 3 * n,
+            ObservationMode::Operator => 7 + 4 * n,
         }
     }
 }

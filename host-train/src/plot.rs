@@ -219,7 +219,17 @@ pub struct Bar {
     pub hi: f64,
 }
 
-/// Side-by-side panels of bars.
+/// Rows and columns for `n` panels: one row up to three, then rows of three.
+fn grid(n: usize) -> (usize, usize) {
+    let n = n.max(1);
+    if n <= 3 {
+        (1, n)
+    } else {
+        (n.div_ceil(3), 3)
+    }
+}
+
+/// Panels of bars, up to three side by side (more wrap onto further rows).
 pub struct Bars {
     /// Title over the panels.
     pub title: String,
@@ -229,12 +239,13 @@ pub struct Bars {
 
 impl Figure for Bars {
     fn size(&self) -> (u32, u32) {
-        (560 * self.panels.len().max(1) as u32, 560)
+        let (rows, cols) = grid(self.panels.len());
+        (560 * cols as u32, 40 + 520 * rows as u32)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
         let root = root.titled(&self.title, ("sans-serif", 20)).map_err(err)?;
-        let areas = root.split_evenly((1, self.panels.len().max(1)));
+        let areas = root.split_evenly(grid(self.panels.len()));
         for (area, (y_label, bars)) in areas.iter().zip(&self.panels) {
             let k = bars.len();
             let hi = bars.iter().map(|b| b.hi.max(b.mean)).fold(0.0, f64::max);
@@ -288,7 +299,8 @@ impl Figure for Bars {
     }
 }
 
-/// Panels of lines against a shared x (Fig. 5: `N`).
+/// Panels of lines against a shared x (Fig. 5: `N`), up to three side by
+/// side (more wrap onto further rows).
 pub struct Sweep {
     /// Title over the panels.
     pub title: String,
@@ -300,12 +312,13 @@ pub struct Sweep {
 
 impl Figure for Sweep {
     fn size(&self) -> (u32, u32) {
-        (520 * self.panels.len().max(1) as u32, 560)
+        let (rows, cols) = grid(self.panels.len());
+        (520 * cols as u32, 40 + 520 * rows as u32)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
         let root = root.titled(&self.title, ("sans-serif", 20)).map_err(err)?;
-        let areas = root.split_evenly((1, self.panels.len().max(1)));
+        let areas = root.split_evenly(grid(self.panels.len()));
         for (area, (y_label, lines)) in areas.iter().zip(&self.panels) {
             let (x_lo, x_hi, lo, hi) = bounds(lines);
             let (x_lo, x_hi) = span(x_lo, x_hi);

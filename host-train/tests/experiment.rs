@@ -101,11 +101,12 @@ fn fresh(name: &str) -> PathBuf {
     d
 }
 
-const FIGURES: [&str; 5] = [
+const FIGURES: [&str; 6] = [
     "fig3-training",
     "fig4-final",
     "fig5-sweep",
     "fig6-ablation",
+    "fig6-ablation-final",
     "fig7-trajectory",
 ];
 
@@ -130,6 +131,18 @@ fn assert_valid_figures(dir: &Path) {
         let doc = roxmltree::Document::parse(&svg).expect("the SVG parses");
         assert_eq!(doc.root_element().tag_name().name(), "svg", "{f}");
         assert!(svg.contains("<text"), "{f}: labelled");
+        // the final-measures figures carry both readings of fairness and
+        // the operator's measures (issue 22)
+        if f.contains("final") {
+            for panel in [
+                "per-slot Jain",
+                "cumulative Jain (bit)",
+                "total data",
+                "worst-served",
+            ] {
+                assert!(svg.contains(panel), "{f}: no {panel} panel");
+            }
+        }
     }
 }
 

@@ -109,6 +109,15 @@ impl AreaFrame {
         [p.x, p.y]
     }
 
+    /// A local NED velocity `(v_north, v_east)` as an area-frame velocity
+    /// `(v_x, v_y)`: the frame's turn only, no offset.
+    pub fn velocity_from_ned(&self, v_north: f32, v_east: f32) -> [f32; 2] {
+        let v = self
+            .to_local
+            .inverse_transform_vector(&Vector2::new(v_east, v_north));
+        [v.x, v.y]
+    }
+
     /// Local NED `down` of a point `altitude_m` above home: `h_d - altitude`.
     pub fn down(&self, altitude_m: f32) -> f32 {
         self.home_ned[2] - altitude_m
@@ -156,6 +165,10 @@ mod tests {
         // 30 m east, 10 m north of the start
         assert_eq!(f.to_ned([130.0, 110.0]), [10.0, 30.0]);
         assert_eq!(f.from_ned(10.0, 30.0), [130.0, 110.0]);
+        // 2 m/s north, 5 m/s east: (5, 2) m/s in the area, home anywhere
+        let mut g = f;
+        g.set_home([7.0, -3.0, 0.0]);
+        assert_eq!(g.velocity_from_ned(2.0, 5.0), [5.0, 2.0]);
         assert_eq!(f.fence([-5.0, 900.0]), [0.0, 400.0]);
         assert_eq!(f.fence([f32::NAN, 3.0]), [100.0, 3.0]);
         let sc = Scenario::default();
@@ -174,6 +187,8 @@ mod tests {
         let near =
             |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).abs() < 1e-4 && (a[1] - b[1]).abs() < 1e-4;
         // 10 m along area +x: 10 m north; 10 m along area +y: 10 m west
+        assert!(near(f.velocity_from_ned(10.0, 0.0), [10.0, 0.0]));
+        assert!(near(f.velocity_from_ned(0.0, -10.0), [0.0, 10.0]));
         assert!(
             near(f.to_ned([110.0, 100.0]), [10.0, 0.0]),
             "{:?}",

@@ -46,17 +46,27 @@ fn parse_scenario(toml: Option<&str>, source: &str) -> PyResult<Scenario> {
 
 /// The observation's bounds for `scenario`, entry by entry
 /// (docs/model.md "MDP"): positions normalised by the area, in `[0, 1]`;
-/// `ego` offsets `(x_i - x) / w` in `[-1, 1]`; backlogs over `Q_max` and
-/// the fraction of the episode left in `[0, 1]`.
+/// `ego` and `operator` offsets `(x_i - x) / w` in `[-1, 1]`; backlogs over
+/// `Q_max`, delivered shares and the fraction of the episode left in
+/// `[0, 1]`; the `operator` vehicle's velocity (one step per slot reads 1)
+/// in `[-2, 2]`, room for the controller's overshoot.
 fn observation_bounds(s: &Scenario) -> (Vec<f32>, Vec<f32>) {
     let (n, len) = (s.n_sensors, s.observation_len());
     let mut lo = vec![0.0f32; len];
-    let hi = vec![1.0f32; len];
-    if s.observation == ObservationMode::Ego {
-        for k in 0..n {
-            lo[3 + 3 * k] = -1.0;
-            lo[4 + 3 * k] = -1.0;
+    let mut hi = vec![1.0f32; len];
+    let (base, stride) = match s.observation {
+        ObservationMode::Paper | ObservationMode::Extended => return (lo, hi),
+        ObservationMode::Ego => (3, 3),
+        ObservationMode::Operator => {
+            lo[3..5].fill(-1.0);
+            lo[5..7].fill(-2.0);
+            hi[5..7].fill(2.0);
+            (7, 4)
         }
+    };
+    for k in 0..n {
+        lo[base + stride * k] = -1.0;
+        lo[base + 1 + stride * k] = -1.0;
     }
     (lo, hi)
 }
@@ -67,6 +77,7 @@ fn mode_name(m: ObservationMode) -> &'static str {
         ObservationMode::Paper => "paper",
         ObservationMode::Extended => "extended",
         ObservationMode::Ego => "ego",
+        ObservationMode::Operator => "operator",
     }
 }
 

@@ -13,10 +13,11 @@ import aerocharge
 
 
 def test_gymnasiums_checker_passes_for_every_observation_mode():
-    for mode in ("paper", "extended", "ego"):
+    for mode in ("paper", "extended", "ego", "operator"):
         env = aerocharge.Env(observation=mode)
         check_env(env, skip_render_check=True)
     check_env(aerocharge.Env(motion="copter", observation="ego").unwrapped, skip_render_check=True)
+    check_env(aerocharge.Env(motion="copter", observation="operator").unwrapped, skip_render_check=True)
 
 
 def test_spaces_follow_the_scenario():
@@ -31,6 +32,15 @@ def test_spaces_follow_the_scenario():
     assert ego.observation_space.shape == (33,)
     assert ego.observation_space.low[3] == -1 and ego.observation_space.low[5] == 0
     assert ego.n_sensors == 10 and ego.slots == 200
+    # operator: 7 + 4 N; target offset in [-1, 1], velocity in [-2, 2], then
+    # per BLS offset, backlog and delivered share (1/2 before any delivery)
+    op = aerocharge.Env({"observation": "operator", "n_sensors": 10})
+    assert op.observation_space.shape == (47,)
+    lo, hi = op.observation_space.low, op.observation_space.high
+    assert list(lo[3:11]) == [-1, -1, -2, -2, -1, -1, 0, 0]
+    assert list(hi[3:11]) == [1, 1, 2, 2, 1, 1, 1, 1]
+    obs, _ = op.reset(seed=3)
+    assert np.all(obs[3:7] == 0) and np.all(obs[10::4] == 0.5)
 
 
 def test_the_first_step_by_hand():

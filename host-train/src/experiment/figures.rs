@@ -6,8 +6,8 @@ use aerocharge_core::Metric;
 
 use super::collect::{Collected, Curve, Row};
 use super::{
-    cell_scenario, display_name, ExperimentError, Manifest, ALGORITHMS, BASELINES, FINAL_SEED,
-    MAIN_N,
+    cell_scenario, display_name, ExperimentError, Manifest, ABLATION, ALGORITHMS, BASELINES,
+    FINAL_SEED, MAIN_N,
 };
 use crate::export::KernelPolicy;
 use crate::plot::{render, Bar, Bars, Curves, Line, Sweep, Trajectories};
@@ -41,6 +41,28 @@ fn bar(r: &Row, metric: Metric) -> Option<Bar> {
     })
 }
 
+/// The panels of a final-measures figure (Figs. 4 and 6): the paper's
+/// objective on both readings of fairness and the operator's measures.
+fn operator_panels(panel: &dyn Fn(Metric) -> Vec<Bar>) -> Vec<(String, Vec<Bar>)> {
+    vec![
+        (
+            "f1, per-slot Jain (bit; Eq. 12-13)".into(),
+            panel(Metric::F1PerSlot),
+        ),
+        (
+            "f1, cumulative Jain (bit)".into(),
+            panel(Metric::F1Cumulative),
+        ),
+        ("total data (bit)".into(), panel(Metric::TotalDataBits)),
+        ("final cumulative Jain".into(), panel(Metric::FinalJain)),
+        (
+            "worst-served BLS (min C_i / mean C)".into(),
+            panel(Metric::WorstShare),
+        ),
+        ("f2, UAV energy (J)".into(), panel(Metric::F2)),
+    ]
+}
+
 /// Draws every figure the finished cells allow into `out`; returns the
 /// files written.
 pub fn draw_all(c: &Collected, dir: &Path, out: &Path) -> Result<Vec<PathBuf>, ExperimentError> {
@@ -66,6 +88,22 @@ pub fn draw_all(c: &Collected, dir: &Path, out: &Path) -> Result<Vec<PathBuf>, E
         let f = curves("Fig. 6: ablation", &c.fig6);
         files.extend(render(&out.join("fig6-ablation"), &f).map_err(plot_err)?);
     }
+    // Fig. 6, final: the ablation's policies on the same measures as Fig. 4
+    let ablation: Vec<&Row> = ABLATION
+        .iter()
+        .filter_map(|v| c.rows_at(MAIN_N).find(|r| r.variant == *v && r.seeds > 0))
+        .collect();
+    if !ablation.is_empty() {
+        let panel = |metric: Metric| ablation.iter().filter_map(|r| bar(r, metric)).collect();
+        let f = Bars {
+            title: format!(
+                "Fig. 6: the ablation's final measures, N = {MAIN_N} ({} evaluation episodes per policy; error bars: 95 % bootstrap interval)",
+                m.spec.final_episodes
+            ),
+            panels: operator_panels(&panel),
+        };
+        files.extend(render(&out.join("fig6-ablation-final"), &f).map_err(plot_err)?);
+    }
     // Fig. 4: the algorithms, then the baselines, at N = 20
     let order: Vec<&str> = ALGORITHMS.iter().chain(&BASELINES).copied().collect();
     let rows: Vec<&Row> = order
@@ -80,13 +118,10 @@ pub fn draw_all(c: &Collected, dir: &Path, out: &Path) -> Result<Vec<PathBuf>, E
         };
         let f = Bars {
             title: format!(
-                "Fig. 4: final f1 and f2, N = {MAIN_N} ({} evaluation episodes per policy; error bars: 95 % bootstrap interval)",
+                "Fig. 4: final measures, N = {MAIN_N} ({} evaluation episodes per policy; error bars: 95 % bootstrap interval)",
                 m.spec.final_episodes
             ),
-            panels: vec![
-                ("f1, fair data (bit)".into(), panel(Metric::F1)),
-                ("f2, UAV energy (J)".into(), panel(Metric::F2)),
-            ],
+            panels: operator_panels(&panel),
         };
         files.extend(render(&out.join("fig4-final"), &f).map_err(plot_err)?);
     }
@@ -117,7 +152,10 @@ pub fn draw_all(c: &Collected, dir: &Path, out: &Path) -> Result<Vec<PathBuf>, E
             panels: vec![
                 ("return per episode (the setup's reward)".into(), panel(Metric::EpisodeReturn)),
                 ("f2, UAV energy (J)".into(), panel(Metric::F2)),
-                ("f1, fair data (bit)".into(), panel(Metric::F1)),
+                ("f1, fair data (bit; the setup's Jain)".into(), panel(Metric::F1)),
+                ("f1, cumulative Jain (bit)".into(), panel(Metric::F1Cumulative)),
+                ("total data (bit)".into(), panel(Metric::TotalDataBits)),
+                ("final cumulative Jain".into(), panel(Metric::FinalJain)),
             ],
         };
         files.extend(render(&out.join("fig5-sweep"), &f).map_err(plot_err)?);

@@ -14,6 +14,9 @@ pub enum Warmup {
     /// probability `warmup_epsilon`: demonstrations in the replay buffer,
     /// learned from off-policy like any other transition.
     Tour,
+    /// The `planner` baseline (`host-train/src/planner.rs`), likewise
+    /// mixed with uniform actions: the strongest demonstrations there are.
+    Planner,
 }
 
 /// Everything a training run is configured by.
@@ -352,7 +355,7 @@ impl TrainConfig {
         if self.threads == 0 {
             return bad("threads", ">= 1");
         }
-        if self.warmup == Warmup::Tour && algo == Algo::Ppo {
+        if self.warmup != Warmup::Uniform && algo == Algo::Ppo {
             return bad("warmup", "uniform with algo = ppo (on-policy: no warm-up)");
         }
         if !(self.warmup_epsilon >= 0.0 && self.warmup_epsilon <= 1.0) {

@@ -168,18 +168,46 @@ fn tour_only() -> (TrainConfig, Scenario) {
 
 /// The tour's per-slot rewards in training episode `k` of `cfg`.
 fn tour_rewards(cfg: &TrainConfig, sc: &Scenario, k: u64) -> Vec<f32> {
-    use crate::policy::Policy;
+    demo_rewards(&mut crate::policy::Tour::default(), cfg, sc, k)
+}
+
+/// `demo`'s per-slot rewards in training episode `k` of `cfg`.
+fn demo_rewards(
+    demo: &mut dyn crate::policy::Policy,
+    cfg: &TrainConfig,
+    sc: &Scenario,
+    k: u64,
+) -> Vec<f32> {
     let mut env = Env::new(sc.clone()).unwrap();
-    let mut tour = crate::policy::Tour::default();
     let seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(k);
     env.reset(seed);
-    tour.reset(&env, seed);
+    demo.reset(&env, seed);
     let mut r = Vec::new();
     while !env.is_done() {
-        let u = tour.act(&env);
+        let u = demo.act(&env);
         r.push(env.step(u).unwrap().reward);
     }
     r
+}
+
+#[test]
+fn planner_warmup_acts_the_planner() {
+    let (mut cfg, sc) = tour_only();
+    cfg.warmup = Warmup::Planner;
+    let mut t = Trainer::new(cfg.clone(), sc.clone(), &tmp("planwarm")).unwrap();
+    t.episode().unwrap();
+    t.episode().unwrap();
+    let mut want = demo_rewards(&mut crate::planner::Planner::default(), &cfg, &sc, 0);
+    want.extend(demo_rewards(
+        &mut crate::planner::Planner::default(),
+        &cfg,
+        &sc,
+        1,
+    ));
+    assert_eq!(t.ck.replay.buffer().rewards(), &want[..]);
+    // not the tour's: the demonstrations differ
+    let tour = tour_rewards(&cfg, &sc, 0);
+    assert_ne!(&want[..tour.len()], &tour[..]);
 }
 
 #[test]
@@ -379,6 +407,8 @@ fn bad_config_and_checkpoint_are_errors() {
     cfg.algo = AlgoConfig::default_for(Algo::Ppo);
     cfg.per = false;
     cfg.warmup = Warmup::Tour;
+    assert!(cfg.validate().unwrap_err().to_string().contains("warmup"));
+    cfg.warmup = Warmup::Planner;
     assert!(cfg.validate().unwrap_err().to_string().contains("warmup"));
 }
 

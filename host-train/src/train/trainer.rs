@@ -9,7 +9,8 @@ pub struct Trainer {
     pub(super) learner: Learner,
     dir: PathBuf,
     env: Env,
-    tour: crate::policy::Tour,
+    /// What acts in a `tour` or `planner` warm-up.
+    demo: Box<dyn crate::policy::Policy + Send>,
 }
 
 /// One episode's training summary.
@@ -105,12 +106,16 @@ impl Trainer {
                 ),
             });
         };
+        let demo: Box<dyn crate::policy::Policy + Send> = match ck.config.warmup {
+            Warmup::Planner => Box::new(crate::planner::Planner::default()),
+            Warmup::Uniform | Warmup::Tour => Box::new(crate::policy::Tour::default()),
+        };
         let t = Trainer {
             learner,
             ck,
             dir: dir.to_owned(),
             env,
-            tour: crate::policy::Tour::default(),
+            demo,
         };
         t.write_csvs()?;
         Ok(t)
@@ -184,9 +189,10 @@ impl Trainer {
         let k = self.ck.episodes_done;
         let episode_seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(k as u64);
         self.env.reset(episode_seed);
-        if cfg.warmup == Warmup::Tour && (self.ck.steps as usize) < cfg.learning_starts {
-            // the tour plans its order once per episode, for the warm-up only
-            crate::policy::Policy::reset(&mut self.tour, &self.env, episode_seed);
+        if cfg.warmup != Warmup::Uniform && (self.ck.steps as usize) < cfg.learning_starts {
+            // the tour or planner plans its order once per episode, for the
+            // warm-up only
+            self.demo.reset(&self.env, episode_seed);
         }
         let acc = if matches!(self.learner, Learner::Ppo(_)) {
             self.on_policy_slots(&cfg)
@@ -310,18 +316,18 @@ impl Trainer {
         acc
     }
 
-    /// The warm-up's action: uniform, or the tour's with probability
-    /// `1 - warmup_epsilon`.
+    /// The warm-up's action: uniform, or the tour's (planner's) with
+    /// probability `1 - warmup_epsilon`.
     fn warmup_action(&mut self, cfg: &TrainConfig) -> [f32; 3] {
         let uniform = |r: &mut Rng| std::array::from_fn(|_| 2.0 * rng::uniform(r) - 1.0);
         match cfg.warmup {
             Warmup::Uniform => uniform(&mut self.ck.rng),
-            Warmup::Tour => {
-                let tour = crate::policy::Policy::act(&mut self.tour, &self.env);
+            Warmup::Tour | Warmup::Planner => {
+                let demo = self.demo.act(&self.env);
                 if (rng::uniform(&mut self.ck.rng) as f64) < cfg.warmup_epsilon {
                     uniform(&mut self.ck.rng)
                 } else {
-                    tour
+                    demo
                 }
             }
         }

@@ -285,6 +285,11 @@ impl<'p> Bridge<'p> {
                 // close the previous slot in the twin at the flown position:
                 // the flight's own score
                 if twin.step_at(reported, p).is_ok() {
+                    // what the `operator` observation reads of the vehicle:
+                    // the target it chases and its velocity (finite: the
+                    // parser refuses what is not)
+                    let v = self.frame.velocity_from_ned(vn, ve);
+                    let _ = twin.set_vehicle(target, v);
                     let mut m = *twin.metrics();
                     if m.slots == sc.slots {
                         twin.score_bound();
