@@ -86,6 +86,21 @@ impl ObservationMode {
             ObservationMode::Operator => 7 + 4 * n,
         }
     }
+
+    /// The number of BLSs whose observation has `len` values, or `None`
+    /// when no `N >= 1` gives that length (the inverse of [`Self::len`]).
+    pub const fn sensors(self, len: usize) -> Option<usize> {
+        let (fixed, per) = match self {
+            ObservationMode::Paper => (2, 2),
+            ObservationMode::Extended | ObservationMode::Ego => (3, 3),
+            ObservationMode::Operator => (7, 4),
+        };
+        if len > fixed && (len - fixed) % per == 0 {
+            Some((len - fixed) / per)
+        } else {
+            None
+        }
+    }
 }
 
 /// How the per-slot reward is formed from the slot's score (`docs/model.md`
@@ -669,6 +684,19 @@ mod tests {
     fn defaults_are_valid() {
         Scenario::default().validate().unwrap();
         assert_eq!(Scenario::default().observation_len(), 42);
+        for mode in [
+            ObservationMode::Paper,
+            ObservationMode::Extended,
+            ObservationMode::Ego,
+            ObservationMode::Operator,
+        ] {
+            for n in 1..=64 {
+                assert_eq!(mode.sensors(mode.len(n)), Some(n), "{mode:?}, N = {n}");
+            }
+            assert_eq!(mode.sensors(mode.len(5) + 1), None, "{mode:?}");
+            assert_eq!(mode.sensors(0), None, "{mode:?}");
+        }
+        assert_eq!(ObservationMode::Operator.len(20), 87);
     }
 
     #[test]

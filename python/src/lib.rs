@@ -239,7 +239,7 @@ impl Core {
         observation_bounds(self.env.scenario())
     }
 
-    /// `paper`, `extended` or `ego`.
+    /// `paper`, `extended`, `ego` or `operator`.
     #[getter]
     fn observation_mode(&self) -> &'static str {
         mode_name(self.env.scenario().observation)
@@ -602,10 +602,13 @@ impl Policy {
 
     /// A scenario whose observation the blob reads (for `act` alone).
     fn own_scenario(&self) -> PyResult<Scenario> {
-        let n = match self.observation {
-            ObservationMode::Paper => (self.obs_dim.saturating_sub(2)) / 2,
-            _ => (self.obs_dim.saturating_sub(3)) / 3,
-        };
+        let n = self.observation.sensors(self.obs_dim).ok_or_else(|| {
+            value_error(format!(
+                "the blob's {} values fit no {} observation",
+                self.obs_dim,
+                mode_name(self.observation)
+            ))
+        })?;
         let s = Scenario {
             n_sensors: n,
             observation: self.observation,
@@ -648,7 +651,7 @@ impl Policy {
         self.obs_dim
     }
 
-    /// `paper`, `extended` or `ego`.
+    /// `paper`, `extended`, `ego` or `operator`.
     #[getter]
     fn observation_mode(&self) -> &'static str {
         mode_name(self.observation)

@@ -21,7 +21,13 @@ def _cli_eval(cli, root, policy, episodes, scenario, tmp_path):
 
 @pytest.mark.parametrize(
     "policy,scenario",
-    [("policies/default.bin", "policies/default.toml"), ("tour", None), ("planner", "policies/default.toml")],
+    [
+        ("policies/default.bin", "policies/default.toml"),
+        ("tour", None),
+        ("planner", "policies/default.toml"),
+        # an `operator`-observation policy (docs/learning.md, issue 20)
+        ("docs/results/operator-first/operator-perslot-s1.bin", "docs/results/operator-first/scenario-perslot.toml"),
+    ],
 )
 def test_evaluate_equals_the_clis_json(cli, root, tmp_path, policy, scenario, monkeypatch):
     monkeypatch.chdir(root)
@@ -64,6 +70,19 @@ def test_act_one_and_a_batch(root):
     two = p.act(batch)
     assert two.shape == (2, 3) and np.array_equal(two[0], one)
     assert np.array_equal(p(obs), one)
+
+
+def test_an_operator_policy_acts_on_its_own_observation(root):
+    blob = root / "docs/results/operator-first/operator-perslot-s1.bin"
+    env = aerocharge.Env(observation="operator")
+    p = aerocharge.Policy.load(blob, env=env)
+    # 7 + 4 N for N = 20
+    assert p.observation_mode == "operator" and p.obs_dim == 87
+    obs, _ = env.reset(seed=0)
+    u = p.act(obs)
+    assert u.shape == (3,) and np.all(np.abs(u) <= 1)
+    with pytest.raises(ValueError, match="observation"):
+        aerocharge.Policy.load(blob, env=aerocharge.Env(observation="ego"))
 
 
 def test_the_int8_blob_runs_too(root, tmp_path, cli):
