@@ -25,10 +25,17 @@ if [ -z "$as_root" ] || (command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/
 else
     echo "test.sh: not root and no password-less sudo: the Slurm tests run without a cluster" >&2
 fi
+# One build of everything the suite runs: every crate's tests, the CLI and
+# the Python extension (python/, a cdylib that `cargo test` does not build).
+# One cargo call over the whole workspace resolves features once, so the
+# extension shares every crate the tests use; `maturin develop` (its own
+# package selection, other features) rebuilt about 3 minutes of them on a
+# fresh clone. PYO3_PYTHON: the interpreter pyo3's build script checks.
+PYO3_PYTHON="$PWD/.venv/bin/python" cargo build --workspace --all-targets
 cargo test --workspace "$@"
-# The Python package (python/): a dev build into .venv (the test profile is
-# the dev profile: crates with the same features are shared with the build
-# above; on a fresh clone the rest takes about 3 minutes), then its pytest
-# suite against the CLI built above.
-VIRTUAL_ENV="$PWD/.venv" .venv/bin/maturin develop -q -m python/Cargo.toml
-AEROCHARGE_BIN="$PWD/target/debug/aerocharge" .venv/bin/python -m pytest -q python/tests
+# The Python package (python/) from the tree, with the extension built above
+# beside it (what `maturin develop` installs; `pip install ./python` builds a
+# wheel instead), then its pytest suite against the CLI built above.
+cp target/debug/lib_core.so python/aerocharge/_core.abi3.so
+PYTHONPATH="$PWD/python" AEROCHARGE_BIN="$PWD/target/debug/aerocharge" \
+    .venv/bin/python -m pytest -q python/tests
