@@ -32,10 +32,49 @@ fi
 # package selection, other features) rebuilt about 3 minutes of them on a
 # fresh clone. PYO3_PYTHON: the interpreter pyo3's build script checks.
 PYO3_PYTHON="$PWD/.venv/bin/python" cargo build --workspace --all-targets
-cargo test --workspace "$@"
+cross_pid=""
+trap 'if [ -n "$cross_pid" ]; then kill "$cross_pid" 2>/dev/null || true; fi' EXIT
+if [ "$#" -gt 0 ]; then
+    # a test filter or cargo options: the plain run
+    cargo test --workspace "$@"
+else
+    # The cross-crate tests (tests/: the SITL flights, which fly on the
+    # clock at 10x and take turns, QEMU, pymavlink) spend most of their
+    # 4-5 minutes waiting, not computing: they run beside the CPU-bound
+    # rest instead of after it. The test executables come from the one
+    # build above and run as `cargo test` runs them, each in its crate's
+    # folder; a cargo call per crate would resolve features per crate and
+    # build mavlink, gemm and their dependants again.
+    json="$(mktemp)"
+    cargo test --workspace --no-run --message-format=json >"$json"
+    run_each() {
+        while IFS=$'\t' read -r dir exe name; do
+            echo "     Running $name (${exe#"$PWD"/})"
+            (cd "$dir" && "$exe")
+        done
+    }
+    cross_log="$(mktemp)"
+    .venv/bin/python scripts/test-executables.py --in tests <"$json" | run_each >"$cross_log" 2>&1 &
+    cross_pid=$!
+    .venv/bin/python scripts/test-executables.py --not-in tests <"$json" | run_each
+    rm -f "$json"
+    cargo test --workspace --doc
+fi
 # The Python package (python/) from the tree, with the extension built above
 # beside it (what `maturin develop` installs; `pip install ./python` builds a
 # wheel instead), then its pytest suite against the CLI built above.
 cp target/debug/lib_core.so python/aerocharge/_core.abi3.so
 PYTHONPATH="$PWD/python" AEROCHARGE_BIN="$PWD/target/debug/aerocharge" \
     .venv/bin/python -m pytest -q python/tests
+if [ -n "$cross_pid" ]; then
+    cross_rc=0
+    wait "$cross_pid" || cross_rc=$?
+    cross_pid=""
+    echo "== the cross-crate tests (tests/, run beside the above)"
+    cat "$cross_log"
+    rm -f "$cross_log"
+    if [ "$cross_rc" -ne 0 ]; then
+        echo "test.sh: the cross-crate tests failed (exit $cross_rc)" >&2
+        exit "$cross_rc"
+    fi
+fi
