@@ -50,7 +50,8 @@ else
     run_each() {
         while IFS=$'\t' read -r dir exe name; do
             echo "     Running $name (${exe#"$PWD"/})"
-            (cd "$dir" && "$exe")
+            # stdin stays the list: a test (QEMU, a child process) must not read it
+            (cd "$dir" && "$exe" </dev/null)
         done
     }
     cross_log="$(mktemp)"
