@@ -1241,10 +1241,11 @@ mod tests {
         assert!((env.position()[0] - 400.0).abs() < 0.01, "it arrived");
     }
 
-    #[test]
-    fn operator_observation_by_hand() {
+    /// Four BLSs around a UAV at (100, 100), full buffers, 4 slots: BLSs 1,
+    /// 2, 3 are 40 m away, BLS 0 200 m.
+    fn four_bls(observation: ObservationMode) -> Scenario {
         let mut s = Scenario {
-            observation: ObservationMode::Operator,
+            observation,
             traffic: TrafficMode::FullBuffer,
             uav_start_m: [100.0, 100.0],
             slots: 4,
@@ -1254,10 +1255,17 @@ mod tests {
             s.sensors.push(p).unwrap();
         }
         s.n_sensors = 4;
+        s
+    }
+
+    #[test]
+    fn operator_observation_by_hand() {
+        let mut s = four_bls(ObservationMode::Operator);
         let mut env = Env::new(s.clone()).unwrap();
         let mut o = [9.0f32; 24];
-        assert_eq!(env.observe(&mut o).unwrap(), 23); // 7 + 4 N
-                                                      // UAV (0.25, 0.25), 4 of 4 slots left, no lag, no velocity
+        // 7 + 4 N values: UAV (0.25, 0.25), 4 of 4 slots left, no lag, no
+        // velocity
+        assert_eq!(env.observe(&mut o).unwrap(), 23);
         assert_eq!(&o[..7], &[0.25, 0.25, 1.0, 0.0, 0.0, 0.0, 0.0]);
         // nearest first as in `ego` (BLSs 1, 2, 3, 0); nothing delivered
         // yet: every share 1/2
@@ -1322,17 +1330,7 @@ mod tests {
 
     #[test]
     fn ego_observation_sorts_by_distance() {
-        let mut s = Scenario {
-            observation: ObservationMode::Ego,
-            traffic: TrafficMode::FullBuffer,
-            uav_start_m: [100.0, 100.0],
-            slots: 4,
-            ..Scenario::default()
-        };
-        for p in [[300.0, 100.0], [100.0, 140.0], [60.0, 100.0], [100.0, 60.0]] {
-            s.sensors.push(p).unwrap();
-        }
-        s.n_sensors = 4;
+        let s = four_bls(ObservationMode::Ego);
         let mut env = Env::new(s).unwrap();
         let mut o = [9.0f32; 16];
         assert_eq!(env.observe(&mut o).unwrap(), 15);

@@ -41,26 +41,24 @@ fn bar(r: &Row, metric: Metric) -> Option<Bar> {
     })
 }
 
-/// The panels of a final-measures figure (Figs. 4 and 6): the paper's
+/// A final-measures figure (Figs. 4 and 6) of `rows` at N = 20: the paper's
 /// objective on both readings of fairness and the operator's measures.
-fn operator_panels(panel: &dyn Fn(Metric) -> Vec<Bar>) -> Vec<(String, Vec<Bar>)> {
-    vec![
-        (
-            "f1, per-slot Jain (bit; Eq. 12-13)".into(),
-            panel(Metric::F1PerSlot),
+fn final_bars(title: &str, rows: &[&Row], m: &Manifest) -> Bars {
+    let panel = |metric: Metric| rows.iter().filter_map(|r| bar(r, metric)).collect();
+    Bars {
+        title: format!(
+            "{title}, N = {MAIN_N} ({} evaluation episodes per policy; error bars: 95 % bootstrap interval)",
+            m.spec.final_episodes
         ),
-        (
-            "f1, cumulative Jain (bit)".into(),
-            panel(Metric::F1Cumulative),
-        ),
-        ("total data (bit)".into(), panel(Metric::TotalDataBits)),
-        ("final cumulative Jain".into(), panel(Metric::FinalJain)),
-        (
-            "worst-served BLS (min C_i / mean C)".into(),
-            panel(Metric::WorstShare),
-        ),
-        ("f2, UAV energy (J)".into(), panel(Metric::F2)),
-    ]
+        panels: vec![
+            ("f1, per-slot Jain (bit; Eq. 12-13)".into(), panel(Metric::F1PerSlot)),
+            ("f1, cumulative Jain (bit)".into(), panel(Metric::F1Cumulative)),
+            ("total data (bit)".into(), panel(Metric::TotalDataBits)),
+            ("final cumulative Jain".into(), panel(Metric::FinalJain)),
+            ("worst-served BLS (min C_i / mean C)".into(), panel(Metric::WorstShare)),
+            ("f2, UAV energy (J)".into(), panel(Metric::F2)),
+        ],
+    }
 }
 
 /// Draws every figure the finished cells allow into `out`; returns the
@@ -94,14 +92,7 @@ pub fn draw_all(c: &Collected, dir: &Path, out: &Path) -> Result<Vec<PathBuf>, E
         .filter_map(|v| c.rows_at(MAIN_N).find(|r| r.variant == *v && r.seeds > 0))
         .collect();
     if !ablation.is_empty() {
-        let panel = |metric: Metric| ablation.iter().filter_map(|r| bar(r, metric)).collect();
-        let f = Bars {
-            title: format!(
-                "Fig. 6: the ablation's final measures, N = {MAIN_N} ({} evaluation episodes per policy; error bars: 95 % bootstrap interval)",
-                m.spec.final_episodes
-            ),
-            panels: operator_panels(&panel),
-        };
+        let f = final_bars("Fig. 6: the ablation's final measures", &ablation, m);
         files.extend(render(&out.join("fig6-ablation-final"), &f).map_err(plot_err)?);
     }
     // Fig. 4: the algorithms, then the baselines, at N = 20
@@ -111,18 +102,7 @@ pub fn draw_all(c: &Collected, dir: &Path, out: &Path) -> Result<Vec<PathBuf>, E
         .filter_map(|v| c.rows_at(MAIN_N).find(|r| r.variant == *v))
         .collect();
     if rows.iter().any(|r| r.seeds > 0) {
-        let panel = |metric: Metric| {
-            rows.iter()
-                .filter_map(|r| bar(r, metric))
-                .collect::<Vec<_>>()
-        };
-        let f = Bars {
-            title: format!(
-                "Fig. 4: final measures, N = {MAIN_N} ({} evaluation episodes per policy; error bars: 95 % bootstrap interval)",
-                m.spec.final_episodes
-            ),
-            panels: operator_panels(&panel),
-        };
+        let f = final_bars("Fig. 4: final measures", &rows, m);
         files.extend(render(&out.join("fig4-final"), &f).map_err(plot_err)?);
     }
     // Fig. 5: return, f2, f1 against N
