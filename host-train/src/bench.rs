@@ -76,6 +76,7 @@ fn random_batch(obs_dim: usize, batch: usize, r: &mut rng::Rng) -> crate::replay
         done: vec![0.0; batch],
         idx: (0..batch).collect(),
         weight: u(batch),
+        demo: vec![0.0; batch],
     }
 }
 

@@ -33,6 +33,8 @@ pub struct Batch {
     pub idx: Vec<usize>,
     /// Importance-sampling weights (1 for uniform replay).
     pub weight: Vec<f32>,
+    /// 1 for a demonstration (the warm-up's tour or planner acted), else 0.
+    pub demo: Vec<f32>,
 }
 
 /// Transitions in a ring of fixed capacity.
@@ -48,6 +50,7 @@ pub struct ReplayBuffer {
     rew: Vec<f32>,
     next_obs: Vec<f32>,
     done: Vec<f32>,
+    demo: Vec<f32>,
 }
 
 /// Uniform index in `0..n` from 32 random bits (`n < 2^32`).
@@ -69,6 +72,7 @@ impl ReplayBuffer {
             rew: Vec::new(),
             next_obs: Vec::new(),
             done: Vec::new(),
+            demo: Vec::new(),
         }
     }
 
@@ -88,7 +92,13 @@ impl ReplayBuffer {
         &self.rew
     }
 
-    /// Stores a transition; returns its index.
+    /// The demonstration marks (1 or 0) by slot index, like [`Self::rewards`].
+    pub fn demo_marks(&self) -> &[f32] {
+        &self.demo
+    }
+
+    /// Stores a transition (`demo` when a demonstrator chose `act`);
+    /// returns its index.
     pub fn push(
         &mut self,
         obs: &[f32],
@@ -96,6 +106,7 @@ impl ReplayBuffer {
         rew: f32,
         next_obs: &[f32],
         done: bool,
+        demo: bool,
     ) -> usize {
         let i = self.next;
         if self.len < self.capacity {
@@ -104,6 +115,7 @@ impl ReplayBuffer {
             self.rew.push(rew);
             self.next_obs.extend_from_slice(next_obs);
             self.done.push(done as u8 as f32);
+            self.demo.push(demo as u8 as f32);
             self.len += 1;
         } else {
             let (o, a) = (self.obs_dim, self.act_dim);
@@ -112,6 +124,7 @@ impl ReplayBuffer {
             self.rew[i] = rew;
             self.next_obs[i * o..(i + 1) * o].copy_from_slice(next_obs);
             self.done[i] = done as u8 as f32;
+            self.demo[i] = demo as u8 as f32;
         }
         self.next = (i + 1) % self.capacity;
         i
@@ -126,6 +139,7 @@ impl ReplayBuffer {
         b.act.resize(n * a, 0.0);
         b.rew.resize(n, 0.0);
         b.done.resize(n, 0.0);
+        b.demo.resize(n, 0.0);
         b.weight.clear();
         b.weight.resize(n, 1.0);
         if b.idx.as_slice() != idx {
@@ -138,6 +152,7 @@ impl ReplayBuffer {
             b.act[r * a..(r + 1) * a].copy_from_slice(&self.act[i * a..(i + 1) * a]);
             b.rew[r] = self.rew[i];
             b.done[r] = self.done[i];
+            b.demo[r] = self.demo[i];
         }
     }
 
@@ -230,8 +245,16 @@ impl PrioritizedReplay {
     }
 
     /// Stores a transition at the largest priority so far.
-    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, next_obs: &[f32], done: bool) {
-        let i = self.buffer.push(obs, act, rew, next_obs, done);
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        act: &[f32],
+        rew: f32,
+        next_obs: &[f32],
+        done: bool,
+        demo: bool,
+    ) {
+        let i = self.buffer.push(obs, act, rew, next_obs, done, demo);
         self.tree.set(i, self.max_priority.powf(self.alpha));
     }
 
@@ -285,7 +308,7 @@ mod tests {
         let mut b = ReplayBuffer::new(1, 1, 3);
         for k in 0..5 {
             let v = k as f32;
-            b.push(&[v], &[v], v, &[v + 1.0], k == 4);
+            b.push(&[v], &[v], v, &[v + 1.0], k == 4, k == 3);
         }
         assert_eq!(b.len(), 3);
         let mut batch = Batch::default();
@@ -294,6 +317,8 @@ mod tests {
         assert_eq!(batch.rew, vec![3.0, 4.0, 2.0]);
         assert_eq!(batch.done, vec![0.0, 1.0, 0.0]);
         assert_eq!(batch.next_obs, vec![4.0, 5.0, 3.0]);
+        // the demonstration mark travels with its transition
+        assert_eq!(batch.demo, vec![1.0, 0.0, 0.0]);
     }
 
     #[test]
@@ -322,7 +347,7 @@ mod tests {
         let n = 8;
         let mut per = PrioritizedReplay::new(1, 1, n, 0.6, 1e-6);
         for k in 0..n {
-            per.push(&[k as f32], &[0.0], 0.0, &[0.0], false);
+            per.push(&[k as f32], &[0.0], 0.0, &[0.0], false, false);
         }
         let td: Vec<f32> = (0..n).map(|k| (k + 1) as f32).collect();
         let idx: Vec<usize> = (0..n).collect();
@@ -355,7 +380,7 @@ mod tests {
     fn importance_weights() {
         let mut per = PrioritizedReplay::new(1, 1, 4, 1.0, 0.0);
         for k in 0..4 {
-            per.push(&[k as f32], &[0.0], 0.0, &[0.0], false);
+            per.push(&[k as f32], &[0.0], 0.0, &[0.0], false, false);
         }
         per.update(&[0, 1, 2, 3], &[1.0, 1.0, 1.0, 5.0]);
         // P = [1, 1, 1, 5] / 8; w = (4 P)^-1 = [2, 2, 2, 0.4], / max 2 = [1, 1, 1, 0.2]
@@ -374,9 +399,9 @@ mod tests {
     #[test]
     fn new_transitions_enter_at_max_priority() {
         let mut per = PrioritizedReplay::new(1, 1, 4, 0.6, 1e-6);
-        per.push(&[0.0], &[0.0], 0.0, &[0.0], false);
+        per.push(&[0.0], &[0.0], 0.0, &[0.0], false, false);
         per.update(&[0], &[9.0]);
-        per.push(&[1.0], &[0.0], 0.0, &[0.0], false);
+        per.push(&[1.0], &[0.0], 0.0, &[0.0], false, false);
         assert!((per.probability(0) - per.probability(1)).abs() < 1e-9);
     }
 }

@@ -194,7 +194,7 @@ pub(crate) mod toy {
                 agent.explore(&o, r)
             };
             let (rew, end) = env.step(&a);
-            buf.push(&o, &a, rew, &env.p, false);
+            buf.push(&o, &a, rew, &env.p, false, false);
             if end {
                 env = Point::reset(r);
             }

@@ -17,6 +17,13 @@
 //!    no importance ratio.
 //! 4. Actor: `a~ ~ pi(.|s)` by reparameterisation,
 //!    `J_pi = mean_i(alpha log pi(a~|s) - min_k Q_k(s, a~))`.
+//!    With `bc_weight = beta > 0`, a behaviour-cloning term on the
+//!    demonstrations of the batch (`m_i = 1` where the warm-up's tour or
+//!    planner chose `a_i`), scaled as in TD3+BC (Fujimoto and Gu 2021) by the
+//!    batch's `|Q|` so that `beta` is free of the reward's units:
+//!    `J_pi += beta * q_scale * (1 / B) sum_i m_i ||a~_i - a_i||^2`,
+//!    `q_scale = mean_i |min_k Q_k(s_i, a~_i)|`, held constant in the
+//!    gradient. TD3+BC's `alpha = 2.5` is `beta = 0.4`.
 //! 5. Temperature: `J(alpha) = mean_i(-alpha (log pi(a~|s) + H_0))` over
 //!    `log alpha`, `H_0 = -|A|`.
 //! 6. Targets: `theta'_k <- tau theta_k + (1 - tau) theta'_k`.
@@ -68,6 +75,11 @@ pub struct SacConfig {
     pub target_entropy: Option<f64>,
     /// Initial `log alpha`. Default 0 (alpha = 1).
     pub init_log_alpha: f64,
+    /// Weight `beta` of the behaviour-cloning term on demonstrations
+    /// (step 4); needs `warmup = "tour"` or `"planner"`. Default 0 (off:
+    /// plain SAC).
+    #[serde(default)]
+    pub bc_weight: f64,
 }
 
 impl SacConfig {
@@ -104,6 +116,11 @@ impl SacConfig {
             self.init_log_alpha.is_finite(),
             "sac.init_log_alpha",
             "a finite number",
+        )?;
+        require(
+            self.bc_weight >= 0.0 && self.bc_weight.is_finite(),
+            "sac.bc_weight",
+            "finite and >= 0",
         )
     }
 }
@@ -122,6 +139,7 @@ impl Default for SacConfig {
             vrc_lr: None,
             target_entropy: None,
             init_log_alpha: 0.0,
+            bc_weight: 0.0,
         }
     }
 }
@@ -137,14 +155,30 @@ pub fn vrc_step(r_bar: f64, eta: f64, lr: f64, mean_delta: f64) -> f64 {
 pub struct UpdateStats {
     /// `J_Q` summed over both critics.
     pub critic_loss: f64,
-    /// `J_pi`.
+    /// `J_pi`, the behaviour-cloning term included.
     pub actor_loss: f64,
+    /// The behaviour-cloning term's `(1 / B) sum_i m_i ||a~_i - a_i||^2`
+    /// (0 without demonstrations in the batch).
+    pub bc_mse: f64,
     /// `alpha` after the update.
     pub alpha: f64,
     /// Mean `log pi(a~|s)`.
     pub log_prob: f64,
     /// `r_bar` after the update.
     pub r_bar: f64,
+}
+
+/// Step 4's result.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ActorLoss {
+    /// `J_pi`, the behaviour-cloning term included.
+    loss: f64,
+    /// Mean `log pi(a~|s)`.
+    mean_log_prob: f64,
+    /// `(1 / B) sum_i m_i ||a~_i - a_i||^2`.
+    bc_mse: f64,
+    /// `mean_i |min_k Q_k(s_i, a~_i)|` (0 with `bc_weight = 0`).
+    q_scale: f64,
 }
 
 /// The learned state: what a checkpoint holds.
@@ -179,6 +213,7 @@ struct Work<T> {
     next_obs: Vec<T>,
     done: Vec<T>,
     weight: Vec<T>,
+    demo: Vec<T>,
     eps: Vec<T>,
     eps_next: Vec<T>,
     qin: Vec<T>,
@@ -352,6 +387,7 @@ impl<T: Real> Sac<T> {
             ],
         );
         to_t(&b.weight, &mut w.weight);
+        to_t(&b.demo, &mut w.demo);
     }
 
     /// Draws the noise of the target actions `a'` and of the policy actions
@@ -446,10 +482,11 @@ impl<T: Real> Sac<T> {
     }
 
     /// Step 4: the actor loss; gradient into `g_actor`. Needs
-    /// [`Sac::sample_actions`] first. Returns `(J_pi, mean log pi)`.
-    fn actor_loss(&mut self, batch: usize) -> (f64, f64) {
+    /// [`Sac::sample_actions`] first.
+    fn actor_loss(&mut self, batch: usize) -> ActorLoss {
         let (od, ad) = (self.obs_dim, self.act_dim);
         let alpha = self.alpha();
+        let beta = self.cfg.bc_weight;
         let par = self.parallel;
         let w = &mut self.w;
         concat_rows(&w.obs, od, &w.head.action, ad, batch, &mut w.qin);
@@ -495,13 +532,40 @@ impl<T: Real> Sac<T> {
             }
             w.gl[i] = alpha * inv_b;
         }
+        // behaviour cloning: beta q_scale (1/B) sum_i m_i ||a~_i - a_i||^2,
+        // q_scale = mean_i |min_k Q_k| held constant
+        let (mut bc_mse, mut q_scale) = (0.0, 0.0);
+        if beta > 0.0 {
+            q_scale = (0..batch)
+                .map(|i| w.q[0][i].min(w.q[1][i]).f64().abs())
+                .sum::<f64>()
+                / batch as f64;
+            let k = T::c(2.0 * beta * q_scale) * inv_b;
+            for i in 0..batch {
+                let m = w.demo[i];
+                if m == T::zero() {
+                    continue;
+                }
+                for j in 0..ad {
+                    let e = w.head.action[i * ad + j] - w.act[i * ad + j];
+                    bc_mse += (m * e * e * inv_b).f64();
+                    w.ga[i * ad + j] += k * m * e;
+                }
+            }
+            loss += beta * q_scale * bc_mse;
+        }
         w.dy.resize(batch * 2 * ad, T::zero());
         gaussian::backward(&w.head, &w.ga, &w.gl, &mut w.dy);
         w.g_actor.resize(self.st.actor.n_params(), T::zero());
         self.st
             .actor
             .backward(&mut w.actor_cache, &w.dy, Some(&mut w.g_actor), None);
-        (loss, mean_lp / batch as f64)
+        ActorLoss {
+            loss,
+            mean_log_prob: mean_lp / batch as f64,
+            bc_mse,
+            q_scale,
+        }
     }
 
     /// Step 5: `J(alpha) = -alpha (mean log pi + H_0)` and its gradient in
@@ -535,7 +599,12 @@ impl<T: Real> Sac<T> {
             let lr = self.cfg.vrc_lr.unwrap_or(self.cfg.lr);
             self.st.r_bar = vrc_step(self.st.r_bar, self.cfg.vrc_eta, lr, mean_td);
         }
-        let (actor_loss, log_prob) = self.actor_loss(n);
+        let ActorLoss {
+            loss: actor_loss,
+            mean_log_prob: log_prob,
+            bc_mse,
+            ..
+        } = self.actor_loss(n);
         self.st
             .actor_opt
             .step(&mut self.st.actor.params, &self.w.g_actor);
@@ -557,6 +626,7 @@ impl<T: Real> Sac<T> {
         UpdateStats {
             critic_loss,
             actor_loss,
+            bc_mse,
             alpha: self.alpha().f64(),
             log_prob,
             r_bar: self.st.r_bar,
@@ -607,6 +677,7 @@ mod tests {
             done: vec![0.0, 1.0, 0.0, 0.0],
             idx: (0..n).collect(),
             weight: vec![1.0, 0.5, 0.8, 0.25],
+            demo: vec![1.0, 0.0, 1.0, 0.0],
         };
         sac.load(&b);
         sac.draw_eps(n * 2, &mut r);
@@ -679,10 +750,108 @@ mod tests {
         for i in 0..sac.st.actor.n_params() {
             let num = fd(&mut sac, 0, i, |s| {
                 s.sample_actions(4);
-                s.actor_loss(4).0
+                s.actor_loss(4).loss
             });
             assert!(rel(num, g[i], 1e-7) < 1e-5, "p{i}: {num} vs {}", g[i]);
         }
+    }
+
+    /// The behaviour-cloning term's gradient: with `beta` on, the actor's
+    /// gradient moves by `beta q_scale d(bc_mse)/dtheta`, and `bc_mse` is the
+    /// mean over the batch of the squared distance on the demonstration rows
+    /// (rows 0 and 2 of `tiny`) alone.
+    #[test]
+    fn behaviour_cloning_gradient() {
+        let (mut plain, _) = tiny(false);
+        let off = plain.actor_loss(4);
+        assert_eq!((off.bc_mse, off.q_scale), (0.0, 0.0));
+        let g0 = plain.w.g_actor.clone();
+        let (mut sac, _) = tiny(false);
+        sac.cfg.bc_weight = 0.4;
+        let on = sac.actor_loss(4);
+        let g1 = sac.w.g_actor.clone();
+        // bc_mse by hand from the sampled and the stored actions
+        let (a, d) = (&sac.w.head.action, &sac.w.act);
+        let mut want = 0.0;
+        for i in [0, 2] {
+            for j in 0..2 {
+                want += (a[i * 2 + j] - d[i * 2 + j]).powi(2) / 4.0;
+            }
+        }
+        assert!(want > 1e-3 && (on.bc_mse - want).abs() < 1e-12);
+        let q_scale = (0..4)
+            .map(|i| sac.w.q[0][i].min(sac.w.q[1][i]).abs())
+            .sum::<f64>()
+            / 4.0;
+        assert!((on.q_scale - q_scale).abs() < 1e-12 && q_scale > 1e-3);
+        assert!((on.loss - off.loss - 0.4 * q_scale * want).abs() < 1e-12);
+        for i in 0..sac.st.actor.n_params() {
+            let num = fd(&mut sac, 0, i, |s| {
+                s.sample_actions(4);
+                s.actor_loss(4).bc_mse
+            });
+            let got = (g1[i] - g0[i]) / (0.4 * q_scale);
+            assert!(rel(num, got, 1e-7) < 1e-5, "p{i}: {num} vs {got}");
+        }
+    }
+
+    /// With the Q term and the entropy switched off in effect (a tiny
+    /// temperature, critics that never learn), the BC term alone pulls the
+    /// deterministic action onto the demonstrations.
+    #[test]
+    fn behaviour_cloning_imitates_the_demonstrations() {
+        let mut r = rng::seeded(8);
+        let cfg = SacConfig {
+            hidden: vec![16, 16],
+            lr: 3e-3,
+            bc_weight: 1e4,
+            init_log_alpha: -12.0,
+            target_entropy: Some(-1e-9),
+            vrc: false,
+            pfam: false,
+            ..SacConfig::default()
+        };
+        let mut sac = Sac::<f64>::new(cfg, 2, 2, &mut r);
+        let n = 32;
+        let obs: Vec<f32> = (0..2 * n)
+            .map(|_| 2.0 * rng::uniform(&mut r) - 1.0)
+            .collect();
+        // the demonstrator: a = (0.5 x, -0.5 y)
+        let act: Vec<f32> = (0..n)
+            .flat_map(|i| [0.5 * obs[2 * i], -0.5 * obs[2 * i + 1]])
+            .collect();
+        let b = Batch {
+            size: n,
+            obs: obs.clone(),
+            act: act.clone(),
+            rew: vec![1.0; n],
+            next_obs: obs.clone(),
+            done: vec![1.0; n],
+            idx: (0..n).collect(),
+            weight: vec![1.0; n],
+            demo: vec![1.0; n],
+        };
+        let err = |s: &Sac<f64>| {
+            let mut c = MlpCache::default();
+            let o: Vec<f64> = obs.iter().map(|&v| v as f64).collect();
+            let y = s.st.actor.forward(&o, n, &mut c);
+            (0..n)
+                .flat_map(|i| (0..2).map(move |j| (i, j)))
+                .map(|(i, j)| (y[i * 4 + j].tanh() - act[i * 2 + j] as f64).powi(2))
+                .sum::<f64>()
+                / (2 * n) as f64
+        };
+        let before = err(&sac);
+        let mut last = UpdateStats::default();
+        for _ in 0..1500 {
+            last = sac.update(&b, &mut r);
+        }
+        let after = err(&sac);
+        assert!(last.bc_mse > 0.0);
+        assert!(
+            after < 0.01 * before && after < 2e-3,
+            "deterministic MSE {before} -> {after}"
+        );
     }
 
     #[test]
@@ -813,6 +982,7 @@ mod tests {
             done: vec![0.0; n],
             idx: (0..n).collect(),
             weight: u(n),
+            demo: vec![0.0; n],
         };
         let (mut ra, mut rb) = (rng::seeded(1), rng::seeded(1));
         for _ in 0..3 {

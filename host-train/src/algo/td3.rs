@@ -372,6 +372,7 @@ mod tests {
             done: vec![0.0, 1.0, 0.0, 0.0],
             idx: (0..n).collect(),
             weight: vec![1.0; n],
+            demo: vec![0.0; n],
         };
         t.load(&b);
         let noise = vec![0.1, -0.2, 0.3, 0.0, -0.5, 0.5, 0.2, -0.1];
@@ -419,6 +420,7 @@ mod tests {
             done: vec![0.0; 4],
             idx: (0..4).collect(),
             weight: vec![1.0; 4],
+            demo: vec![0.0; 4],
         };
         let before = t.st.actor.params.clone();
         let mut r = rng::seeded(1);

@@ -554,6 +554,7 @@ mod tests {
             done: vec![0.0, 1.0, 0.0, 0.0],
             idx: (0..n).collect(),
             weight: vec![1.0; n],
+            demo: vec![0.0; n],
         };
         t.load(&b, &mut r);
         t.sample_actions(n);

@@ -27,18 +27,19 @@ impl Replay {
         }
     }
 
-    pub(super) fn push(&mut self, o: &[f32], a: &[f32], r: f32, o2: &[f32]) {
+    /// Stores a transition; `demo` when the warm-up's demonstrator chose `a`.
+    pub(super) fn push(&mut self, o: &[f32], a: &[f32], r: f32, o2: &[f32], demo: bool) {
         match self {
             Replay::Uniform(b) => {
-                b.push(o, a, r, o2, false);
+                b.push(o, a, r, o2, false, demo);
             }
-            Replay::Prioritized(p) => p.push(o, a, r, o2, false),
+            Replay::Prioritized(p) => p.push(o, a, r, o2, false, demo),
         }
     }
 }
 
 /// Checkpoint format version.
-pub(super) const CHECKPOINT_VERSION: u32 = 2;
+pub(super) const CHECKPOINT_VERSION: u32 = 3;
 
 /// The best periodic evaluation so far (by mean `f1`), kept as
 /// `policy-best.bin` and described by `best.json`.

@@ -361,6 +361,13 @@ impl TrainConfig {
         if !(self.warmup_epsilon >= 0.0 && self.warmup_epsilon <= 1.0) {
             return bad("warmup_epsilon", "[0, 1]");
         }
+        let bc = self.algo.sac().is_some_and(|s| s.bc_weight > 0.0);
+        if bc && (self.warmup == Warmup::Uniform || self.warmup_epsilon >= 1.0) {
+            return bad(
+                "sac.bc_weight",
+                "0 unless warmup = \"tour\" or \"planner\" with warmup_epsilon < 1 (it clones their demonstrations)",
+            );
+        }
         if !(self.reward_scale > 0.0 && self.reward_scale.is_finite()) {
             return bad("reward_scale", "finite and > 0");
         }

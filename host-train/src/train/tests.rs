@@ -211,6 +211,44 @@ fn planner_warmup_acts_the_planner() {
 }
 
 #[test]
+fn demonstrations_are_marked_and_behaviour_cloning_needs_them() {
+    // every warm-up step the planner chose is a demonstration, none of the
+    // uniform ones; each marked action is the planner's own
+    let (mut cfg, sc) = tour_only();
+    cfg.warmup = Warmup::Planner;
+    cfg.warmup_epsilon = 0.5;
+    let mut t = Trainer::new(cfg.clone(), sc.clone(), &tmp("demomark")).unwrap();
+    t.episode().unwrap();
+    let marks = t.ck.replay.buffer().demo_marks().to_vec();
+    let n = marks.iter().filter(|&&m| m == 1.0).count();
+    assert_eq!(marks.len(), sc.slots as usize);
+    assert!(n > 0 && n < marks.len(), "{n} of {}", marks.len());
+    assert!(marks.iter().all(|&m| m == 0.0 || m == 1.0));
+    // with no uniform actions, all are demonstrations
+    cfg.warmup_epsilon = 0.0;
+    let mut t = Trainer::new(cfg.clone(), sc.clone(), &tmp("demomark0")).unwrap();
+    t.episode().unwrap();
+    assert!(t.ck.replay.buffer().demo_marks().iter().all(|&m| m == 1.0));
+    // a uniform warm-up demonstrates nothing
+    cfg.warmup = Warmup::Uniform;
+    let mut t = Trainer::new(cfg.clone(), sc.clone(), &tmp("demomarku")).unwrap();
+    t.episode().unwrap();
+    assert!(t.ck.replay.buffer().demo_marks().iter().all(|&m| m == 0.0));
+    // and behaviour cloning without demonstrations is refused by name
+    sac(&mut cfg).bc_weight = 0.4;
+    let e = cfg.validate().unwrap_err().to_string();
+    assert!(e.contains("sac.bc_weight") && e.contains("planner"), "{e}");
+    cfg.warmup = Warmup::Planner;
+    cfg.warmup_epsilon = 1.0;
+    assert!(cfg.validate().is_err());
+    cfg.warmup_epsilon = 0.3;
+    assert!(cfg.validate().is_ok());
+    sac(&mut cfg).bc_weight = f64::NAN;
+    let e = cfg.validate().unwrap_err().to_string();
+    assert!(e.contains("sac.bc_weight") && e.contains(">= 0"), "{e}");
+}
+
+#[test]
 fn tour_warmup_acts_the_tour_and_reward_scale_scales() {
     let (mut cfg, sc) = tour_only();
     let dir = tmp("tourwarm");
@@ -399,7 +437,7 @@ fn bad_config_and_checkpoint_are_errors() {
     std::fs::write(d.join("checkpoint.bin"), [1u8, 0, 0, 0]).unwrap();
     let e = Trainer::resume(&d, None, None).err().unwrap().to_string();
     assert!(
-        e.ends_with("not a readable checkpoint (version 1, expected 2)"),
+        e.ends_with("not a readable checkpoint (version 1, expected 3)"),
         "{e}"
     );
     // PPO has no warm-up to act the tour in

@@ -252,15 +252,15 @@ impl Trainer {
             .observe(&mut obs)
             .expect("OBS_MAX fits every layout");
         let mut batch = Batch::default();
-        // the last n slots (obs, action, stored reward), oldest first
-        let mut pending: std::collections::VecDeque<([f32; OBS_MAX], [f32; 3], f32)> =
+        // the last n slots (obs, action, stored reward, demo), oldest first
+        let mut pending: std::collections::VecDeque<([f32; OBS_MAX], [f32; 3], f32, bool)> =
             std::collections::VecDeque::with_capacity(cfg.n_step);
         let gamma = cfg.gamma();
         while !self.env.is_done() {
-            let a: [f32; 3] = if (self.ck.steps as usize) < cfg.learning_starts {
+            let (a, demo): ([f32; 3], bool) = if (self.ck.steps as usize) < cfg.learning_starts {
                 self.warmup_action(cfg)
             } else {
-                self.learner.act(&obs[..n], &mut self.ck.rng)
+                (self.learner.act(&obs[..n], &mut self.ck.rng), false)
             };
             acc.saturated += a[..2].iter().filter(|x| x.abs() > SATURATED).count() as u32;
             let out = self
@@ -272,16 +272,18 @@ impl Trainer {
                 .expect("OBS_MAX fits every layout");
             let r = (out.reward as f64 * cfg.reward_scale) as f32;
             if cfg.n_step == 1 {
-                self.ck.replay.push(&obs[..n], &a, r, &next[..n]);
+                self.ck.replay.push(&obs[..n], &a, r, &next[..n], demo);
             } else {
-                pending.push_back((obs, a, r));
+                pending.push_back((obs, a, r, demo));
                 if pending.len() == cfg.n_step {
                     // sum_{k<n} gamma^k r_{t+k}, in f64, oldest first
                     let (ret, _) = pending.iter().fold((0.0f64, 1.0f64), |(s, d), p| {
                         (s + d * p.2 as f64, d * gamma)
                     });
-                    let (o0, a0, _) = pending.pop_front().expect("n >= 2 entries");
-                    self.ck.replay.push(&o0[..n], &a0, ret as f32, &next[..n]);
+                    let (o0, a0, _, d0) = pending.pop_front().expect("n >= 2 entries");
+                    self.ck
+                        .replay
+                        .push(&o0[..n], &a0, ret as f32, &next[..n], d0);
                 }
             }
             obs = next;
@@ -316,18 +318,19 @@ impl Trainer {
         acc
     }
 
-    /// The warm-up's action: uniform, or the tour's (planner's) with
-    /// probability `1 - warmup_epsilon`.
-    fn warmup_action(&mut self, cfg: &TrainConfig) -> [f32; 3] {
+    /// The warm-up's action, and whether the demonstrator chose it:
+    /// uniform, or the tour's (planner's) with probability
+    /// `1 - warmup_epsilon`.
+    fn warmup_action(&mut self, cfg: &TrainConfig) -> ([f32; 3], bool) {
         let uniform = |r: &mut Rng| std::array::from_fn(|_| 2.0 * rng::uniform(r) - 1.0);
         match cfg.warmup {
-            Warmup::Uniform => uniform(&mut self.ck.rng),
+            Warmup::Uniform => (uniform(&mut self.ck.rng), false),
             Warmup::Tour | Warmup::Planner => {
                 let demo = self.demo.act(&self.env);
                 if (rng::uniform(&mut self.ck.rng) as f64) < cfg.warmup_epsilon {
-                    uniform(&mut self.ck.rng)
+                    (uniform(&mut self.ck.rng), false)
                 } else {
-                    demo
+                    (demo, true)
                 }
             }
         }
