@@ -16,6 +16,8 @@
 
 use std::path::Path;
 
+use aerocharge_core::kernel::{Kernel, KernelScratch};
+use aerocharge_core::ops::KernelError;
 use aerocharge_core::{Env, EpisodeMetrics, ObservationMode, Scenario, SlotInfo, OBS_MAX};
 use aerocharge_train::evaluate::{self as eval, Evaluation};
 use aerocharge_train::export::KernelPolicy;
@@ -584,38 +586,42 @@ impl VectorCore {
     }
 }
 
+self_cell::self_cell!(
+    /// The blob and the kernel decoded over it, decoded and checked once
+    /// (the kernel borrows the bytes it reads).
+    struct OwnedKernel {
+        owner: Vec<u8>,
+        #[covariant]
+        dependent: Kernel,
+    }
+);
+
 /// The policy kernel (`aerocharge_core::kernel`, the code a flight
 /// controller runs) on a float or int8 weight blob.
 #[pyclass(module = "aerocharge._core")]
 pub struct Policy {
-    blob: Vec<u8>,
+    /// Decoded and checked (magic, sizes, checksum) when the `Policy` is made.
+    net: OwnedKernel,
+    /// The kernel's working memory, kept between calls.
+    scratch: Box<KernelScratch>,
     obs_dim: usize,
     observation: ObservationMode,
     q8: bool,
 }
 
 impl Policy {
-    /// The kernel over the blob, checked against `scenario` where given.
+    /// The kernel over the blob, checked against `scenario` (for `evaluate`
+    /// and `check`).
     fn kernel(&self, scenario: &Scenario) -> PyResult<KernelPolicy<'_>> {
-        KernelPolicy::new(&self.blob, scenario).map_err(value_error)
+        KernelPolicy::new(self.net.borrow_owner(), scenario).map_err(value_error)
     }
 
-    /// A scenario whose observation the blob reads (for `act` alone).
-    fn own_scenario(&self) -> PyResult<Scenario> {
-        let n = self.observation.sensors(self.obs_dim).ok_or_else(|| {
-            value_error(format!(
-                "the blob's {} values fit no {} observation",
-                self.obs_dim,
-                mode_name(self.observation)
-            ))
-        })?;
-        let s = Scenario {
-            n_sensors: n,
-            observation: self.observation,
-            ..Scenario::default()
-        };
-        s.validate().map_err(value_error)?;
-        Ok(s)
+    /// The kernel's action for one observation: the decoded kernel and its
+    /// scratch, nothing decoded or allocated per call. The kernel refuses
+    /// a wrong length or a non-finite value.
+    fn act_row(&mut self, obs: &[f32]) -> Result<[f32; 3], KernelError> {
+        let Policy { net, scratch, .. } = self;
+        net.borrow_dependent().act(obs, scratch)
     }
 }
 
@@ -626,15 +632,26 @@ impl Policy {
     #[new]
     #[pyo3(signature = (blob, source="<blob>"))]
     fn new(blob: Vec<u8>, source: &str) -> PyResult<Self> {
-        let k = aerocharge_core::kernel::Kernel::from_bytes(&blob)
+        let net = OwnedKernel::try_new(blob, |b| Kernel::from_bytes(b))
             .map_err(|e| value_error(format!("{source}: {e}")))?;
-        let h = k.header().clone();
-        let q8 = k.is_q8();
+        let k = net.borrow_dependent();
+        let (obs_dim, observation, q8) = (
+            usize::from(k.header().obs_dim),
+            k.header().observation,
+            k.is_q8(),
+        );
+        if observation.sensors(obs_dim).is_none() {
+            return Err(value_error(format!(
+                "{source}: the blob's {obs_dim} values fit no {} observation",
+                mode_name(observation)
+            )));
+        }
         Ok(Policy {
-            obs_dim: usize::from(h.obs_dim),
-            observation: h.observation,
+            net,
+            scratch: Box::default(),
+            obs_dim,
+            observation,
             q8,
-            blob,
         })
     }
 
@@ -665,39 +682,44 @@ impl Policy {
 
     /// The action `tanh(mean)` of one observation `(obs_dim,)` -> `(3,)`.
     fn act_one<'py>(
-        &self,
+        &mut self,
         py: Python<'py>,
         obs: PyReadonlyArray1<'py, f32>,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let s = self.own_scenario()?;
-        let mut k = self.kernel(&s)?;
         let o = obs.as_array();
-        let v: Vec<f32> = o.iter().copied().collect();
-        let u = k.act_obs(&v).map_err(value_error)?;
+        let u = match o.as_slice() {
+            Some(v) => self.act_row(v),
+            None => self.act_row(&o.to_vec()),
+        }
+        .map_err(value_error)?;
         Ok(PyArray1::from_slice(py, &u))
     }
 
-    /// The actions of a batch `(B, obs_dim)` -> `(B, 3)`.
+    /// The actions of a batch `(B, obs_dim)` -> `(B, 3)`, written into one
+    /// preallocated array.
     fn act_batch<'py>(
-        &self,
+        &mut self,
         py: Python<'py>,
         obs: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let s = self.own_scenario()?;
-        let mut k = self.kernel(&s)?;
         let o = obs.as_array();
-        let mut out = Vec::with_capacity(o.nrows());
+        let mut out = vec![0.0f32; 3 * o.nrows()];
         let mut row = vec![0.0f32; o.ncols()];
         for (i, r) in o.outer_iter().enumerate() {
-            for (d, x) in row.iter_mut().zip(r.iter()) {
-                *d = *x;
+            let u = match r.as_slice() {
+                Some(v) => self.act_row(v),
+                None => {
+                    for (d, x) in row.iter_mut().zip(r.iter()) {
+                        *d = *x;
+                    }
+                    self.act_row(&row)
+                }
             }
-            let u = k
-                .act_obs(&row)
-                .map_err(|e| value_error(format!("obs[{i}]: {e}")))?;
-            out.push(u.to_vec());
+            .map_err(|e| value_error(format!("obs[{i}]: {e}")))?;
+            out[3 * i..3 * i + 3].copy_from_slice(&u);
         }
-        PyArray2::from_vec2(py, &out).map_err(value_error)
+        let a = numpy::ndarray::Array2::from_shape_vec((o.nrows(), 3), out).map_err(value_error)?;
+        Ok(PyArray2::from_owned_array(py, a))
     }
 }
 

@@ -72,6 +72,28 @@ def test_act_one_and_a_batch(root):
     assert np.array_equal(p(obs), one)
 
 
+def test_the_kernel_decoded_once_acts_the_same_every_call(root):
+    # Policy decodes and checks its blob once and keeps the kernel's scratch
+    # between calls: a batch equals its rows one by one, a refused row names
+    # itself and leaves the next call's answer unchanged
+    env = aerocharge.Env(root / "policies/default.toml")
+    p = aerocharge.Policy.load(root / "policies/default.bin", env=env)
+    rows = [env.reset(seed=3)[0]]
+    for _ in range(199):  # an episode's 200 slots
+        rows.append(env.step(p.act(rows[-1]))[0])
+    batch = np.stack(rows)
+    want = np.stack([p.act(o) for o in rows])
+    assert np.array_equal(p.act(batch), want)
+    assert np.array_equal(p.act(np.asfortranarray(batch)), want)
+    assert p.act(batch[:0]).shape == (0, 3)
+    bad = batch.copy()
+    bad[5, 2] = np.nan
+    with pytest.raises(ValueError, match=r"obs\[5\]"):
+        p.act(bad)
+    assert np.array_equal(p.act(batch[7]), want[7])
+    assert np.array_equal(p.act(batch), want)
+
+
 def test_an_operator_policy_acts_on_its_own_observation(root):
     blob = root / "docs/results/operator-first/operator-perslot-s1.bin"
     env = aerocharge.Env(observation="operator")
