@@ -19,11 +19,17 @@
 //!    `J_pi = mean_i(alpha log pi(a~|s) - min_k Q_k(s, a~))`.
 //!    With `bc_weight = beta > 0`, a behaviour-cloning term on the
 //!    demonstrations of the batch (`m_i = 1` where the warm-up's tour or
-//!    planner chose `a_i`), scaled as in TD3+BC (Fujimoto and Gu 2021) by the
-//!    batch's `|Q|` so that `beta` is free of the reward's units:
-//!    `J_pi += beta * q_scale * (1 / B) sum_i m_i ||a~_i - a_i||^2`,
+//!    planner chose `a_i`), on the deterministic action `a^_i = tanh(mean_i)`
+//!    (what the kernel flies; on the sampled `a~` it would also shrink the
+//!    spread, against the temperature's entropy target), scaled as in TD3+BC
+//!    (Fujimoto and Gu 2021) by the batch's `|Q|` so that `beta` is free of
+//!    the reward's units:
+//!    `J_pi += beta * q_scale * (1 / D) sum_i m_i ||a^_i - a_i||^2`,
 //!    `q_scale = mean_i |min_k Q_k(s_i, a~_i)|`, held constant in the
-//!    gradient. TD3+BC's `alpha = 2.5` is `beta = 0.4`.
+//!    gradient, `D = sum_i m_i` the batch's demonstrations (so the term keeps
+//!    its weight as new transitions dilute the demonstrations in the
+//!    buffer). TD3+BC's `alpha = 2.5` is `beta = 0.4` on an all-demonstration
+//!    batch.
 //! 5. Temperature: `J(alpha) = mean_i(-alpha (log pi(a~|s) + H_0))` over
 //!    `log alpha`, `H_0 = -|A|`.
 //! 6. Targets: `theta'_k <- tau theta_k + (1 - tau) theta'_k`.
@@ -157,8 +163,8 @@ pub struct UpdateStats {
     pub critic_loss: f64,
     /// `J_pi`, the behaviour-cloning term included.
     pub actor_loss: f64,
-    /// The behaviour-cloning term's `(1 / B) sum_i m_i ||a~_i - a_i||^2`
-    /// (0 without demonstrations in the batch).
+    /// The behaviour-cloning term's `(1 / D) sum_i m_i ||a^_i - a_i||^2`
+    /// over the batch's `D` demonstrations (0 without any).
     pub bc_mse: f64,
     /// `alpha` after the update.
     pub alpha: f64,
@@ -175,7 +181,8 @@ struct ActorLoss {
     loss: f64,
     /// Mean `log pi(a~|s)`.
     mean_log_prob: f64,
-    /// `(1 / B) sum_i m_i ||a~_i - a_i||^2`.
+    /// `(1 / D) sum_i m_i ||a^_i - a_i||^2`, `D = sum_i m_i`,
+    /// `a^ = tanh(mean)`.
     bc_mse: f64,
     /// `mean_i |min_k Q_k(s_i, a~_i)|` (0 with `bc_weight = 0`).
     q_scale: f64,
@@ -532,30 +539,35 @@ impl<T: Real> Sac<T> {
             }
             w.gl[i] = alpha * inv_b;
         }
-        // behaviour cloning: beta q_scale (1/B) sum_i m_i ||a~_i - a_i||^2,
-        // q_scale = mean_i |min_k Q_k| held constant
+        w.dy.resize(batch * 2 * ad, T::zero());
+        gaussian::backward(&w.head, &w.ga, &w.gl, &mut w.dy);
+        // behaviour cloning on a^ = tanh(mean):
+        // beta q_scale (1/D) sum_i m_i ||a^_i - a_i||^2, q_scale = mean_i
+        // |min_k Q_k| held constant, D = sum_i m_i; its gradient goes
+        // straight to the mean outputs, d a^/d mean = 1 - a^2
         let (mut bc_mse, mut q_scale) = (0.0, 0.0);
-        if beta > 0.0 {
+        let demos: f64 = w.demo.iter().map(|m| m.f64()).sum();
+        if beta > 0.0 && demos > 0.0 {
             q_scale = (0..batch)
                 .map(|i| w.q[0][i].min(w.q[1][i]).f64().abs())
                 .sum::<f64>()
                 / batch as f64;
-            let k = T::c(2.0 * beta * q_scale) * inv_b;
+            let inv_d = T::c(1.0 / demos);
+            let k = T::c(2.0 * beta * q_scale) * inv_d;
             for i in 0..batch {
                 let m = w.demo[i];
                 if m == T::zero() {
                     continue;
                 }
                 for j in 0..ad {
-                    let e = w.head.action[i * ad + j] - w.act[i * ad + j];
-                    bc_mse += (m * e * e * inv_b).f64();
-                    w.ga[i * ad + j] += k * m * e;
+                    let a_hat = w.head.mean_action[i * ad + j];
+                    let e = a_hat - w.act[i * ad + j];
+                    bc_mse += (m * e * e * inv_d).f64();
+                    w.dy[i * 2 * ad + j] += k * m * e * (T::one() - a_hat * a_hat);
                 }
             }
             loss += beta * q_scale * bc_mse;
         }
-        w.dy.resize(batch * 2 * ad, T::zero());
-        gaussian::backward(&w.head, &w.ga, &w.gl, &mut w.dy);
         w.g_actor.resize(self.st.actor.n_params(), T::zero());
         self.st
             .actor
@@ -759,7 +771,7 @@ mod tests {
     /// The behaviour-cloning term's gradient: with `beta` on, the actor's
     /// gradient moves by `beta q_scale d(bc_mse)/dtheta`, and `bc_mse` is the
     /// mean over the batch of the squared distance on the demonstration rows
-    /// (rows 0 and 2 of `tiny`) alone.
+    /// (rows 0 and 2 of `tiny`) alone, averaged over those two.
     #[test]
     fn behaviour_cloning_gradient() {
         let (mut plain, _) = tiny(false);
@@ -771,11 +783,11 @@ mod tests {
         let on = sac.actor_loss(4);
         let g1 = sac.w.g_actor.clone();
         // bc_mse by hand from the sampled and the stored actions
-        let (a, d) = (&sac.w.head.action, &sac.w.act);
+        let (a, d) = (&sac.w.head.mean_action, &sac.w.act);
         let mut want = 0.0;
         for i in [0, 2] {
             for j in 0..2 {
-                want += (a[i * 2 + j] - d[i * 2 + j]).powi(2) / 4.0;
+                want += (a[i * 2 + j] - d[i * 2 + j]).powi(2) / 2.0;
             }
         }
         assert!(want > 1e-3 && (on.bc_mse - want).abs() < 1e-12);
@@ -793,6 +805,12 @@ mod tests {
             let got = (g1[i] - g0[i]) / (0.4 * q_scale);
             assert!(rel(num, got, 1e-7) < 1e-5, "p{i}: {num} vs {got}");
         }
+        // a batch without demonstrations: plain SAC's loss and gradient
+        let (mut none, _) = tiny(false);
+        none.cfg.bc_weight = 0.4;
+        none.w.demo.iter_mut().for_each(|m| *m = 0.0);
+        assert_eq!(none.actor_loss(4), off);
+        assert_eq!(none.w.g_actor, g0);
     }
 
     /// With the Q term and the entropy switched off in effect (a tiny
