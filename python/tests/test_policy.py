@@ -156,3 +156,30 @@ def test_evaluate_refuses_bad_arguments():
     with pytest.raises(ValueError, match="allowed a baseline name"):
         aerocharge.evaluate(42, episodes=1)
     assert "planner" in aerocharge.baselines() and "tour" in aerocharge.baselines()
+
+
+@pytest.mark.parametrize("motion", ["ideal", "copter"])
+def test_the_behaviour_cloned_operator_policies_give_the_documented_numbers(root, motion):
+    # docs/results/operator-bc/evaluate-{motion}.txt is what docs/learning.md
+    # reports for the TD3+BC-style runs beside the planner and the tour: the
+    # committed blobs, scenarios and baselines must still give those numbers
+    d = root / "docs/results/operator-bc"
+    scenario = d / ("scenario.toml" if motion == "ideal" else "scenario-copter.toml")
+    lines = (d / f"evaluate-{motion}.txt").read_text().splitlines()
+    names = lines[0].split()[1:]
+    want = {}
+    for line in lines[1:]:
+        cols = line.split()
+        # metric, then "mean +- ci95" per policy
+        want[cols[0]] = [float(cols[1 + 3 * k]) for k in range(len(names))]
+    assert names[1:] == ["planner", "tour"] and {"f1_cumulative", "total_data_bits", "final_jain"} <= set(want)
+    got = [
+        aerocharge.evaluate(aerocharge.Policy.load(d / names[0]), episodes=100, scenario=scenario),
+        aerocharge.evaluate("planner", episodes=100, scenario=scenario),
+        aerocharge.evaluate("tour", episodes=100, scenario=scenario),
+    ]
+    for metric, means in want.items():
+        for k, w in enumerate(means):
+            g = got[k]["summary"]
+            g = next(s["mean"] for s in g if s["metric"] == metric)
+            assert g == pytest.approx(w, rel=1e-6, abs=1e-4), (names[k], metric)
