@@ -319,6 +319,8 @@ struct Derived {
     split_db: f32,
     /// `(1 - tau) t_d`, s.
     uplink_s: f32,
+    /// `1 / (P(0) t_d)`, 1/J: the `fair-data` reward's fixed energy.
+    inv_hover_slot_j: f32,
     /// `B / N`, Hz.
     subchannel_hz: f32,
     /// `tau t_d / eta_amp`, s.
@@ -428,6 +430,7 @@ impl Env {
         let tau = sc.wpt_fraction;
         let beta0 = wpt::reference_gain(sc.gain_tx, sc.gain_rx, wpt::wavelength_m(sc.carrier_hz));
         let (los_a, los_b) = sc.los_coefficients();
+        let propulsion = Propulsion::new(&sc.propulsion());
         let k = Derived {
             n,
             beta0_db: lin_to_db(beta0),
@@ -435,9 +438,11 @@ impl Env {
             d_max2: sc.d_max_m * sc.d_max_m,
             z2: sc.altitude_m * sc.altitude_m,
             harvester: Harvester::new(sc.eh_p_min_dbm, sc.eh_p_max_dbm, sc.eh_eta),
-            propulsion: Propulsion::new(&sc.propulsion()),
+            propulsion,
             split_db: lin_to_db(tau / (1.0 - tau)),
             uplink_s: (1.0 - tau) * sc.slot_s,
+            // P(0) > 0 and t_d > 0 (validated)
+            inv_hover_slot_j: 1.0 / (propulsion.power_w(0.0) * sc.slot_s),
             subchannel_hz: sc.bandwidth_hz / n as f32,
             charge_s: charging_energy_j(1.0, tau, sc.slot_s, sc.amp_efficiency),
             los_a,
@@ -709,6 +714,7 @@ impl Env {
             RewardMode::RunningRatio => ratio_now,
             RewardMode::SlotRatio => fair / energy,
             RewardMode::Increment => ratio_now - ratio_before,
+            RewardMode::FairData => fair * k.inv_hover_slot_j,
         };
         let reward = self.sc.xi * paid - penalty;
 
@@ -1169,6 +1175,8 @@ mod tests {
         let (p1, p2, slot, m) = run(RewardMode::RunningRatio);
         let (s1, s2, slot_s, m_s) = run(RewardMode::SlotRatio);
         let (i1, i2, _, m_i) = run(RewardMode::Increment);
+        let (d1, d2, _, m_d) = run(RewardMode::FairData);
+        assert_eq!(m.f1, m_d.f1);
         // the metrics do not depend on the reward mode
         assert_eq!(m.f1, m_s.f1);
         assert_eq!(m.f2, m_i.f2);
@@ -1196,6 +1204,11 @@ mod tests {
             i1 + i2,
             m.f1 / m.f2
         );
+        // fair data over the hover slot's P(0) t_d = 168.49 J: slot 1 pays
+        // 158.07 / 168.49 = 0.93816, and r1 + r2 = f1 / 168.49
+        assert!((d1 - 0.93816).abs() < 2e-4, "{d1}");
+        assert!((d2 - f2 / 168.49).abs() < 1e-4, "{d2}");
+        assert!((d1 + d2 - m.f1 / 168.49).abs() < 2e-4);
     }
 
     #[test]

@@ -122,6 +122,13 @@ pub enum RewardMode {
     /// sums so far (`F_0 / E_0 = 0`): the episode's undiscounted return is
     /// exactly `xi f1 / f2` less the penalties.
     Increment,
+    /// The slot's fair data over a fixed energy, that of a hover slot:
+    /// `r_t = xi fair_t / (P(0) t_d) - r_P`. The episode's undiscounted
+    /// return is `xi f1 / (P(0) t_d)` less the penalties: proportional to
+    /// `f1` itself (with `fairness = "cumulative"`, the long-term objective
+    /// an operator judges by), and of the size of `slot-ratio`'s rewards.
+    /// The energy spent is not paid for.
+    FairData,
 }
 
 /// How the UAV moves within a slot (`docs/model.md` "Motion").
