@@ -213,7 +213,7 @@ fn planner_warmup_acts_the_planner() {
 #[test]
 fn demonstrations_are_marked_and_behaviour_cloning_needs_them() {
     // every warm-up step the planner chose is a demonstration, none of the
-    // uniform ones; each marked action is the planner's own
+    // uniform ones (about half at warmup_epsilon = 0.5)
     let (mut cfg, sc) = tour_only();
     cfg.warmup = Warmup::Planner;
     cfg.warmup_epsilon = 0.5;
