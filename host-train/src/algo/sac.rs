@@ -541,13 +541,19 @@ impl<T: Real> Sac<T> {
         }
         w.dy.resize(batch * 2 * ad, T::zero());
         gaussian::backward(&w.head, &w.ga, &w.gl, &mut w.dy);
-        // behaviour cloning on a^ = tanh(mean):
+        // behaviour cloning on a^ = tanh(mean), the mean read from the
+        // actor's output on s (its last forward, in sample_actions):
         // beta q_scale (1/D) sum_i m_i ||a^_i - a_i||^2, q_scale = mean_i
         // |min_k Q_k| held constant, D = sum_i m_i; its gradient goes
         // straight to the mean outputs, d a^/d mean = 1 - a^2
         let (mut bc_mse, mut q_scale) = (0.0, 0.0);
-        let demos: f64 = w.demo.iter().map(|m| m.f64()).sum();
-        if beta > 0.0 && demos > 0.0 {
+        let demos: f64 = if beta > 0.0 {
+            w.demo.iter().map(|m| m.f64()).sum()
+        } else {
+            0.0
+        };
+        if demos > 0.0 {
+            let y = w.actor_cache.out();
             q_scale = (0..batch)
                 .map(|i| w.q[0][i].min(w.q[1][i]).f64().abs())
                 .sum::<f64>()
@@ -560,7 +566,7 @@ impl<T: Real> Sac<T> {
                     continue;
                 }
                 for j in 0..ad {
-                    let a_hat = w.head.mean_action[i * ad + j];
+                    let a_hat = y[i * 2 * ad + j].tanh();
                     let e = a_hat - w.act[i * ad + j];
                     bc_mse += (m * e * e * inv_d).f64();
                     w.dy[i * 2 * ad + j] += k * m * e * (T::one() - a_hat * a_hat);
@@ -783,11 +789,12 @@ mod tests {
         let on = sac.actor_loss(4);
         let g1 = sac.w.g_actor.clone();
         // bc_mse by hand from the sampled and the stored actions
-        let (a, d) = (&sac.w.head.mean_action, &sac.w.act);
+        // the actor's output rows are (mean_0, mean_1, r_0, r_1)
+        let (y, d) = (sac.w.actor_cache.out(), &sac.w.act);
         let mut want = 0.0;
         for i in [0, 2] {
             for j in 0..2 {
-                want += (a[i * 2 + j] - d[i * 2 + j]).powi(2) / 2.0;
+                want += (y[i * 4 + j].tanh() - d[i * 2 + j]).powi(2) / 2.0;
             }
         }
         assert!(want > 1e-3 && (on.bc_mse - want).abs() < 1e-12);

@@ -23,9 +23,6 @@ pub struct HeadCache<T> {
     adim: usize,
     /// Actions `a = tanh(u)`, `batch x adim`.
     pub action: Vec<T>,
-    /// The deterministic actions `tanh(mean)`, `batch x adim` (what the
-    /// kernel flies).
-    pub mean_action: Vec<T>,
     /// `log pi(a|s)`, one per row.
     pub log_prob: Vec<T>,
     eps: Vec<T>,
@@ -39,13 +36,7 @@ pub fn sample<T: Real>(y: &[T], eps: &[T], batch: usize, adim: usize, c: &mut He
     c.batch = batch;
     c.adim = adim;
     let n = batch * adim;
-    for v in [
-        &mut c.action,
-        &mut c.mean_action,
-        &mut c.eps,
-        &mut c.std,
-        &mut c.tanh_r,
-    ] {
+    for v in [&mut c.action, &mut c.eps, &mut c.std, &mut c.tanh_r] {
         v.resize(n, T::zero());
     }
     c.log_prob.resize(batch, T::zero());
@@ -62,7 +53,6 @@ pub fn sample<T: Real>(y: &[T], eps: &[T], batch: usize, adim: usize, c: &mut He
             let a = (mean + std * e).tanh();
             let k = row * adim + j;
             c.action[k] = a;
-            c.mean_action[k] = mean.tanh();
             c.eps[k] = e;
             c.std[k] = std;
             c.tanh_r[k] = tr;
