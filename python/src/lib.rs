@@ -604,9 +604,6 @@ pub struct Policy {
     net: OwnedKernel,
     /// The kernel's working memory, kept between calls.
     scratch: Box<KernelScratch>,
-    obs_dim: usize,
-    observation: ObservationMode,
-    q8: bool,
 }
 
 impl Policy {
@@ -634,24 +631,17 @@ impl Policy {
     fn new(blob: Vec<u8>, source: &str) -> PyResult<Self> {
         let net = OwnedKernel::try_new(blob, |b| Kernel::from_bytes(b))
             .map_err(|e| value_error(format!("{source}: {e}")))?;
-        let k = net.borrow_dependent();
-        let (obs_dim, observation, q8) = (
-            usize::from(k.header().obs_dim),
-            k.header().observation,
-            k.is_q8(),
-        );
-        if observation.sensors(obs_dim).is_none() {
+        let h = net.borrow_dependent().header();
+        if h.observation.sensors(usize::from(h.obs_dim)).is_none() {
             return Err(value_error(format!(
-                "{source}: the blob's {obs_dim} values fit no {} observation",
-                mode_name(observation)
+                "{source}: the blob's {} values fit no {} observation",
+                h.obs_dim,
+                mode_name(h.observation)
             )));
         }
         Ok(Policy {
             net,
             scratch: Box::default(),
-            obs_dim,
-            observation,
-            q8,
         })
     }
 
@@ -665,19 +655,19 @@ impl Policy {
     /// Observation length the blob reads.
     #[getter]
     fn obs_dim(&self) -> usize {
-        self.obs_dim
+        usize::from(self.net.borrow_dependent().header().obs_dim)
     }
 
     /// `paper`, `extended`, `ego` or `operator`.
     #[getter]
     fn observation_mode(&self) -> &'static str {
-        mode_name(self.observation)
+        mode_name(self.net.borrow_dependent().header().observation)
     }
 
     /// True for an int8 blob.
     #[getter]
     fn quantized(&self) -> bool {
-        self.q8
+        self.net.borrow_dependent().is_q8()
     }
 
     /// The action `tanh(mean)` of one observation `(obs_dim,)` -> `(3,)`.
