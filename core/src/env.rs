@@ -635,10 +635,11 @@ impl Env {
             want[0].clamp(0.0, self.sc.area_width_m),
             want[1].clamp(0.0, self.sc.area_height_m),
         ];
+        // Under `motion = "copter"` only the scored position is clipped: the
+        // vehicle itself keeps the overshoot past the border that its
+        // momentum carries it into (a real copter does, behind a target held
+        // on the fence), and comes back under its own controller.
         let border_hit = pushed.unwrap_or(new != want);
-        if pushed.is_some() {
-            self.vehicle.pos = new;
-        }
         let flown = [new[0] - self.pos[0], new[1] - self.pos[1]];
         self.pos = new;
 
@@ -1252,6 +1253,61 @@ mod tests {
         assert_eq!(env.steered_position()[0], 400.0);
         assert!(pushed > 100 && env.metrics().border_slots == pushed);
         assert!((env.position()[0] - 400.0).abs() < 0.01, "it arrived");
+    }
+
+    #[test]
+    fn a_copter_overshooting_the_border_is_scored_on_it_and_keeps_its_overshoot() {
+        // Cruising west at 8 m/s onto the western border, the target held on
+        // it: the controller, flown open loop beside the Env, carries the
+        // vehicle past x = 0 before it turns back. The Env scores every slot
+        // at that vehicle clipped to the area, and the vehicle itself keeps
+        // its overshoot (the model before issue 23 put it back on the border
+        // each slot, and a flown vehicle came out 9 m behind it).
+        let sc = Scenario {
+            motion: MotionMode::Copter,
+            uav_start_m: [60.0, 100.0],
+            ..Scenario::default()
+        };
+        let mut env = Env::new(sc.clone()).unwrap();
+        let lim = sc.copter_limits();
+        let mut copter = CopterState::at_rest([60.0, 100.0]);
+        let mut goal = [60.0f32, 100.0];
+        let steps = libm::roundf(sc.slot_s * COPTER_HZ) as u32;
+        let dt = sc.slot_s / steps as f32;
+        let mut outside = 0;
+        let actions = [[-0.4f32, 0.0, 1.0]; 12]
+            .into_iter()
+            .chain([[0.2, 0.0, 1.0]; 12]);
+        for a in actions {
+            env.step(a).unwrap();
+            let (ax, ay, _) = controls(&sc, a);
+            let from = goal;
+            goal = [(goal[0] + ax).clamp(0.0, 400.0), goal[1] + ay];
+            let v = [
+                (goal[0] - from[0]) / sc.slot_s,
+                (goal[1] - from[1]) / sc.slot_s,
+            ];
+            for i in 1..=steps {
+                let f = i as f32 / steps as f32;
+                let r = [
+                    from[0] + f * (goal[0] - from[0]),
+                    from[1] + f * (goal[1] - from[1]),
+                ];
+                copter.step(&lim, r, v, dt);
+            }
+            outside += (copter.pos[0] < 0.0) as u32;
+            let want = [copter.pos[0].clamp(0.0, 400.0), copter.pos[1]];
+            let got = env.position();
+            assert!(
+                (got[0] - want[0]).abs() < 1e-3 && (got[1] - want[1]).abs() < 1e-3,
+                "{got:?} vs {want:?}"
+            );
+        }
+        assert!(
+            outside >= 2,
+            "the controller overshoots for {outside} slot ends"
+        );
+        assert!(env.metrics().border_slots > 0);
     }
 
     /// Four BLSs around a UAV at (100, 100), full buffers, 4 slots: BLSs 1,

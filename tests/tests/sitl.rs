@@ -1014,18 +1014,15 @@ fn measure_lag_with_and_without_feed_forward() {
     }
 }
 
-/// `policies/default.bin` flown on the copter vehicle, seeds 7-14, against
-/// `evaluate --seed S --episodes 1` under `motion = "copter"`: the flown f1
-/// as the vehicle scored it and as the bridge scored itself. Run by hand
-/// (about 25 s of wall a flight):
-/// `cargo test --release -p aerocharge-tests --test sitl -- --ignored measure_shipped --nocapture`.
-#[test]
-#[ignore]
-fn measure_shipped_policy_flights_against_evaluate() {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
-    let blob = std::fs::read(root.join("policies/default.bin")).unwrap();
-    let sc =
-        aerocharge_train::scenario_file::load(Some(&root.join("policies/default.toml"))).unwrap();
+/// A policy flown on the copter vehicle, seeds 7-14, against
+/// `evaluate --seed S --episodes 1` under `motion = "copter"` with the same
+/// scenario: the flown f1 as the vehicle scored it and as the bridge scored
+/// itself, and the share of seeds within 3 %. Each flight's actions are also
+/// replayed open loop through the model, which separates what the vehicle
+/// model misses (the replay against the flight) from the policy's branching
+/// on centimetres (the closed-loop `evaluate` against the replay);
+/// `AEROCHARGE_SLOT_TRACE=1` prints every slot end of both.
+fn fly_against_evaluate(blob: &[u8], sc: &Scenario) -> usize {
     let copter = Scenario {
         motion: MotionMode::Copter,
         ..sc.clone()
@@ -1041,22 +1038,95 @@ fn measure_shipped_policy_flights_against_evaluate() {
         let f = fly_full(
             s,
             b,
-            &blob,
+            blob,
             Duration::from_secs(120),
             Duration::from_secs(1),
             udpout,
         );
         let r = f.bridge.expect("completes");
-        let flown = f.sitl.metrics.f1;
+        let m = f.sitl.metrics;
         let own = r.flown.map_or(f32::NAN, |m| m.f1);
-        let model = evaluate_f1(&blob, &copter, seed);
-        let e = 100.0 * (flown - model) / model;
+        let model = evaluate_f1(blob, &copter, seed);
+        let e = 100.0 * (m.f1 - model) / model;
         errors.push(e);
+        // the flown actions replayed open loop through the model: what the
+        // vehicle model itself misses, apart from the policy's branching
+        let mut env = aerocharge_core::Env::new(copter.clone()).unwrap();
+        env.reset(seed);
+        let mut first_apart = None;
+        let (mut sum_d, mut max_d, mut p_apart, mut data_model) = (0.0f32, 0.0f32, 0, 0.0f32);
+        for (rec, fl) in r.slots.iter().zip(&f.sitl.track) {
+            env.step(rec.action).unwrap();
+            let at = env.last_slot();
+            let d =
+                ((fl.x_m - at.position_m[0]).powi(2) + (fl.y_m - at.position_m[1]).powi(2)).sqrt();
+            sum_d += d;
+            max_d = max_d.max(d);
+            p_apart += ((fl.p_u_w - at.p_u_w).abs() > 1e-3) as u32;
+            data_model += at.data_total_bits;
+            if std::env::var_os("AEROCHARGE_SLOT_TRACE").is_some() {
+                eprintln!(
+                    "    slot {} flown ({:.2}, {:.2}) model ({:.2}, {:.2}) {d:.3} m, data {:.1} / {:.1}",
+                    rec.slot, fl.x_m, fl.y_m, at.position_m[0], at.position_m[1], fl.data_bits,
+                    at.data_total_bits
+                );
+            }
+            if first_apart.is_none() && d > 1.0 {
+                first_apart = Some(rec.slot);
+            }
+        }
+        let data_flown: f32 = f.sitl.track.iter().map(|t| t.data_bits).sum();
         eprintln!(
-            "seed {seed}: flown f1 {flown:.1} (the bridge's own score {own:.1}), evaluate copter \
-             {model:.1}: {e:+.2} %"
+            "  slot ends against the replay: {} slots, mean {:.3} m apart, max {max_d:.3} m, \
+             {p_apart} powers differ, data {data_flown:.0} against {data_model:.0} bit",
+            f.sitl.track.len(),
+            sum_d / f.sitl.track.len().max(1) as f32,
+        );
+        let replay = env.metrics().f1;
+        eprintln!(
+            "seed {seed}: flown f1 {:.1} (per-slot {:.1}, cumulative {:.1}, data {:.0} bit, \
+             final Jain {:.3}; the bridge's own score {own:.1}), evaluate copter {model:.1}: \
+             {e:+.2} %; its actions replayed open loop {replay:.1} ({:+.2} %), first slot more \
+             than 1 m apart {first_apart:?}",
+            m.f1,
+            m.f1_per_slot,
+            m.f1_cumulative,
+            m.total_data_bits,
+            m.final_jain,
+            100.0 * (m.f1 - replay) / replay,
         );
     }
     let within = errors.iter().filter(|e| e.abs() <= 3.0).count();
-    eprintln!("{within} of {} seeds within 3 %", errors.len());
+    let mean = errors.iter().sum::<f32>() / errors.len() as f32;
+    eprintln!(
+        "{within} of {} seeds within 3 %, mean error {mean:+.2} %",
+        errors.len()
+    );
+    within
+}
+
+/// `policies/default.bin` flown on the copter vehicle against `evaluate`
+/// ([`fly_against_evaluate`]). Run by hand (about 25 s of wall a flight):
+/// `cargo test --release -p aerocharge-tests --test sitl -- --ignored measure_shipped --nocapture`.
+#[test]
+#[ignore]
+fn measure_shipped_policy_flights_against_evaluate() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let blob = std::fs::read(root.join("policies/default.bin")).unwrap();
+    let sc =
+        aerocharge_train::scenario_file::load(Some(&root.join("policies/default.toml"))).unwrap();
+    fly_against_evaluate(&blob, &sc);
+}
+
+/// The behaviour-cloned operator policy trained under copter motion
+/// (`docs/results/operator-bc/`, issue 20) flown the same way:
+/// `cargo test --release -p aerocharge-tests --test sitl -- --ignored measure_operator --nocapture`.
+#[test]
+#[ignore]
+fn measure_operator_policy_flights_against_evaluate() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../docs/results/operator-bc");
+    let blob = std::fs::read(dir.join("operator-bc-copter-s1.bin")).unwrap();
+    let sc =
+        aerocharge_train::scenario_file::load(Some(&dir.join("scenario-copter.toml"))).unwrap();
+    fly_against_evaluate(&blob, &sc);
 }
