@@ -844,8 +844,8 @@ fn sigterm_stops_the_mission_commands_rtl_and_keeps_log_and_report() {
 fn fast_math_reports_what_it_costs_the_shipped_policy() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let (p, s) = (
-        root.join("policies/default.bin"),
-        root.join("policies/default.toml"),
+        root.join("policies/paper-metric.bin"),
+        root.join("policies/paper-metric.toml"),
     );
     let json = tmp("fast.json", "");
     let out = aerocharge(&[

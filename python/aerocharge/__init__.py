@@ -6,7 +6,7 @@ docs/model.md as a Gymnasium environment, at Rust speed.
 - ``aerocharge.VectorEnv``: ``num_envs`` of them stepped in one Rust call into
   preallocated arrays, with Gymnasium's next-step autoreset.
 - ``aerocharge.Policy``: the ``no_std`` policy kernel on a float or int8 blob
-  (``policies/default.bin``, what ``aerocharge train`` exports).
+  (``policies/default.bin``, or any blob ``aerocharge train`` exports).
 - ``aerocharge.evaluate``: ``aerocharge evaluate --out`` from Python, on the
   same seeds with the same numbers.
 

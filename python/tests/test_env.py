@@ -118,7 +118,7 @@ def _trace(cli, scenario, actions, seed, out):
         return list(csv.DictReader(f))
 
 
-@pytest.mark.parametrize("scenario", [None, "policies/default.toml"])
+@pytest.mark.parametrize("scenario", [None, "policies/paper-metric.toml"])
 def test_bit_identical_to_the_rust_core_through_trace(cli, root, data, tmp_path, scenario):
     # the committed action file, replayed by `aerocharge trace` and stepped
     # here: every reward, position, power, energy, Jain and per-BLS datum

@@ -22,9 +22,9 @@ def _cli_eval(cli, root, policy, episodes, scenario, tmp_path):
 @pytest.mark.parametrize(
     "policy,scenario",
     [
-        ("policies/default.bin", "policies/default.toml"),
+        ("policies/paper-metric.bin", "policies/paper-metric.toml"),
         ("tour", None),
-        ("planner", "policies/default.toml"),
+        ("planner", "policies/paper-metric.toml"),
         # an `operator`-observation policy (docs/learning.md, issue 20)
         ("docs/results/operator-first/operator-perslot-s1.bin", "docs/results/operator-first/scenario-perslot.toml"),
     ],
@@ -39,8 +39,8 @@ def test_evaluate_equals_the_clis_json(cli, root, tmp_path, policy, scenario, mo
 
 
 def test_a_python_callable_gets_the_kernels_numbers(root):
-    p = aerocharge.Policy.load(root / "policies/default.bin")
-    sc = root / "policies/default.toml"
+    p = aerocharge.Policy.load(root / "policies/paper-metric.bin")
+    sc = root / "policies/paper-metric.toml"
     by_kernel = aerocharge.evaluate(p, episodes=3, scenario=sc)
     by_callable = aerocharge.evaluate(lambda obs: p.act(obs), episodes=3, scenario=sc)
     assert by_callable["episodes"] == by_kernel["episodes"]
@@ -60,8 +60,8 @@ def test_a_callable_that_fails_raises_its_own_error():
 
 
 def test_act_one_and_a_batch(root):
-    env = aerocharge.Env(root / "policies/default.toml")
-    p = aerocharge.Policy.load(root / "policies/default.bin", env=env)
+    env = aerocharge.Env(root / "policies/paper-metric.toml")
+    p = aerocharge.Policy.load(root / "policies/paper-metric.bin", env=env)
     assert p.observation_mode == "ego" and p.obs_dim == 63 and not p.quantized
     obs, _ = env.reset(seed=0)
     one = p.act(obs)
@@ -76,8 +76,8 @@ def test_the_kernel_decoded_once_acts_the_same_every_call(root):
     # Policy decodes and checks its blob once and keeps the kernel's scratch
     # between calls: a batch equals its rows one by one, a refused row names
     # itself and leaves the next call's answer unchanged
-    env = aerocharge.Env(root / "policies/default.toml")
-    p = aerocharge.Policy.load(root / "policies/default.bin", env=env)
+    env = aerocharge.Env(root / "policies/paper-metric.toml")
+    p = aerocharge.Policy.load(root / "policies/paper-metric.bin", env=env)
     rows = [env.reset(seed=3)[0]]
     for _ in range(199):  # an episode's 200 slots
         rows.append(env.step(p.act(rows[-1]))[0])
@@ -110,18 +110,18 @@ def test_an_operator_policy_acts_on_its_own_observation(root):
 def test_the_int8_blob_runs_too(root, tmp_path, cli):
     q8 = tmp_path / "q8.bin"
     subprocess.run(
-        [str(cli), "quantize", "--policy", str(root / "policies/default.bin"),
-         "--scenario", str(root / "policies/default.toml"), "--out", str(q8)],
+        [str(cli), "quantize", "--policy", str(root / "policies/paper-metric.bin"),
+         "--scenario", str(root / "policies/paper-metric.toml"), "--out", str(q8)],
         check=True, capture_output=True,
     )
     p = aerocharge.Policy.load(q8)
     assert p.quantized
-    e = aerocharge.evaluate(p, episodes=2, scenario=root / "policies/default.toml")
+    e = aerocharge.evaluate(p, episodes=2, scenario=root / "policies/paper-metric.toml")
     assert len(e["episodes"]) == 2
 
 
 def test_a_foreign_truncated_or_corrupt_blob_is_refused(root, tmp_path):
-    blob = (root / "policies/default.bin").read_bytes()
+    blob = (root / "policies/paper-metric.bin").read_bytes()
     with pytest.raises(ValueError):
         aerocharge.Policy(blob[: len(blob) // 2], "half.bin")
     flipped = bytearray(blob)
@@ -131,11 +131,11 @@ def test_a_foreign_truncated_or_corrupt_blob_is_refused(root, tmp_path):
     with pytest.raises(ValueError):
         aerocharge.Policy(b"", "empty.bin")
     with pytest.raises(ValueError, match="blob: allowed bytes"):
-        aerocharge.Policy("policies/default.bin")
+        aerocharge.Policy("policies/paper-metric.bin")
     with pytest.raises(ValueError, match="cannot read the policy"):
         aerocharge.Policy.load(tmp_path / "missing.bin")
     # trained for `ego` observations: a paper-observation env is refused by name
-    p = aerocharge.Policy.load(root / "policies/default.bin")
+    p = aerocharge.Policy.load(root / "policies/paper-metric.bin")
     with pytest.raises(ValueError, match="Ego observations of 63 values; the scenario gives Paper with 42"):
         p.check(aerocharge.Env())
     with pytest.raises(ValueError, match="Ego observations of 63"):
@@ -158,14 +158,24 @@ def test_evaluate_refuses_bad_arguments():
     assert "planner" in aerocharge.baselines() and "tour" in aerocharge.baselines()
 
 
-@pytest.mark.parametrize("motion", ["ideal", "copter"])
-def test_the_behaviour_cloned_operator_policies_give_the_documented_numbers(root, motion):
-    # docs/results/operator-bc/evaluate-{motion}.txt is what docs/learning.md
-    # reports for the TD3+BC-style runs beside the planner and the tour: the
-    # committed blobs, scenarios and baselines must still give those numbers
-    d = root / "docs/results/operator-bc"
-    scenario = d / ("scenario.toml" if motion == "ideal" else "scenario-copter.toml")
-    lines = (d / f"evaluate-{motion}.txt").read_text().splitlines()
+@pytest.mark.parametrize(
+    "d,scenario,table",
+    [
+        ("docs/results/operator-bc", "scenario.toml", "evaluate-ideal.txt"),
+        ("docs/results/operator-bc", "scenario-copter.toml", "evaluate-copter.txt"),
+        # the shipped operator policy, as policies/README.md gives it
+        ("policies", "default.toml", "default-evaluate.txt"),
+    ],
+)
+def test_the_behaviour_cloned_operator_policies_give_the_documented_numbers(root, d, scenario, table):
+    # docs/results/operator-bc/evaluate-{ideal,copter}.txt is what
+    # docs/learning.md reports for the TD3+BC-style runs beside the planner
+    # and the tour, policies/default-evaluate.txt what policies/README.md
+    # reports for the shipped policy: the committed blobs, scenarios and
+    # baselines must still give those numbers
+    d = root / d
+    scenario = d / scenario
+    lines = (d / table).read_text().splitlines()
     names = lines[0].split()[1:]
     want = {}
     for line in lines[1:]:

@@ -827,6 +827,45 @@ fn the_copter_flight_agrees_with_evaluate_under_copter_motion() {
 }
 
 #[test]
+fn the_shipped_operator_policy_flies_the_readme_flight() {
+    // README's flight: policies/default.bin (the `operator` observation,
+    // trained under copter motion) with policies/default.toml on the
+    // ArduPilot copter vehicle, 20 slots; the bridge feeds the observation
+    // the target it streams and the velocity the vehicle reports, and scores
+    // its own flight as the vehicle does
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let blob = std::fs::read(root.join("policies/default.bin")).unwrap();
+    let mut sc =
+        aerocharge_train::scenario_file::load(Some(&root.join("policies/default.toml"))).unwrap();
+    assert_eq!(
+        (sc.observation, sc.motion),
+        (ObservationMode::Operator, MotionMode::Copter)
+    );
+    sc.slots = 20;
+    let (mut s, mut b) = copter_configs(20, 0.0);
+    s.scenario = sc.clone();
+    b.scenario = sc;
+    b.landing_timeout_s = Some(0.0);
+    let f = fly_full(
+        s,
+        b,
+        &blob,
+        Duration::from_secs(60),
+        Duration::from_secs(1),
+        udpout,
+    );
+    dump(&f);
+    let r = f.bridge.expect("completes");
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!((r.slots.len(), r.refused_actions), (20, 0));
+    let own = r.flown.expect("the bridge's own score");
+    assert_eq!(f.sitl.slots_scored, 20);
+    assert!(own.total_data_bits > 0.0 && f.sitl.metrics.total_data_bits > 0.0);
+    let gap = (own.f1 - f.sitl.metrics.f1).abs() / f.sitl.metrics.f1;
+    assert!(gap < 0.05, "{} vs {}", own.f1, f.sitl.metrics.f1);
+}
+
+#[test]
 fn reattaches_to_an_airborne_vehicle_without_arming_or_take_off() {
     let (mut s, b) = copter_configs(10, 40.0);
     s.start_airborne_m = Some(30.0);
@@ -1105,28 +1144,35 @@ fn fly_against_evaluate(blob: &[u8], sc: &Scenario) -> usize {
     within
 }
 
-/// `policies/default.bin` flown on the copter vehicle against `evaluate`
+/// `policies/paper-metric.bin` (trained under ideal motion) flown on the copter vehicle against `evaluate`
 /// ([`fly_against_evaluate`]). Run by hand (about 25 s of wall a flight):
-/// `cargo test --release -p aerocharge-tests --test sitl -- --ignored measure_shipped --nocapture`.
+/// `cargo test --release -p aerocharge-tests --test sitl -- --ignored measure_paper_metric --nocapture`.
 #[test]
 #[ignore]
-fn measure_shipped_policy_flights_against_evaluate() {
+fn measure_paper_metric_policy_flights_against_evaluate() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
-    let blob = std::fs::read(root.join("policies/default.bin")).unwrap();
-    let sc =
-        aerocharge_train::scenario_file::load(Some(&root.join("policies/default.toml"))).unwrap();
+    let blob = std::fs::read(root.join("policies/paper-metric.bin")).unwrap();
+    let sc = aerocharge_train::scenario_file::load(Some(&root.join("policies/paper-metric.toml")))
+        .unwrap();
     fly_against_evaluate(&blob, &sc);
 }
 
-/// The behaviour-cloned operator policy trained under copter motion
-/// (`docs/results/operator-bc/`, issue 20) flown the same way:
+/// The shipped operator policy (`policies/default.bin`, trained under copter
+/// motion) flown the same way; `AEROCHARGE_POLICY=BLOB AEROCHARGE_SCENARIO=TOML`
+/// flies another:
 /// `cargo test --release -p aerocharge-tests --test sitl -- --ignored measure_operator --nocapture`.
 #[test]
 #[ignore]
 fn measure_operator_policy_flights_against_evaluate() {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../docs/results/operator-bc");
-    let blob = std::fs::read(dir.join("operator-bc-copter-s1.bin")).unwrap();
-    let sc =
-        aerocharge_train::scenario_file::load(Some(&dir.join("scenario-copter.toml"))).unwrap();
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let pick = |var: &str, default: &str| {
+        std::env::var_os(var).map_or_else(|| root.join(default), PathBuf::from)
+    };
+    let blob = std::fs::read(pick("AEROCHARGE_POLICY", "policies/default.bin")).unwrap();
+    let sc = aerocharge_train::scenario_file::load(Some(&pick(
+        "AEROCHARGE_SCENARIO",
+        "policies/default.toml",
+    )))
+    .unwrap();
     fly_against_evaluate(&blob, &sc);
 }
