@@ -1022,6 +1022,19 @@ fn constant_step_policy(step_m: f32) -> Vec<u8> {
     actor_blob(&actor, ObservationMode::Paper, Head::Deterministic).unwrap()
 }
 
+/// Writes the constant-step policies of the lag measurement below as
+/// `step-3.5.bin` and `step-8.bin` into `$AEROCHARGE_OUT`, to fly them
+/// against a real autopilot by hand (`aerocharge bridge --policy ...`):
+/// `AEROCHARGE_OUT=DIR cargo test --release -p aerocharge-tests --test sitl -- --ignored write_constant_step`.
+#[test]
+#[ignore]
+fn write_constant_step_policies() {
+    let dir = PathBuf::from(std::env::var_os("AEROCHARGE_OUT").expect("AEROCHARGE_OUT"));
+    for (step, name) in [(3.5f32, "step-3.5.bin"), (8.0, "step-8.bin")] {
+        std::fs::write(dir.join(name), constant_step_policy(step)).unwrap();
+    }
+}
+
 /// A measurement for docs/mavlink.md, not a check (eight short flights):
 /// `cargo test --release -p aerocharge-tests --test sitl -- --ignored --nocapture`.
 #[test]
