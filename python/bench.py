@@ -2,7 +2,8 @@
 
     .venv/bin/python python/bench.py [--seconds 3]
 
-- `aerocharge.Env.step` (one env, one Rust call per step);
+- `aerocharge.Env.step` (one env, one Rust call per step), and the same
+  with `slot_info=False` (info empty but at the episode's end);
 - `aerocharge.VectorEnv` with 64 envs on one thread (`copy=False`: the
   arrays it writes in place), counted in env-steps;
 - the same with 64 envs on 2 threads;
@@ -86,6 +87,7 @@ def main():
     a = ap.parse_args()
     r = {
         "env_step_per_s": rate(single(aerocharge.Env()), a.seconds),
+        "env_step_no_slot_info_per_s": rate(single(aerocharge.Env(slot_info=False)), a.seconds),
         "vector64_1thread_env_steps_per_s": rate(vector(aerocharge.VectorEnv(64, copy=False)), a.seconds),
         "vector64_2threads_env_steps_per_s": rate(
             vector(aerocharge.VectorEnv(64, threads=2, copy=False)), a.seconds

@@ -6,13 +6,14 @@
 # slot-ratio reward, long-term (cumulative) fairness and ArduCopter motion)
 # for 600 episodes (about 5 minutes here, plus the first build), then
 # evaluate, through the policy kernel on the same 100 seeds, the freshly
-# trained policy beside the shipped one (policies/default.bin, the same
-# recipe and seed), the `planner` and the `tour`: every operator measure
+# trained policy beside the shipped one (policies/default.bin: the same
+# recipe and seed, so the fresh policy-best.bin is that file byte for
+# byte), the `planner` and the `tour`: every operator measure
 # (cumulative and per-slot f1, total data, final Jain, the worst-served
 # BLS, energy, border slots).
 # The run directory is runs/main (metrics.csv, eval.csv, checkpoint.bin,
-# policy.bin, policy-best.bin). EPISODES=N changes the length; other
-# arguments are passed on to `aerocharge train` (e.g. --seed 3).
+# policy.bin, policy-best.bin). EPISODES=N changes the length, SEED=N the
+# seed (1); other arguments are passed on to `aerocharge train`.
 # The paper's own setting is `aerocharge train --algo sac-ppv --out DIR`;
 # the paper-metric recipe is policies/recipe.toml (policies/README.md).
 set -euo pipefail
@@ -22,7 +23,7 @@ cargo build --release --bin aerocharge
 rm -rf runs/main
 ./target/release/aerocharge train --config policies/operator-recipe.toml \
     --scenario policies/default.toml \
-    --episodes "${EPISODES:-600}" --out runs/main "$@"
+    --episodes "${EPISODES:-600}" --seed "${SEED:-1}" --out runs/main "$@"
 echo "== 100 evaluation episodes under copter motion, cumulative fairness: fresh (best evaluation), shipped, planner, tour"
 ./target/release/aerocharge evaluate --scenario policies/default.toml --episodes 100 \
     --policy runs/main/policy-best.bin policies/default.bin planner tour

@@ -160,7 +160,10 @@ class Env(gym.Env):
     the names of ``aerocharge evaluate --out``; its upper bound on the
     collectable data (``data_bound_bits``, ``bound_fraction``) only with
     ``bound=True``: it costs a few milliseconds per episode, ten times the
-    episode's 200 steps.
+    episode's 200 steps. ``slot_info=False`` leaves the slot's measures out
+    (``info`` is empty but at the episode's end, where ``info["episode"]``
+    is the same): half a step's cost from Python, for agents that read only the
+    episode's measures.
     """
 
     metadata = {"render_modes": []}
@@ -170,11 +173,14 @@ class Env(gym.Env):
         scenario: ScenarioLike = None,
         render_mode: Optional[str] = None,
         bound: bool = False,
+        slot_info: bool = True,
         **overrides: Any,
     ):
         if render_mode is not None:
             raise ValueError(f"render_mode = {render_mode!r}: allowed None (no rendering)")
-        self._core = _named(lambda t, s: _core.Core(t, s, bool(bound)), scenario, overrides)
+        self._core = _named(
+            lambda t, s: _core.Core(t, s, bool(bound), bool(slot_info)), scenario, overrides
+        )
         lo, hi = self._core.observation_bounds()
         self.observation_space = spaces.Box(
             np.asarray(lo, np.float32), np.asarray(hi, np.float32), dtype=np.float32

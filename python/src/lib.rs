@@ -201,6 +201,9 @@ pub struct Core {
     obs: [f32; OBS_MAX],
     /// Score the upper bound at each episode's end (milliseconds each).
     bound: bool,
+    /// Fill each step's info with the slot's measures (off: an empty dict
+    /// but at the episode's end: half a step's cost from Python).
+    slot_info: bool,
 }
 
 impl Core {
@@ -215,17 +218,20 @@ impl Core {
 
 #[pymethods]
 impl Core {
-    /// `Core(toml=None, source="<scenario>", bound=False)`: the scenario as
-    /// TOML text; `bound` scores the upper bound of the collectable data at
-    /// each episode's end, as `evaluate` does (a few milliseconds).
+    /// `Core(toml=None, source="<scenario>", bound=False, slot_info=True)`:
+    /// the scenario as TOML text; `bound` scores the upper bound of the
+    /// collectable data at each episode's end, as `evaluate` does (a few
+    /// milliseconds); `slot_info` fills every step's info with the slot's
+    /// measures (off: an empty dict but at the episode's end).
     #[new]
-    #[pyo3(signature = (toml=None, source="<scenario>", bound=false))]
-    fn new(toml: Option<&str>, source: &str, bound: bool) -> PyResult<Self> {
+    #[pyo3(signature = (toml=None, source="<scenario>", bound=false, slot_info=true))]
+    fn new(toml: Option<&str>, source: &str, bound: bool, slot_info: bool) -> PyResult<Self> {
         let s = parse_scenario(toml, source)?;
         Ok(Core {
             env: Env::new(s).map_err(value_error)?,
             obs: [0.0; OBS_MAX],
             bound,
+            slot_info,
         })
     }
 
@@ -292,7 +298,11 @@ impl Core {
             ),
             e => value_error(e),
         })?;
-        let info = slot_dict(py, self.env.last_slot(), self.env.scenario().n_sensors)?;
+        let info = if self.slot_info {
+            slot_dict(py, self.env.last_slot(), self.env.scenario().n_sensors)?
+        } else {
+            PyDict::new(py)
+        };
         if out.done {
             if self.bound {
                 self.env.score_bound();

@@ -86,6 +86,20 @@ def test_truncated_after_t_slots_with_the_episodes_measures():
     assert {k: v for k, v in ep2.items() if "bound" not in k} == ep
 
 
+def test_slot_info_off_leaves_only_the_episodes_measures():
+    full, lean = aerocharge.Env(slots=20), aerocharge.Env(slots=20, slot_info=False)
+    full.reset(seed=5)
+    lean.reset(seed=5)
+    for t in range(20):
+        a = [0.3 * np.sin(t), -0.2, 1.0]
+        of, rf, _, tf, inf = full.step(a)
+        ol, rl, _, tl, inl = lean.step(a)
+        # the same episode to the bit; only the info is thinner
+        assert np.array_equal(of, ol) and rf == rl and tf == tl
+        assert "data_bits" in inf
+        assert inl == ({} if t < 19 else {"episode": inf["episode"]})
+
+
 def test_seeding_is_deterministic_and_continues_like_evaluate():
     a, b = aerocharge.Env(redraw_sensors=True), aerocharge.Env(redraw_sensors=True)
     oa, _ = a.reset(seed=11)
