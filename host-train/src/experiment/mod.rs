@@ -1068,7 +1068,11 @@ mod tests {
                 fresh.eval_episodes
             )
         );
-        assert_eq!(again.train_wall_s, fresh.train_wall_s);
+        // a float read back from JSON may differ from the one written in its
+        // last bit (serde_json's default parser): a wall time of 0.012133934 s
+        // came back one ulp off
+        let (wa, wb) = (again.train_wall_s, fresh.train_wall_s);
+        assert!((wa - wb).abs() <= 1e-12 * wb.abs(), "{wa} vs {wb}");
         for k in METRIC_KEYS {
             let (a, b) = (again.mean.get(k), fresh.mean.get(k));
             assert!((a - b).abs() <= 1e-12 * b.abs(), "{k:?}: {a} vs {b}");
