@@ -53,6 +53,15 @@ pub struct TrainConfig {
     /// With `warmup = "tour"`, the probability of a uniform action instead
     /// of the tour's. Default 0.3.
     pub warmup_epsilon: f64,
+    /// Once learning has started, the share of training episodes that the
+    /// warm-up's demonstrator (`warmup = "tour"` or `"planner"`) takes over
+    /// at a slot drawn uniformly from the episode's: the learner acts
+    /// before it, the demonstrator re-plans from the state the learner left
+    /// and acts the rest (with `warmup_epsilon` uniform actions), its
+    /// actions marked as demonstrations. So the imitated states follow the
+    /// learner's (roll-in by the learner, roll-out by the demonstrator, as
+    /// in DAgger). Default 0 (demonstrations from the warm-up only).
+    pub demo_share: f64,
     /// Evaluate every this many episodes. Default 50.
     pub eval_every: usize,
     /// Episodes per evaluation. Default 10.
@@ -96,6 +105,7 @@ struct TrainConfigFile {
     learning_starts: usize,
     warmup: Warmup,
     warmup_epsilon: f64,
+    demo_share: f64,
     eval_every: usize,
     eval_episodes: usize,
     checkpoint_every: usize,
@@ -136,6 +146,7 @@ impl From<TrainConfigFile> for TrainConfig {
             learning_starts: f.learning_starts,
             warmup: f.warmup,
             warmup_epsilon: f.warmup_epsilon,
+            demo_share: f.demo_share,
             eval_every: f.eval_every,
             eval_episodes: f.eval_episodes,
             checkpoint_every: f.checkpoint_every,
@@ -162,6 +173,7 @@ impl From<TrainConfig> for TrainConfigFile {
             learning_starts: c.learning_starts,
             warmup: c.warmup,
             warmup_epsilon: c.warmup_epsilon,
+            demo_share: c.demo_share,
             eval_every: c.eval_every,
             eval_episodes: c.eval_episodes,
             checkpoint_every: c.checkpoint_every,
@@ -199,6 +211,7 @@ impl Default for TrainConfig {
             learning_starts: 5_000,
             warmup: Warmup::Uniform,
             warmup_epsilon: 0.3,
+            demo_share: 0.0,
             eval_every: 50,
             eval_episodes: 10,
             checkpoint_every: 50,
@@ -360,6 +373,15 @@ impl TrainConfig {
         }
         if !(self.warmup_epsilon >= 0.0 && self.warmup_epsilon <= 1.0) {
             return bad("warmup_epsilon", "[0, 1]");
+        }
+        if !(self.demo_share >= 0.0 && self.demo_share <= 1.0) {
+            return bad("demo_share", "[0, 1]");
+        }
+        if self.demo_share > 0.0 && self.warmup == Warmup::Uniform {
+            return bad(
+                "demo_share",
+                "0 unless warmup = \"tour\" or \"planner\" (the demonstrator that takes over)",
+            );
         }
         let bc = self.algo.sac().is_some_and(|s| s.bc_weight > 0.0);
         if bc && (self.warmup == Warmup::Uniform || self.warmup_epsilon >= 1.0) {

@@ -249,6 +249,74 @@ fn demonstrations_are_marked_and_behaviour_cloning_needs_them() {
 }
 
 #[test]
+fn the_demonstrator_takes_over_from_the_learners_state() {
+    use crate::policy::Policy as _;
+    // after a warm-up of one episode, demo_share = 1 hands every episode to
+    // the planner at a drawn slot: the learner's actions before it (not
+    // marked), the planner's re-planned from the state reached after it
+    // (all marked, as warmup_epsilon = 0)
+    let (mut cfg, sc) = tour_only();
+    cfg.warmup = Warmup::Planner;
+    cfg.learning_starts = sc.slots as usize;
+    cfg.batch = 8;
+    cfg.episodes = 4;
+    cfg.demo_share = 1.0;
+    let mut t = Trainer::new(cfg.clone(), sc.clone(), &tmp("takeover")).unwrap();
+    for _ in 0..4 {
+        t.episode().unwrap();
+    }
+    let buf = t.ck.replay.buffer();
+    let marks = buf.demo_marks().to_vec();
+    let t_len = sc.slots as usize;
+    assert_eq!(marks.len(), 4 * t_len);
+    assert!(marks[..t_len].iter().all(|&m| m == 1.0));
+    let mut froms = Vec::new();
+    for k in 1..4 {
+        let ep = &marks[k * t_len..(k + 1) * t_len];
+        let from = ep.iter().position(|&m| m == 1.0).expect("a takeover slot");
+        assert!(ep[from..].iter().all(|&m| m == 1.0), "episode {k}: {ep:?}");
+        froms.push(from);
+        // replay the stored actions: the marked ones are a fresh planner's
+        // on the state the learner's actions reached
+        let mut b = crate::replay::Batch::default();
+        buf.gather(&(k * t_len..(k + 1) * t_len).collect::<Vec<_>>(), &mut b);
+        let mut env = Env::new(sc.clone()).unwrap();
+        let seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(k as u64);
+        env.reset(seed);
+        let mut planner = crate::planner::Planner::default();
+        for slot in 0..t_len {
+            let a: [f32; 3] = b.act[3 * slot..3 * slot + 3].try_into().unwrap();
+            if slot == from {
+                planner.reset(&env, seed);
+            }
+            if slot >= from {
+                assert_eq!(a, planner.act(&env), "episode {k}, slot {slot}");
+            }
+            env.step(a).unwrap();
+        }
+    }
+    // the slots are drawn, not fixed
+    assert!(froms.iter().any(|&f| f != froms[0]), "{froms:?}");
+    // with demo_share = 0 nothing after the warm-up is marked
+    cfg.demo_share = 0.0;
+    let mut t = Trainer::new(cfg.clone(), sc.clone(), &tmp("takeover0")).unwrap();
+    for _ in 0..2 {
+        t.episode().unwrap();
+    }
+    assert!(t.ck.replay.buffer().demo_marks()[t_len..]
+        .iter()
+        .all(|&m| m == 0.0));
+    // and the option is checked by name
+    cfg.demo_share = 1.5;
+    let e = cfg.validate().unwrap_err().to_string();
+    assert!(e.contains("demo_share") && e.contains("[0, 1]"), "{e}");
+    cfg.demo_share = 0.5;
+    cfg.warmup = Warmup::Uniform;
+    let e = cfg.validate().unwrap_err().to_string();
+    assert!(e.contains("demo_share") && e.contains("planner"), "{e}");
+}
+
+#[test]
 fn tour_warmup_acts_the_tour_and_reward_scale_scales() {
     let (mut cfg, sc) = tour_only();
     let dir = tmp("tourwarm");
@@ -437,7 +505,7 @@ fn bad_config_and_checkpoint_are_errors() {
     std::fs::write(d.join("checkpoint.bin"), [1u8, 0, 0, 0]).unwrap();
     let e = Trainer::resume(&d, None, None).err().unwrap().to_string();
     assert!(
-        e.ends_with("not a readable checkpoint (version 1, expected 3)"),
+        e.ends_with("not a readable checkpoint (version 1, expected 4)"),
         "{e}"
     );
     // PPO has no warm-up to act the tour in

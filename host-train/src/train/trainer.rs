@@ -197,7 +197,8 @@ impl Trainer {
         let acc = if matches!(self.learner, Learner::Ppo(_)) {
             self.on_policy_slots(&cfg)
         } else {
-            self.off_policy_slots(&cfg)
+            let takeover = self.takeover_slot(&cfg);
+            self.off_policy_slots(&cfg, takeover, episode_seed)
         };
         self.finish_episode(&cfg, k, acc, start)
     }
@@ -240,10 +241,31 @@ impl Trainer {
         acc
     }
 
+    /// The slot from which the demonstrator acts this episode
+    /// (`demo_share`), drawn once learning has started; `None` when the
+    /// learner acts the whole episode. No draw is made with `demo_share = 0`,
+    /// so runs without it are unchanged.
+    fn takeover_slot(&mut self, cfg: &TrainConfig) -> Option<u32> {
+        if cfg.demo_share <= 0.0 || (self.ck.steps as usize) < cfg.learning_starts {
+            return None;
+        }
+        if (rng::uniform(&mut self.ck.rng) as f64) >= cfg.demo_share {
+            return None;
+        }
+        let t = self.ck.scenario.slots;
+        Some(((rng::uniform(&mut self.ck.rng) * t as f32) as u32).min(t - 1))
+    }
+
     /// The slots of an off-policy episode: the warm-up policy or the
-    /// learner acts, the transition (n-step where asked) goes to the replay,
-    /// and `updates_per_step` updates follow each step once learning starts.
-    fn off_policy_slots(&mut self, cfg: &TrainConfig) -> Accumulated {
+    /// learner acts (the demonstrator from slot `takeover` on, where
+    /// given), the transition (n-step where asked) goes to the replay, and
+    /// `updates_per_step` updates follow each step once learning starts.
+    fn off_policy_slots(
+        &mut self,
+        cfg: &TrainConfig,
+        takeover: Option<u32>,
+        episode_seed: u64,
+    ) -> Accumulated {
         let n = self.ck.scenario.observation_len();
         let planned = (cfg.episodes as f64 * self.ck.scenario.slots as f64).max(1.0);
         let mut acc = Accumulated::default();
@@ -257,7 +279,14 @@ impl Trainer {
             std::collections::VecDeque::with_capacity(cfg.n_step);
         let gamma = cfg.gamma();
         while !self.env.is_done() {
+            let slot = self.env.metrics().slots;
             let (a, demo): ([f32; 3], bool) = if (self.ck.steps as usize) < cfg.learning_starts {
+                self.warmup_action(cfg)
+            } else if let Some(from) = takeover.filter(|&from| slot >= from) {
+                if slot == from {
+                    // re-plan from the state the learner left
+                    self.demo.reset(&self.env, episode_seed);
+                }
                 self.warmup_action(cfg)
             } else {
                 (self.learner.act(&obs[..n], &mut self.ck.rng), false)
