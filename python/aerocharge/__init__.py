@@ -308,8 +308,9 @@ class VectorEnv(gym.vector.VectorEnv):
             a = np.ascontiguousarray(a)
         ended = self._core.step(a, self._obs, self._rewards, self._truncated, self._autoreset)
         infos: dict = {}
-        for i in ended:
-            infos = self._add_info(infos, {"episode": self._core.metrics(i)}, i)
+        if ended:
+            # what `_add_info` builds from each env's `metrics(i)`, in one call
+            infos["episode"], infos["_episode"] = self._core.episode_infos(ended)
         if self.copy:
             return (
                 self._obs.copy(),

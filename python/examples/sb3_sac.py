@@ -31,9 +31,14 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scenario", default=str(ROOT / "policies/recipe-scenario.toml"))
     ap.add_argument("--out", default="runs/sb3")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch threads (on a 2-core machine 1 thread ran 49 steps/s, 2 threads 25)")
     a = ap.parse_args()
 
-    from stable_baselines3 import SAC  # torch is large: imported only here
+    import torch  # large: imported only here
+    from stable_baselines3 import SAC
+
+    torch.set_num_threads(a.threads)
 
     env = gym.make("AeroCharge-v0", scenario=a.scenario)
     model = SAC(

@@ -407,6 +407,13 @@ fn step_one(
     r
 }
 
+/// One measure over the envs of a vector, as Gymnasium's `_add_info` types
+/// it: int64 for the counts, float64 for the rest.
+enum Column {
+    Ints(Vec<i64>),
+    Floats(Vec<f64>),
+}
+
 /// A C-contiguous array's elements, or a `ValueError` naming it.
 fn contiguous<'a>(what: &str, s: Result<&'a [f32], numpy::AsSliceError>) -> PyResult<&'a [f32]> {
     s.map_err(|_| value_error(format!("{what}: expected a C-contiguous float32 array")))
@@ -575,6 +582,75 @@ impl VectorCore {
             )));
         }
         Ok(done)
+    }
+
+    /// The measures of the envs in `ended` as Gymnasium's vector `infos`
+    /// entry: `(episode, mask)`, where `episode` maps each measure's name to
+    /// an array over all envs (float64, or int64 for the counts, 0 where
+    /// the env did not end) beside its `_name` mask, and `mask` marks the
+    /// envs in `ended`. What `VectorEnv._add_info` builds from each env's
+    /// `metrics(i)`, in one call: the values come from Rust, not from one
+    /// Python dict per env.
+    fn episode_infos<'py>(
+        &self,
+        py: Python<'py>,
+        ended: Vec<usize>,
+    ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyArray1<bool>>)> {
+        let k = self.envs.len();
+        let mut mask = vec![false; k];
+        // (name, values over all envs), in the metrics' serde order
+        let mut cols: Vec<(String, Column)> = Vec::new();
+        for &i in &ended {
+            let e = self
+                .envs
+                .get(i)
+                .ok_or_else(|| value_error(format!("env {i}: allowed 0..{k}")))?;
+            mask[i] = true;
+            let mut v = serde_json::to_value(e.metrics())
+                .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+            let o = v
+                .as_object_mut()
+                .ok_or_else(|| PyRuntimeError::new_err("episode metrics are not a map"))?;
+            if !(self.bound && e.is_done()) {
+                o.remove("data_bound_bits");
+                o.remove("bound_fraction");
+            }
+            for (at, (key, x)) in o.iter().enumerate() {
+                // every env's map has the same keys in the same order: look
+                // at the same place first
+                let found = match cols.get(at) {
+                    Some(c) if c.0 == *key => Some(at),
+                    _ => cols.iter().position(|c| c.0 == *key),
+                };
+                let c = match found {
+                    Some(c) => &mut cols[c].1,
+                    None => {
+                        let col = if x.is_u64() || x.is_i64() {
+                            Column::Ints(vec![0; k])
+                        } else {
+                            Column::Floats(vec![0.0; k])
+                        };
+                        cols.push((key.clone(), col));
+                        &mut cols.last_mut().expect("just pushed").1
+                    }
+                };
+                match c {
+                    Column::Ints(v) => v[i] = x.as_i64().unwrap_or(0),
+                    // serde_json writes a NaN as null: keep it NaN
+                    Column::Floats(v) => v[i] = x.as_f64().unwrap_or(f64::NAN),
+                }
+            }
+        }
+        let d = PyDict::new(py);
+        let m = PyArray1::from_slice(py, &mask);
+        for (key, col) in cols {
+            match col {
+                Column::Ints(v) => d.set_item(&key, PyArray1::from_vec(py, v))?,
+                Column::Floats(v) => d.set_item(&key, PyArray1::from_vec(py, v))?,
+            }
+            d.set_item(format!("_{key}"), PyArray1::from_slice(py, &mask))?;
+        }
+        Ok((d, m))
     }
 
     /// The last slot's measures of env `i` (`info` of a single env).

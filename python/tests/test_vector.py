@@ -126,3 +126,40 @@ def test_bad_input_is_refused_with_nothing_stepped():
     with pytest.raises(ValueError, match="seed"):
         v.reset(seed=[0, 5])
     v.reset(seed=[4, 5])
+
+
+def _same_infos(got, want):
+    assert list(got) == list(want)
+    for key, arr in want.items():
+        if isinstance(arr, dict):
+            _same_infos(got[key], arr)
+            continue
+        assert got[key].dtype == arr.dtype, key
+        np.testing.assert_array_equal(got[key], arr, err_msg=key)
+
+
+@pytest.mark.parametrize("bound", [False, True])
+def test_episode_infos_are_what_gymnasiums_add_info_builds(bound):
+    # the episode's measures come from Rust in one call: the same keys,
+    # dtypes, values and masks as Gymnasium's `_add_info` over each env's
+    # metrics, for all envs and for a subset
+    k, slots = 3, 4
+    v = aerocharge.VectorEnv(k, slots=slots, bound=bound)
+    v.reset(seed=7)
+    rng = np.random.default_rng(3)
+    for _ in range(slots):
+        _, _, _, trunc, infos = v.step(rng.uniform(-1, 1, (k, 3)).astype(np.float32))
+    assert trunc.all()
+    assert ("data_bound_bits" in infos["episode"]) == bound
+    want = {}
+    for i in range(k):
+        want = v._add_info(want, {"episode": v._core.metrics(i)}, i)
+    _same_infos(infos, want)
+    ep, mask = v._core.episode_infos([2, 0])
+    part = {}
+    for i in (0, 2):
+        part = v._add_info(part, {"episode": v._core.metrics(i)}, i)
+    _same_infos({"episode": ep, "_episode": mask}, part)
+    assert list(mask) == [True, False, True]
+    with pytest.raises(ValueError, match="env 3: allowed 0..3"):
+        v._core.episode_infos([3])
