@@ -21,12 +21,19 @@ pub struct EnvBench {
 
 /// Times `steps` environment steps (step + observation, the work a training
 /// loop asks of the environment) on one thread, with uniform random actions
-/// drawn beforehand and a reset at the end of each episode.
-pub fn env_steps(scenario: &Scenario, steps: u64) -> Result<EnvBench, ScenarioError> {
+/// drawn beforehand (or the constant `action`, what `python/bench.py`
+/// steps) and a reset at the end of each episode.
+pub fn env_steps(
+    scenario: &Scenario,
+    steps: u64,
+    action: Option<[f32; 3]>,
+) -> Result<EnvBench, ScenarioError> {
     let mut env = Env::new(scenario.clone())?;
     let mut r = rng::seeded(42);
     let actions: Vec<[f32; 3]> = (0..4096)
-        .map(|_| std::array::from_fn(|_| 2.0 * rng::uniform(&mut r) - 1.0))
+        .map(|_| {
+            action.unwrap_or_else(|| std::array::from_fn(|_| 2.0 * rng::uniform(&mut r) - 1.0))
+        })
         .collect();
     let mut obs = [0.0f32; OBS_MAX];
     let mut episode = 0u64;
@@ -58,7 +65,7 @@ mod tests {
 
     #[test]
     fn counts_steps() {
-        let b = env_steps(&Scenario::default(), 1000).unwrap();
+        let b = env_steps(&Scenario::default(), 1000, None).unwrap();
         assert_eq!(b.steps, 1000);
         assert!(b.seconds > 0.0 && b.steps_per_s > 0.0);
     }

@@ -900,3 +900,37 @@ fn fast_math_reports_what_it_costs_the_shipped_policy() {
         "{text}"
     );
 }
+
+#[test]
+fn bench_env_steps_random_or_constant_actions() {
+    let out = aerocharge(&["bench", "env", "--steps", "500"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.starts_with("env: 500 steps in ") && text.contains("uniform random actions"),
+        "{text}"
+    );
+    let out = aerocharge(&["bench", "env", "--steps", "500", "--action", "0.3,-0.2,1"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("the constant action [0.3, -0.2, 1.0]"),
+        "{text}"
+    );
+    fails_with(
+        &aerocharge(&["bench", "env", "--steps", "5", "--action", "0,NaN,1"]),
+        "--action [0.0, NaN, 1.0]: allowed three finite numbers",
+    );
+    fails_with(
+        &aerocharge(&["bench", "env", "--action", "0,1"]),
+        "--action [0.0, 1.0]: allowed three finite numbers",
+    );
+}

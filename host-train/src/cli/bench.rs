@@ -19,6 +19,10 @@ pub enum BenchCommand {
         /// Steps to time.
         #[arg(long, default_value_t = 5_000_000, value_parser = clap::value_parser!(u64).range(1..))]
         steps: u64,
+        /// A constant action `u1,u2,u3` instead of uniform random ones
+        /// (`python/bench.py` steps 0.3,-0.2,1.0).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        action: Option<Vec<f32>>,
     },
     /// Updates per second at 256-256 and 64-64 (batch 256): SAC-PPV with GFLOP/s
     /// and end-to-end env steps/s, or another algorithm.
@@ -44,11 +48,20 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Env {
             scenario: path,
             steps,
+            action,
         } => {
             let s = load_scenario(&path)?;
-            let b = bench::env_steps(&s, steps)?;
+            let action = match action.as_deref() {
+                None => None,
+                Some(&[a, b, c]) if [a, b, c].iter().all(|x| x.is_finite()) => Some([a, b, c]),
+                Some(v) => anyhow::bail!("--action {v:?}: allowed three finite numbers u1,u2,u3"),
+            };
+            let b = bench::env_steps(&s, steps, action)?;
+            let acted = action.map_or("uniform random actions".to_owned(), |a| {
+                format!("the constant action {a:?}")
+            });
             emitln(&format!(
-                "env: {} steps in {:.3} s = {:.0} steps/s ({:.1} ns/step), N = {}, channel {:?}, observation {:?}",
+                "env: {} steps in {:.3} s = {:.0} steps/s ({:.1} ns/step), N = {}, channel {:?}, observation {:?}, {acted}",
                 b.steps, b.seconds, b.steps_per_s, b.ns_per_step, s.n_sensors, s.channel, s.observation
             ))
         }
