@@ -10,7 +10,8 @@
 - the plain-NumPy port of the same step (python/numpy_env.py).
 
 Each figure is the best of three timed rounds of about `--seconds` s. Run
-`aerocharge bench env` beside it for the Rust core alone.
+`aerocharge bench env --action 0.3,-0.2,1.0` beside it for the Rust core alone
+on the same constant action.
 """
 
 import argparse
