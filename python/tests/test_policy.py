@@ -159,19 +159,21 @@ def test_evaluate_refuses_bad_arguments():
 
 
 @pytest.mark.parametrize(
-    "d,scenario,table",
+    "d,scenario,table,seed",
     [
-        ("docs/results/operator-bc", "scenario.toml", "evaluate-ideal.txt"),
-        ("docs/results/operator-bc", "scenario-copter.toml", "evaluate-copter.txt"),
-        # the shipped operator policy, as policies/README.md gives it
-        ("policies", "default.toml", "default-evaluate.txt"),
+        ("docs/results/operator-bc", "scenario.toml", "evaluate-ideal.txt", 0),
+        ("docs/results/operator-bc", "scenario-copter.toml", "evaluate-copter.txt", 0),
+        # the shipped operator policies, as policies/README.md gives them
+        ("policies", "default.toml", "default-evaluate.txt", 0),
+        # on 100 unseen layouts
+        ("policies", "any-layout-scenario.toml", "any-layout-evaluate.txt", 5_000_000_000),
     ],
 )
-def test_the_behaviour_cloned_operator_policies_give_the_documented_numbers(root, d, scenario, table):
+def test_the_behaviour_cloned_operator_policies_give_the_documented_numbers(root, d, scenario, table, seed):
     # docs/results/operator-bc/evaluate-{ideal,copter}.txt is what
     # docs/learning.md reports for the TD3+BC-style runs beside the planner
-    # and the tour, policies/default-evaluate.txt what policies/README.md
-    # reports for the shipped policy: the committed blobs, scenarios and
+    # and the tour, policies/{default,any-layout}-evaluate.txt what
+    # policies/README.md reports for the shipped policies: the committed blobs, scenarios and
     # baselines must still give those numbers
     d = root / d
     scenario = d / scenario
@@ -184,9 +186,9 @@ def test_the_behaviour_cloned_operator_policies_give_the_documented_numbers(root
         want[cols[0]] = [float(cols[1 + 3 * k]) for k in range(len(names))]
     assert names[1:] == ["planner", "tour"] and {"f1_cumulative", "total_data_bits", "final_jain"} <= set(want)
     got = [
-        aerocharge.evaluate(aerocharge.Policy.load(d / names[0]), episodes=100, scenario=scenario),
-        aerocharge.evaluate("planner", episodes=100, scenario=scenario),
-        aerocharge.evaluate("tour", episodes=100, scenario=scenario),
+        aerocharge.evaluate(aerocharge.Policy.load(d / names[0]), episodes=100, scenario=scenario, seed=seed),
+        aerocharge.evaluate("planner", episodes=100, scenario=scenario, seed=seed),
+        aerocharge.evaluate("tour", episodes=100, scenario=scenario, seed=seed),
     ]
     for metric, means in want.items():
         for k, w in enumerate(means):
