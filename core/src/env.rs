@@ -679,7 +679,14 @@ impl Env {
             *sent = self.serve(i, d2, p_u_dbm);
             total += *sent;
         }
+        // `reward = "log-utility"`: U_t - U_{t-1} = sum_i ln(1 + D_i / (C_ref + C_i)),
+        // with C_i what BLS i delivered before this slot (one log per BLS served).
+        let mut utility_gain = 0.0;
+        let log_utility = self.sc.reward == RewardMode::LogUtility;
         for (c, d) in self.delivered[..n].iter_mut().zip(&data[..n]) {
+            if log_utility && *d > 0.0 {
+                utility_gain += libm::log1pf(d / (self.sc.utility_ref_bits + *c));
+            }
             *c += d;
         }
         if self.sc.traffic == TrafficMode::FullBuffer {
@@ -716,6 +723,7 @@ impl Env {
             RewardMode::SlotRatio => fair / energy,
             RewardMode::Increment => ratio_now - ratio_before,
             RewardMode::FairData => fair * k.inv_hover_slot_j,
+            RewardMode::LogUtility => utility_gain,
         };
         let reward = self.sc.xi * paid - penalty;
 
@@ -1724,6 +1732,42 @@ mod tests {
             })
     }
 
+    #[test]
+    fn log_utility_reward_by_hand() {
+        // Slot 1 as above: BLS 0 alone delivers D = 3161.37 bit, C_ref = 1000:
+        // r_1 = ln(1 + 3161.37 / 1000) = ln 4.16137 = 1.42584.
+        // Slot 2 (10 m east, BLS 0 still served): r_2 = ln(1 + D_2 / (1000 + 3161.37)),
+        // and r_1 + r_2 = ln(1 + C_0 / 1000), the utility of what came.
+        let mut s = hover_scenario();
+        s.reward = RewardMode::LogUtility;
+        let mut env = Env::new(s).unwrap();
+        let r1 = env.step([0.0, 0.0, 1.0]).unwrap().reward;
+        assert!((r1 - 1.42584).abs() < 2e-4, "{r1}");
+        let r2 = env.step([0.5, 0.0, 1.0]).unwrap().reward;
+        let d2 = env.last_slot().data_bits[0];
+        assert!(d2 > 0.0);
+        let c0 = env.delivered()[0];
+        assert!(
+            (r2 - libm::logf(1.0 + d2 / (1000.0 + (c0 - d2)))).abs() < 1e-5,
+            "{r2}"
+        );
+        assert!((r1 + r2 - libm::logf(1.0 + c0 / 1000.0)).abs() < 1e-5);
+        // the reference scales the utility: C_ref = 3161.37 makes slot 1 pay ln 2
+        let mut s = hover_scenario();
+        s.reward = RewardMode::LogUtility;
+        s.utility_ref_bits = 3161.37;
+        let mut env = Env::new(s).unwrap();
+        let r = env.step([0.0, 0.0, 1.0]).unwrap().reward;
+        assert!((r - core::f32::consts::LN_2).abs() < 1e-4, "{r}");
+        // and a reference of 0 is refused by name
+        let mut s = hover_scenario();
+        s.utility_ref_bits = 0.0;
+        let Err(e) = Env::new(s) else {
+            panic!("C_ref = 0 refused")
+        };
+        assert!(format!("{e}").contains("utility_ref_bits"), "{e}");
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
 
@@ -1752,6 +1796,34 @@ mod tests {
                 prop_assert!(balance.abs() <= 1e-3 * m.generated_bits.max(1.0), "{}", balance);
             }
             prop_assert!(m.f1 <= m.total_data_bits * (1.0 + 1e-5));
+        }
+
+        #[test]
+        fn log_utility_return_is_the_final_utility(
+            seed in any::<u64>(),
+            c0 in 10.0f32..1e5,
+            actions in proptest::collection::vec(proptest::array::uniform3(-1.0f32..1.0), 1..40),
+        ) {
+            // sum_t r_t = sum_i ln(1 + C_i,T / C_ref) with no border penalty
+            let s = Scenario {
+                reward: RewardMode::LogUtility,
+                utility_ref_bits: c0,
+                border_penalty: 0.0,
+                p_request: 0.3,
+                ..Scenario::default()
+            };
+            let mut env = Env::new(s).unwrap();
+            env.reset(seed);
+            let mut ret = 0.0f64;
+            for t in 0..200 {
+                ret += env.step(actions[t % actions.len()]).unwrap().reward as f64;
+            }
+            let u: f64 = env
+                .delivered()
+                .iter()
+                .map(|&c| (1.0 + c as f64 / c0 as f64).ln())
+                .sum();
+            prop_assert!((ret - u).abs() <= 1e-4 * u.max(1.0), "{} {}", ret, u);
         }
 
         #[test]

@@ -129,6 +129,14 @@ pub enum RewardMode {
     /// an operator judges by), and of the size of `slot-ratio`'s rewards.
     /// The energy spent is not paid for.
     FairData,
+    /// The increment of a proportional-fairness utility
+    /// `U_t = sum_i ln(1 + C_i,t / C_ref)` of what each BLS has delivered so
+    /// far (`C_ref = utility_ref_bits`):
+    /// `r_t = xi sum_i ln(1 + D_i,t / (C_ref + C_i,t-1)) - r_P`. The episode's
+    /// undiscounted return is exactly `xi U_T` less the penalties: a bit is
+    /// worth more the less its BLS has delivered, so no BLS is worth leaving
+    /// unserved. The energy spent is not paid for.
+    LogUtility,
 }
 
 /// How the UAV moves within a slot (`docs/model.md` "Motion").
@@ -280,6 +288,10 @@ pub struct Scenario {
     /// Border penalty `r_P` per slot spent pushing against the border.
     /// Default 1.
     pub border_penalty: f32,
+    /// `reward = "log-utility"`: the reference `C_ref` of the utility
+    /// `ln(1 + C_i / C_ref)`, bit, > 0. Default 1 000 (project's choice: half a
+    /// request of `request_mean_bits`).
+    pub utility_ref_bits: f32,
 
     /// `motion = "copter"`: horizontal speed limit, m/s. Default 10
     /// (ArduCopter `WPNAV_SPEED`).
@@ -351,6 +363,7 @@ impl Default for Scenario {
             rotor_area_m2: p.rotor_area_m2,
             xi: 1.0,
             border_penalty: 1.0,
+            utility_ref_bits: 1000.0,
             copter_speed_mps: copter.speed_mps,
             copter_accel_mps2: copter.accel_mps2,
             copter_jerk_mps3: copter.jerk_mps3,
@@ -662,6 +675,7 @@ impl Scenario {
         check("rotor_area_m2", self.rotor_area_m2, NonNegative)?;
         check("xi", self.xi, Positive)?;
         check("border_penalty", self.border_penalty, NonNegative)?;
+        check("utility_ref_bits", self.utility_ref_bits, Positive)?;
         check(
             "copter_speed_mps",
             self.copter_speed_mps,
