@@ -11,6 +11,7 @@ use aerocharge_core::{Env, Metric, ObservationMode, Scenario, OBS_MAX};
 
 use crate::nn::mlp::Mlp;
 use crate::policy::Policy;
+use crate::residual::Residual;
 
 /// Why an actor could not be exported or a blob not flown.
 #[derive(Debug, thiserror::Error)]
@@ -100,7 +101,11 @@ pub struct KernelPolicy<'a> {
     net: Kernel<'a>,
     math: MathChoice,
     scratch: Box<KernelScratch>,
-    obs: [f32; OBS_MAX],
+    /// The observation, and room for a residual's base action after it.
+    obs: [f32; OBS_MAX + 3],
+    /// Where set, the kernel's output corrects the planner's action
+    /// ([`crate::residual`]).
+    residual: Option<Residual>,
     /// Observations the kernel refused (flown as [`ops::SAFE_ACTION`]).
     pub refused: u64,
 }
@@ -114,7 +119,35 @@ impl<'a> KernelPolicy<'a> {
             net,
             math: MathChoice::Build,
             scratch: Box::default(),
-            obs: [0.0; OBS_MAX],
+            obs: [0.0; OBS_MAX + 3],
+            residual: None,
+            refused: 0,
+        })
+    }
+
+    /// The kernel as a residual of scale `rho` on the planner
+    /// ([`crate::residual`]): the blob must read `scenario`'s observation
+    /// plus the planner's 3 action values. Such a blob fits no scenario on
+    /// its own, so [`KernelPolicy::new`], the bridge and the firmware loop
+    /// refuse it.
+    pub fn residual(bytes: &'a [u8], scenario: &Scenario, rho: f32) -> Result<Self, ExportError> {
+        let net = Kernel::from_bytes(bytes)?;
+        let h = net.header();
+        let want = scenario.observation_len() + 3;
+        if h.observation != scenario.observation || usize::from(h.obs_dim) != want {
+            return Err(ExportError::Fit(FitError {
+                policy_mode: h.observation,
+                policy_dim: usize::from(h.obs_dim),
+                scenario_mode: scenario.observation,
+                scenario_dim: want,
+            }));
+        }
+        Ok(KernelPolicy {
+            net,
+            math: MathChoice::Build,
+            scratch: Box::default(),
+            obs: [0.0; OBS_MAX + 3],
+            residual: Some(Residual::new(rho, scenario)),
             refused: 0,
         })
     }
@@ -141,19 +174,32 @@ impl<'a> KernelPolicy<'a> {
 }
 
 impl Policy for KernelPolicy<'_> {
-    fn reset(&mut self, _env: &Env, _seed: u64) {}
+    fn reset(&mut self, env: &Env, seed: u64) {
+        if let Some(r) = &mut self.residual {
+            r.reset(env, seed);
+        }
+    }
 
     fn act(&mut self, env: &Env) -> [f32; 3] {
-        let n = env
-            .observe(&mut self.obs)
-            .expect("OBS_MAX fits every layout");
+        let n = match &mut self.residual {
+            Some(r) => {
+                r.plan(env);
+                r.observe(env, &mut self.obs)
+            }
+            None => env.observe(&mut self.obs),
+        }
+        .expect("OBS_MAX + 3 fits every layout");
         let obs = self.obs;
-        match self.act_obs(&obs[..n]) {
+        let u = match self.act_obs(&obs[..n]) {
             Ok(u) => u,
             Err(_) => {
                 self.refused += 1;
-                ops::SAFE_ACTION
+                return ops::SAFE_ACTION;
             }
+        };
+        match &self.residual {
+            Some(r) => r.action(u),
+            None => u,
         }
     }
 }

@@ -9,6 +9,7 @@
 //! - [`policy`]: the [`policy::Policy`] interface and the non-learned
 //!   baselines (`tour`, `greedy`, `random`, `hover`).
 //! - [`trace`]: replaying an action CSV into a per-slot CSV.
+//! - [`residual`]: a learned correction on the planner's action.
 //! - [`evaluate`]: episodes, per-episode metrics and their confidence
 //!   intervals.
 //! - [`bench`]: throughput measurements.
@@ -32,6 +33,7 @@ pub mod planner;
 pub mod plot;
 pub mod policy;
 pub mod replay;
+pub mod residual;
 pub mod scenario_file;
 pub mod stats;
 pub mod trace;

@@ -54,6 +54,12 @@ pub struct PlannerConfig {
     /// Under `motion = "copter"`, the vehicle counts as above a BLS within
     /// this horizontal distance, m.
     pub arrive_radius_m: f32,
+    /// The steered position counts as on its target within this distance,
+    /// m, when the planner's last action aimed at it (landed on it or held
+    /// there); else within 1 mm. 1 mm by default (no difference); wider
+    /// under a residual correction ([`crate::residual`]), which moves the
+    /// UAV off the point aimed at by up to this much.
+    pub reach_m: f32,
 }
 
 impl Default for PlannerConfig {
@@ -65,6 +71,7 @@ impl Default for PlannerConfig {
             share_floor: 0.5,
             speed_factor: 1.5,
             arrive_radius_m: 4.0,
+            reach_m: 1e-3,
         }
     }
 }
@@ -78,6 +85,8 @@ pub struct Planner {
     next: usize,
     /// Slots dwelt at the current BLS.
     dwelt: u32,
+    /// The BLS the last action landed on or held at.
+    aimed: Option<usize>,
     /// The leave fraction of the scenario's motion.
     leave: f32,
     dwell_cap: u32,
@@ -152,6 +161,7 @@ impl Policy for Planner {
         self.route = if leg(&back) < leg(&fwd) { back } else { fwd };
         self.next = 0;
         self.dwelt = 0;
+        self.aimed = None;
         let full = env.capacity_bits(0.0, sc.p_u_max_w).max(1.0);
         self.dwell_cap = (sc.buffer_bits / full).ceil() as u32 + 1;
         let v_max = match sc.motion {
@@ -171,10 +181,27 @@ impl Policy for Planner {
     }
 
     fn act(&mut self, env: &Env) -> [f32; 3] {
+        let a = self.choose(env);
+        // what the action aims at: the BLS it lands on (or holds at)
+        let sc = env.scenario();
+        let target = self.route[self.next];
+        let [x, y] = env.steered_position();
+        let landing = [x + a[0] * sc.max_step_m, y + a[1] * sc.max_step_m];
+        let goal = env.sensors()[target];
+        let holds = a[0] == 0.0 && a[1] == 0.0 && dist([x, y], goal) < self.cfg.reach_m;
+        self.aimed = (dist(landing, goal) < 1e-3 || holds).then_some(target);
+        a
+    }
+}
+
+impl Planner {
+    /// The action of [`Policy::act`], before what it aims at is noted.
+    fn choose(&mut self, env: &Env) -> [f32; 3] {
         let sc = env.scenario();
         let sensors = env.sensors();
         let mut target = self.route[self.next];
-        let steered_there = dist(env.steered_position(), sensors[target]) < 1e-3;
+        let off = dist(env.steered_position(), sensors[target]);
+        let steered_there = off < 1e-3 || (self.aimed == Some(target) && off < self.cfg.reach_m);
         let offset = dist(env.position(), sensors[target]);
         let arrived = steered_there
             && match sc.motion {

@@ -92,6 +92,21 @@ impl ReplayBuffer {
         &self.rew
     }
 
+    /// Values per stored observation.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// The stored observations, `obs_dim` values each, like [`Self::rewards`].
+    pub fn observations(&self) -> &[f32] {
+        &self.obs
+    }
+
+    /// The stored actions, `act_dim` values each, like [`Self::rewards`].
+    pub fn actions(&self) -> &[f32] {
+        &self.act
+    }
+
     /// The demonstration marks (1 or 0) by slot index, like [`Self::rewards`].
     pub fn demo_marks(&self) -> &[f32] {
         &self.demo

@@ -78,6 +78,10 @@ pub struct Overrides {
     /// Gradient updates per environment step (default 1).
     #[arg(long, conflicts_with = "resume")]
     updates_per_step: Option<usize>,
+    /// Learn a correction of this scale on the planner's action (default 0:
+    /// off; docs/learning.md, "Residual on the planner").
+    #[arg(long, conflicts_with = "resume")]
+    residual: Option<f64>,
 }
 
 impl Overrides {
@@ -105,6 +109,7 @@ impl Overrides {
         set(&mut cfg.updates_per_step, self.updates_per_step);
         cfg.seed = self.seed.unwrap_or(cfg.seed);
         cfg.reward_scale = self.reward_scale.unwrap_or(cfg.reward_scale);
+        cfg.residual = self.residual.unwrap_or(cfg.residual);
         Ok(())
     }
 }

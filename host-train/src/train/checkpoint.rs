@@ -38,8 +38,8 @@ impl Replay {
     }
 }
 
-/// Checkpoint format version (4: the config's `demo_share`).
-pub(super) const CHECKPOINT_VERSION: u32 = 4;
+/// Checkpoint format version (4: the config's `demo_share`; 5: its `residual`).
+pub(super) const CHECKPOINT_VERSION: u32 = 5;
 
 /// The best periodic evaluation so far (by mean `f1`), kept as
 /// `policy-best.bin` and described by `best.json`.

@@ -84,6 +84,12 @@ pub struct TrainConfig {
     /// terms are left out, as in n-step SAC implementations. Not with VRC
     /// (its centering is defined for one step) nor PPO (GAE). Default 1.
     pub n_step: usize,
+    /// Where above 0, the actor learns a correction of this scale on the
+    /// planner's action (`a = clip(b + rho u, -1, 1)`, the planner's `b`
+    /// appended to the observation: [`crate::residual`]); the warm-up's
+    /// planner demonstrations are then `u = 0`. In `(0, 2]`; default 0
+    /// (the actor's output is the action).
+    pub residual: f64,
 }
 
 /// [`TrainConfig`] as it is written: `algo` and one table per algorithm,
@@ -113,6 +119,7 @@ struct TrainConfigFile {
     reward_scale: f64,
     updates_per_step: usize,
     n_step: usize,
+    residual: f64,
     sac: SacConfig,
     td3: Td3Config,
     tqc: TqcConfig,
@@ -154,6 +161,7 @@ impl From<TrainConfigFile> for TrainConfig {
             reward_scale: f.reward_scale,
             updates_per_step: f.updates_per_step,
             n_step: f.n_step,
+            residual: f.residual,
         }
     }
 }
@@ -181,6 +189,7 @@ impl From<TrainConfig> for TrainConfigFile {
             reward_scale: c.reward_scale,
             updates_per_step: c.updates_per_step,
             n_step: c.n_step,
+            residual: c.residual,
             sac: SacConfig::default(),
             td3: Td3Config::default(),
             tqc: TqcConfig::default(),
@@ -219,6 +228,7 @@ impl Default for TrainConfig {
             reward_scale: 1.0,
             updates_per_step: 1,
             n_step: 1,
+            residual: 0.0,
         }
     }
 }
@@ -376,6 +386,23 @@ impl TrainConfig {
         }
         if !(self.demo_share >= 0.0 && self.demo_share <= 1.0) {
             return bad("demo_share", "[0, 1]");
+        }
+        if !(self.residual >= 0.0 && self.residual <= 2.0) {
+            return bad("residual", "[0, 2] (0: off)");
+        }
+        if self.residual > 0.0 {
+            if algo == Algo::Ppo {
+                return bad("residual", "0 with algo = ppo (off-policy algorithms only)");
+            }
+            if self.warmup == Warmup::Tour {
+                return bad(
+                    "residual",
+                    "0 with warmup = \"tour\" (the residual's demonstrator is the planner)",
+                );
+            }
+            if self.demo_share > 0.0 {
+                return bad("residual", "0 with demo_share > 0");
+            }
         }
         if self.demo_share > 0.0 && self.warmup == Warmup::Uniform {
             return bad(

@@ -37,6 +37,7 @@ use crate::csv_row::{display, fixed3};
 use crate::evaluate::{evaluate, Evaluation};
 use crate::export::{actor_blob, KernelPolicy};
 use crate::replay::{Batch, PrioritizedReplay, ReplayBuffer};
+use crate::residual::Residual;
 
 mod checkpoint;
 mod config;

@@ -582,3 +582,66 @@ fn presets_and_names() {
     assert_eq!(TrainConfig::preset("ppo").unwrap().name(), "ppo");
     assert!(TrainConfig::preset("a2c").is_none());
 }
+
+#[test]
+fn a_residual_run_corrects_the_planner_and_flies_through_the_kernel() {
+    // the warm-up's demonstrations are the correction 0 (the planner flies
+    // as it is, so the stored rewards are the planner's), the actor reads
+    // the observation plus the planner's action, and the blob is flown as a
+    // residual (refused as a plain policy)
+    let (mut cfg, sc) = tour_only();
+    cfg.warmup = Warmup::Planner;
+    cfg.residual = 0.3;
+    cfg.learning_starts = sc.slots as usize;
+    cfg.batch = 8;
+    cfg.episodes = 3;
+    let dir = tmp("residual");
+    let mut t = Trainer::new(cfg.clone(), sc.clone(), &dir).unwrap();
+    t.episode().unwrap();
+    let want = demo_rewards(&mut crate::planner::Planner::default(), &cfg, &sc, 0);
+    assert_eq!(t.ck.replay.buffer().rewards(), &want[..]);
+    let od = sc.observation_len() + 3;
+    let stored = t.ck.replay.buffer();
+    assert_eq!(stored.obs_dim(), od);
+    // every stored action of the warm-up is the correction 0
+    assert!(stored.actions().iter().all(|&a| a == 0.0));
+    // the last 3 inputs of the first state are the planner's first action
+    let env = Env::new(sc.clone()).unwrap();
+    let mut first = env.clone();
+    first.reset(cfg.seed.wrapping_mul(1_000_003));
+    let mut p = crate::planner::Planner::default();
+    crate::policy::Policy::reset(&mut p, &first, 0);
+    let b = crate::policy::Policy::act(&mut p, &first);
+    assert_eq!(&stored.observations()[od - 3..od], &b[..]);
+    while !t.finished() {
+        t.episode().unwrap();
+    }
+    let blob = std::fs::read(dir.join("policy.bin")).unwrap();
+    assert!(KernelPolicy::new(&blob, &sc).is_err(), "not a plain policy");
+    let mut k = KernelPolicy::residual(&blob, &sc, 0.3).unwrap();
+    let m = crate::evaluate::run_episode(&mut first, &mut k, 0).unwrap();
+    assert_eq!(k.refused, 0);
+    assert!(m.total_data_bits > 0.0);
+    // a plain blob is refused as a residual, by the observation it reads
+    let (plain, _) = tiny();
+    let pdir = tmp("residual-plain");
+    let mut cfg2 = plain.clone();
+    cfg2.episodes = 1;
+    cfg2.learning_starts = 10_000;
+    run(&cfg2, &sc, &pdir);
+    let pblob = std::fs::read(pdir.join("policy.bin")).unwrap();
+    assert!(KernelPolicy::residual(&pblob, &sc, 0.3).is_err());
+    // the residual's limits are refused by name
+    for (bad, what) in [(2.5, "[0, 2]"), (f64::NAN, "[0, 2]")] {
+        cfg.residual = bad;
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("residual") && e.contains(what), "{e}");
+    }
+    cfg.residual = 0.3;
+    cfg.warmup = Warmup::Tour;
+    let e = cfg.validate().unwrap_err().to_string();
+    assert!(e.contains("residual") && e.contains("tour"), "{e}");
+    cfg.warmup = Warmup::Planner;
+    cfg.demo_share = 0.5;
+    assert!(cfg.validate().unwrap_err().to_string().contains("residual"));
+}

@@ -11,7 +11,13 @@ pub struct Trainer {
     env: Env,
     /// What acts in a `tour` or `planner` warm-up.
     demo: Box<dyn crate::policy::Policy + Send>,
+    /// With `residual > 0`: the planner the actor corrects.
+    residual: Option<Residual>,
 }
+
+/// The actor's input buffer: the largest observation, and a residual's
+/// base action after it.
+const IN_MAX: usize = OBS_MAX + 3;
 
 /// One episode's training summary.
 #[derive(Clone, Copy, Debug, Default)]
@@ -43,7 +49,7 @@ impl Trainer {
         cfg.validate()?;
         scenario.validate()?;
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
-        let od = scenario.observation_len();
+        let od = input_len(&cfg, &scenario);
         let mut rng = rng::seeded(cfg.seed ^ 0x5AC0_5AC0);
         let learner = cfg.fresh_learner(od, &mut rng);
         let replay = if cfg.per {
@@ -96,7 +102,7 @@ impl Trainer {
     /// and the CSVs rewritten from the rows the state holds.
     fn start(ck: Checkpoint, dir: &Path) -> Result<Trainer, TrainError> {
         let env = Env::new(ck.scenario.clone())?;
-        let od = ck.scenario.observation_len();
+        let od = input_len(&ck.config, &ck.scenario);
         let Some(learner) = ck.config.learner(ck.learner.clone(), od) else {
             return Err(TrainError::Checkpoint {
                 path: dir.join("checkpoint.bin"),
@@ -110,12 +116,15 @@ impl Trainer {
             Warmup::Planner => Box::new(crate::planner::Planner::default()),
             Warmup::Uniform | Warmup::Tour => Box::new(crate::policy::Tour::default()),
         };
+        let residual = (ck.config.residual > 0.0)
+            .then(|| Residual::new(ck.config.residual as f32, &ck.scenario));
         let t = Trainer {
             learner,
             ck,
             dir: dir.to_owned(),
             env,
             demo,
+            residual,
         };
         t.write_csvs()?;
         Ok(t)
@@ -170,7 +179,10 @@ impl Trainer {
     /// Evaluates the current actor through the kernel.
     pub fn evaluate(&self, episodes: usize) -> Result<Evaluation, TrainError> {
         let blob = self.policy_blob()?;
-        let mut p = KernelPolicy::new(&blob, &self.ck.scenario)?;
+        let mut p = match &self.residual {
+            Some(r) => KernelPolicy::residual(&blob, &self.ck.scenario, r.rho())?,
+            None => KernelPolicy::new(&blob, &self.ck.scenario)?,
+        };
         Ok(evaluate(
             &self.ck.scenario,
             &self.ck.config.name(),
@@ -193,6 +205,10 @@ impl Trainer {
             // the tour or planner plans its order once per episode, for the
             // warm-up only
             self.demo.reset(&self.env, episode_seed);
+        }
+        if let Some(r) = &mut self.residual {
+            r.reset(&self.env, episode_seed);
+            r.plan(&self.env);
         }
         let acc = if matches!(self.learner, Learner::Ppo(_)) {
             self.on_policy_slots(&cfg)
@@ -266,16 +282,14 @@ impl Trainer {
         takeover: Option<u32>,
         episode_seed: u64,
     ) -> Accumulated {
-        let n = self.ck.scenario.observation_len();
+        let n = input_len(cfg, &self.ck.scenario);
         let planned = (cfg.episodes as f64 * self.ck.scenario.slots as f64).max(1.0);
         let mut acc = Accumulated::default();
-        let (mut obs, mut next) = ([0.0f32; OBS_MAX], [0.0f32; OBS_MAX]);
-        self.env
-            .observe(&mut obs)
-            .expect("OBS_MAX fits every layout");
+        let (mut obs, mut next) = ([0.0f32; IN_MAX], [0.0f32; IN_MAX]);
+        self.observe(&mut obs);
         let mut batch = Batch::default();
         // the last n slots (obs, action, stored reward, demo), oldest first
-        let mut pending: std::collections::VecDeque<([f32; OBS_MAX], [f32; 3], f32, bool)> =
+        let mut pending: std::collections::VecDeque<([f32; IN_MAX], [f32; 3], f32, bool)> =
             std::collections::VecDeque::with_capacity(cfg.n_step);
         let gamma = cfg.gamma();
         while !self.env.is_done() {
@@ -292,13 +306,19 @@ impl Trainer {
                 (self.learner.act(&obs[..n], &mut self.ck.rng), false)
             };
             acc.saturated += a[..2].iter().filter(|x| x.abs() > SATURATED).count() as u32;
+            // `a` is what the actor learns (a correction under `residual`)
+            let flown = self.residual.as_ref().map_or(a, |r| r.action(a));
             let out = self
                 .env
-                .step(a)
+                .step(flown)
                 .expect("actions from tanh or uniform are finite");
-            self.env
-                .observe(&mut next)
-                .expect("OBS_MAX fits every layout");
+            if let Some(r) = &mut self.residual {
+                if !out.done {
+                    // the next slot's planner action: part of the next state
+                    r.plan(&self.env);
+                }
+            }
+            self.observe(&mut next);
             let r = (out.reward as f64 * cfg.reward_scale) as f32;
             if cfg.n_step == 1 {
                 self.ck.replay.push(&obs[..n], &a, r, &next[..n], demo);
@@ -347,13 +367,31 @@ impl Trainer {
         acc
     }
 
+    /// The actor's input at the env's state: the observation (and under
+    /// `residual` the planner's action of the slot after it).
+    fn observe(&self, out: &mut [f32; IN_MAX]) {
+        match &self.residual {
+            Some(r) => r.observe(&self.env, out),
+            None => self.env.observe(out),
+        }
+        .expect("IN_MAX fits every layout");
+    }
+
     /// The warm-up's action, and whether the demonstrator chose it:
     /// uniform, or the tour's (planner's) with probability
-    /// `1 - warmup_epsilon`.
+    /// `1 - warmup_epsilon`. Under `residual` the planner's is the
+    /// correction 0 (the planner flies as it is).
     fn warmup_action(&mut self, cfg: &TrainConfig) -> ([f32; 3], bool) {
         let uniform = |r: &mut Rng| std::array::from_fn(|_| 2.0 * rng::uniform(r) - 1.0);
         match cfg.warmup {
             Warmup::Uniform => (uniform(&mut self.ck.rng), false),
+            Warmup::Planner if self.residual.is_some() => {
+                if (rng::uniform(&mut self.ck.rng) as f64) < cfg.warmup_epsilon {
+                    (uniform(&mut self.ck.rng), false)
+                } else {
+                    ([0.0; 3], true)
+                }
+            }
             Warmup::Tour | Warmup::Planner => {
                 let demo = self.demo.act(&self.env);
                 if (rng::uniform(&mut self.ck.rng) as f64) < cfg.warmup_epsilon {
@@ -467,4 +505,10 @@ impl Trainer {
         write_atomic(&self.dir.join("checkpoint.bin"), &bytes)?;
         write_atomic(&self.dir.join("policy.bin"), &self.policy_blob()?)
     }
+}
+
+/// The actor's input length: the scenario's observation, and the planner's
+/// action after it under `residual`.
+pub(super) fn input_len(cfg: &TrainConfig, scenario: &Scenario) -> usize {
+    scenario.observation_len() + if cfg.residual > 0.0 { 3 } else { 0 }
 }
