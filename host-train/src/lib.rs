@@ -10,6 +10,7 @@
 //!   baselines (`tour`, `greedy`, `random`, `hover`).
 //! - [`trace`]: replaying an action CSV into a per-slot CSV.
 //! - [`residual`]: a learned correction on the planner's action.
+//! - [`es`]: evolution strategies on a residual correction of the planner.
 //! - [`evaluate`]: episodes, per-episode metrics and their confidence
 //!   intervals.
 //! - [`bench`]: throughput measurements.
@@ -25,6 +26,7 @@ pub mod algo;
 pub mod bench;
 pub mod csv_row;
 pub mod diagnose;
+pub mod es;
 pub mod evaluate;
 pub mod experiment;
 pub mod export;

@@ -9,6 +9,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod es;
 mod experiment;
 mod fly;
 mod run;
@@ -36,6 +37,9 @@ enum Command {
     Evaluate(run::EvaluateArgs),
     /// Train SAC-PPV, SAC or an ablation; writes a run directory (see README).
     Train(train::TrainArgs),
+    /// Evolution strategies on a residual correction of the planner, scored on whole
+    /// episodes' cumulative f1 (docs/learning.md, "Residual on the planner").
+    Es(es::EsArgs),
     /// Post-training int8 quantization of a weight file, with its error report.
     Quantize(run::QuantizeArgs),
     /// What another exp and tanh in the kernel cost a policy against libm's: micromath's (core's
@@ -72,6 +76,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Trace(a) => run::trace(a),
         Command::Evaluate(a) => run::evaluate(a),
         Command::Train(a) => train::train(a),
+        Command::Es(a) => es::es(a),
         Command::Quantize(a) => run::quantize(a),
         Command::Math(a) => run::math(a),
         Command::Bridge(a) => fly::bridge(a),

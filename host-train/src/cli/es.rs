@@ -1,0 +1,95 @@
+//! `es`: evolution strategies on a residual correction of the planner
+//! (`aerocharge_train::es`), fresh or resumed.
+
+use std::path::PathBuf;
+
+use aerocharge_train::es::{EsConfig, EsRun};
+use anyhow::{bail, Result};
+use clap::Args;
+
+use super::{emitln, load_scenario, progress};
+
+/// `es`.
+#[derive(Args)]
+pub struct EsArgs {
+    /// Scenario TOML.
+    #[arg(long, conflicts_with = "resume")]
+    scenario: Option<PathBuf>,
+    /// Iterations [400]; with --resume, the new total.
+    #[arg(long)]
+    iterations: Option<usize>,
+    /// The correction's scale rho, in (0, 2] [0.3].
+    #[arg(long, conflicts_with = "resume")]
+    rho: Option<f64>,
+    /// Hidden width [16].
+    #[arg(long, conflicts_with = "resume")]
+    hidden: Option<usize>,
+    /// Training episodes per candidate [16].
+    #[arg(long, conflicts_with = "resume")]
+    episodes: Option<usize>,
+    /// Candidates per iteration, even [32].
+    #[arg(long, conflicts_with = "resume")]
+    population: Option<usize>,
+    /// Perturbation scale sigma [0.1].
+    #[arg(long, conflicts_with = "resume")]
+    sigma: Option<f64>,
+    /// Adam's step size [0.03].
+    #[arg(long, conflicts_with = "resume")]
+    lr: Option<f64>,
+    /// Seed of the initial network and the noise [229].
+    #[arg(long, conflicts_with = "resume")]
+    seed: Option<u64>,
+    /// Run directory.
+    #[arg(long, required_unless_present = "resume")]
+    out: Option<PathBuf>,
+    /// Continue the run in DIR from its checkpoint.
+    #[arg(long, conflicts_with = "out")]
+    resume: Option<PathBuf>,
+}
+
+/// Runs the iterations left behind a bar, then names the result.
+pub fn es(a: EsArgs) -> Result<()> {
+    let (mut run, dir) = match (a.resume, a.out) {
+        (Some(dir), _) => (EsRun::resume(&dir, a.iterations)?, dir),
+        (None, Some(dir)) => {
+            let d = EsConfig::default();
+            let cfg = EsConfig {
+                iterations: a.iterations.unwrap_or(d.iterations),
+                rho: a.rho.unwrap_or(d.rho),
+                hidden: a.hidden.unwrap_or(d.hidden),
+                episodes: a.episodes.unwrap_or(d.episodes),
+                population: a.population.unwrap_or(d.population),
+                sigma: a.sigma.unwrap_or(d.sigma),
+                lr: a.lr.unwrap_or(d.lr),
+                seed: a.seed.unwrap_or(d.seed),
+            };
+            (EsRun::new(cfg, load_scenario(&a.scenario)?, &dir)?, dir)
+        }
+        (None, None) => bail!("give --out DIR or --resume DIR"),
+    };
+    let bar = progress(run.st.config.iterations as u64, "iterations");
+    bar.set_position(run.st.iteration as u64);
+    let mut last = None;
+    while !run.finished() {
+        let log = run.iteration()?;
+        bar.inc(1);
+        last = Some(log);
+    }
+    bar.finish_and_clear();
+    if let Some(l) = last {
+        emitln(&format!(
+            "iteration {}: centre {:.1}, planner {:.1} on the same {} episodes ({:+.2} %)",
+            l.iteration,
+            l.centre,
+            l.planner,
+            run.st.config.episodes,
+            100.0 * (l.centre / l.planner - 1.0)
+        ))?;
+    }
+    emitln(&format!(
+        "{}: fly it with `aerocharge evaluate --residual {} --policy {}`",
+        dir.join("policy.bin").display(),
+        run.st.config.rho,
+        dir.join("policy.bin").display()
+    ))
+}

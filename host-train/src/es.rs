@@ -1,0 +1,613 @@
+//! `es`: evolution strategies on a residual correction of the planner
+//! (OpenAI-ES: Salimans et al. 2017, "Evolution Strategies as a Scalable
+//! Alternative to Reinforcement Learning"), scored directly on the
+//! cumulative `f1` of whole episodes. The derivative-free counterpart of the
+//! SAC and TD3 residual runs (`train --residual`), which learn through a
+//! critic; `docs/learning.md`, "Residual on the planner".
+//!
+//! The correction ([`crate::residual`]) is a small MLP `od + 3 -> H -> 3`
+//! (ReLU, then `tanh`: the kernel's deterministic head) whose output layer
+//! starts at 0, so iteration 0 flies the planner exactly. Iteration `i`:
+//!
+//! 1. draws `P / 2` noise vectors `eps_j ~ N(0, I)` and scores the `P`
+//!    antithetic candidates `theta +- sigma eps_j` on the same `K` training
+//!    episodes (seeds `TRAIN_SEED + K i ..`, apart from the evaluation seeds
+//!    0..99 and the trainer's `EVAL_SEED..`: common random numbers), each
+//!    flown through the kernel as `evaluate --residual` flies it;
+//! 2. ranks the scores into `s in [-1/2, 1/2]` (centred ranks: invariant to
+//!    the scale of `f1`) and estimates the ascent direction
+//!    `g = 1 / (P sigma) sum_j (s_j+ - s_j-) eps_j`;
+//! 3. moves `theta` by Adam (`beta = (0.9, 0.999)`, `eps = 1e-8`) along `g`;
+//! 4. scores the new centre and the planner on the same `K` episodes (the
+//!    paired gain `es.csv` logs).
+//!
+//! The candidates are scored on all cores; the result does not depend on
+//! their number. `DIR/` holds `config.toml`, `es.csv`, `policy.bin` (the
+//! centre after the last iteration) and `checkpoint.bin` (`--resume`).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use aerocharge_core::rng::{self, Rng};
+use aerocharge_core::weights::Head;
+use aerocharge_core::{Env, Scenario, ScenarioError};
+use serde::{Deserialize, Serialize};
+
+use crate::export::{actor_blob, ExportError, KernelPolicy};
+use crate::nn::mlp::Mlp;
+use crate::planner::Planner;
+use crate::policy::Policy;
+
+/// First training episode seed: apart from 0..99 and `EVAL_SEED..`.
+pub const TRAIN_SEED: u64 = 20_000_000;
+
+/// The run's settings, with the defaults of docs/learning.md's runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EsConfig {
+    /// Iterations. Default 400.
+    pub iterations: usize,
+    /// The correction's scale `rho`, in `(0, 2]`. Default 0.3.
+    pub rho: f64,
+    /// Hidden width `H`, 2..=256. Default 16.
+    pub hidden: usize,
+    /// Training episodes per candidate `K`, >= 1. Default 16.
+    pub episodes: usize,
+    /// Candidates per iteration `P`, even, >= 2. Default 32.
+    pub population: usize,
+    /// Perturbation scale `sigma`, > 0. Default 0.1.
+    pub sigma: f64,
+    /// Adam's step size, > 0. Default 0.03.
+    pub lr: f64,
+    /// Seed of the initial hidden layer and of the noise. Default 229.
+    pub seed: u64,
+}
+
+impl Default for EsConfig {
+    fn default() -> Self {
+        EsConfig {
+            iterations: 400,
+            rho: 0.3,
+            hidden: 16,
+            episodes: 16,
+            population: 32,
+            sigma: 0.1,
+            lr: 0.03,
+            seed: 229,
+        }
+    }
+}
+
+impl EsConfig {
+    /// Checks every field; the error names it and its range.
+    pub fn validate(&self) -> Result<(), EsError> {
+        let bad =
+            |field: &'static str, allowed: &'static str| Err(EsError::Config { field, allowed });
+        if self.iterations == 0 {
+            return bad("iterations", ">= 1");
+        }
+        if !(self.rho > 0.0 && self.rho <= 2.0) {
+            return bad("rho", "(0, 2]");
+        }
+        if !(2..=aerocharge_core::weights::MAX_WIDTH).contains(&self.hidden) {
+            return bad("hidden", "2..=256");
+        }
+        if self.episodes == 0 {
+            return bad("episodes", ">= 1");
+        }
+        if self.population < 2 || self.population % 2 != 0 {
+            return bad("population", "an even number >= 2");
+        }
+        if !(self.sigma > 0.0 && self.sigma.is_finite()) {
+            return bad("sigma", "finite and > 0");
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return bad("lr", "finite and > 0");
+        }
+        Ok(())
+    }
+}
+
+/// What can go wrong in a run.
+#[derive(Debug, thiserror::Error)]
+pub enum EsError {
+    /// A setting is out of range.
+    #[error("es field `{field}`: allowed {allowed}")]
+    Config {
+        /// The field.
+        field: &'static str,
+        /// Its allowed range.
+        allowed: &'static str,
+    },
+    /// The scenario is invalid.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The correction does not fit the kernel.
+    #[error(transparent)]
+    Export(#[from] ExportError),
+    /// A file could not be written or read.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+}
+
+fn io_err(path: &Path, e: impl std::fmt::Display) -> EsError {
+    EsError::Io {
+        path: path.to_owned(),
+        message: e.to_string(),
+    }
+}
+
+/// Checkpoint format version.
+const ES_CHECKPOINT_VERSION: u32 = 1;
+
+/// Everything a run needs to go on, bit for bit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EsState {
+    version: u32,
+    /// The settings.
+    pub config: EsConfig,
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The network (its parameters: the centre `theta`).
+    pub net: Mlp<f32>,
+    /// Adam's first and second moments.
+    m1: Vec<f32>,
+    m2: Vec<f32>,
+    /// Iterations done.
+    pub iteration: usize,
+    rng: Rng,
+    /// `es.csv`'s rows.
+    rows: Vec<String>,
+}
+
+/// One iteration's log: the centre's and the planner's mean cumulative `f1`
+/// on the iteration's episodes, and the candidates' range.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IterationLog {
+    /// 0-based.
+    pub iteration: usize,
+    /// The new centre's score.
+    pub centre: f64,
+    /// The planner's on the same episodes.
+    pub planner: f64,
+    /// The lowest and highest candidate scores.
+    pub candidates: (f64, f64),
+}
+
+/// `es.csv`'s header.
+pub const ES_HEADER: &str =
+    "iteration,centre_f1_cumulative,planner_f1_cumulative,gain,candidate_min,candidate_max";
+
+/// A run writing into its directory.
+pub struct EsRun {
+    /// The checkpointable state.
+    pub st: EsState,
+    dir: PathBuf,
+}
+
+/// Standard normal by Box-Muller (two uniforms per draw).
+fn normal(r: &mut Rng) -> f32 {
+    let u1 = rng::uniform(r).max(1e-12);
+    let u2 = rng::uniform(r);
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f32::consts::PI * u2).cos()
+}
+
+/// Mean cumulative `f1` of `p` over `seeds` (no upper bound scored).
+pub fn score(env: &mut Env, p: &mut dyn Policy, seeds: &[u64]) -> f64 {
+    let mut sum = 0.0;
+    for &s in seeds {
+        env.reset(s);
+        p.reset(env, s);
+        while !env.is_done() {
+            let u = p.act(env);
+            env.step(u).expect("kernel and planner actions are finite");
+        }
+        sum += f64::from(env.metrics().f1_cumulative);
+    }
+    sum / seeds.len() as f64
+}
+
+/// The correction with parameters `params` as a kernel blob.
+fn blob(sc: &Scenario, net: &Mlp<f32>, params: &[f32]) -> Result<Vec<u8>, ExportError> {
+    let mut m = net.clone();
+    m.params.copy_from_slice(params);
+    actor_blob(&m, sc.observation, Head::Deterministic)
+}
+
+/// The correction with parameters `params`, flown through the kernel on
+/// `seeds`.
+fn score_params(
+    sc: &Scenario,
+    net: &Mlp<f32>,
+    params: &[f32],
+    rho: f32,
+    seeds: &[u64],
+) -> Result<f64, EsError> {
+    let b = blob(sc, net, params)?;
+    let mut p = KernelPolicy::residual(&b, sc, rho)?;
+    let mut env = Env::new(sc.clone())?;
+    Ok(score(&mut env, &mut p, seeds))
+}
+
+/// The ascent direction's estimate, before its `1 / (P sigma)`:
+/// `sum_j (s_2j - s_2j+1) eps_j`, where `scores[2j]` and `scores[2j + 1]`
+/// are those of `theta + sigma eps_j` and `theta - sigma eps_j` and `s` are
+/// their centred ranks in `[-1/2, 1/2]` (ties keep their order).
+pub fn estimate(scores: &[f64], eps: &[Vec<f32>]) -> Vec<f32> {
+    assert_eq!(scores.len(), 2 * eps.len(), "two scores per noise vector");
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]));
+    let mut rank = vec![0.0f32; scores.len()];
+    for (pos, &i) in order.iter().enumerate() {
+        rank[i] = pos as f32 / (scores.len() - 1) as f32 - 0.5;
+    }
+    let mut g = vec![0.0f32; eps.first().map_or(0, Vec::len)];
+    for (j, e) in eps.iter().enumerate() {
+        let w = rank[2 * j] - rank[2 * j + 1];
+        for (gi, ei) in g.iter_mut().zip(e) {
+            *gi += w * ei;
+        }
+    }
+    g
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EsError> {
+    let tmp = path.with_extension("tmp");
+    let mut f = std::fs::File::create(&tmp).map_err(|e| io_err(&tmp, e))?;
+    f.write_all(bytes).map_err(|e| io_err(&tmp, e))?;
+    f.sync_all().map_err(|e| io_err(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
+}
+
+impl EsRun {
+    /// A fresh run in `dir` (created; its files are replaced).
+    pub fn new(config: EsConfig, scenario: Scenario, dir: &Path) -> Result<EsRun, EsError> {
+        config.validate()?;
+        scenario.validate()?;
+        Env::new(scenario.clone())?;
+        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+        let mut r = rng::seeded(config.seed);
+        let od = scenario.observation_len() + 3;
+        let mut net = Mlp::<f32>::new(&[od, config.hidden, 3], &[false], 0.0, &mut r);
+        // the output layer (weights, then biases) starts at 0: the planner
+        let out_start = (od + 1) * config.hidden;
+        for p in &mut net.params[out_start..] {
+            *p = 0.0;
+        }
+        let n = net.params.len();
+        let toml = format!(
+            "[es]\n{}\n[scenario]\n{}",
+            toml::to_string(&config).map_err(|e| io_err(dir, e))?,
+            crate::scenario_file::to_toml(&scenario)
+        );
+        std::fs::write(dir.join("config.toml"), toml)
+            .map_err(|e| io_err(&dir.join("config.toml"), e))?;
+        let run = EsRun {
+            st: EsState {
+                version: ES_CHECKPOINT_VERSION,
+                config,
+                scenario,
+                net,
+                m1: vec![0.0; n],
+                m2: vec![0.0; n],
+                iteration: 0,
+                rng: r,
+                rows: Vec::new(),
+            },
+            dir: dir.to_owned(),
+        };
+        run.write_csv()?;
+        Ok(run)
+    }
+
+    /// Continues the run in `dir` from its checkpoint; `iterations`, if
+    /// given, replaces the planned total.
+    pub fn resume(dir: &Path, iterations: Option<usize>) -> Result<EsRun, EsError> {
+        let path = dir.join("checkpoint.bin");
+        let bytes = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
+        let (version, _) =
+            postcard::take_from_bytes::<u32>(&bytes).map_err(|e| io_err(&path, e))?;
+        if version != ES_CHECKPOINT_VERSION {
+            return Err(io_err(
+                &path,
+                format!("version {version}, expected {ES_CHECKPOINT_VERSION}"),
+            ));
+        }
+        let mut st: EsState = postcard::from_bytes(&bytes).map_err(|e| io_err(&path, e))?;
+        st.config.iterations = iterations.unwrap_or(st.config.iterations);
+        st.config.validate()?;
+        let run = EsRun {
+            st,
+            dir: dir.to_owned(),
+        };
+        run.write_csv()?;
+        Ok(run)
+    }
+
+    /// True once every planned iteration is done.
+    pub fn finished(&self) -> bool {
+        self.st.iteration >= self.st.config.iterations
+    }
+
+    /// The centre as a weight blob (fly it with `--residual rho`).
+    pub fn policy_blob(&self) -> Result<Vec<u8>, EsError> {
+        Ok(blob(&self.st.scenario, &self.st.net, &self.st.net.params)?)
+    }
+
+    fn write_csv(&self) -> Result<(), EsError> {
+        let mut text = String::from(ES_HEADER);
+        text.push('\n');
+        for r in &self.st.rows {
+            text += r;
+            text.push('\n');
+        }
+        write_atomic(&self.dir.join("es.csv"), text.as_bytes())
+    }
+
+    /// One iteration (see the module docs), then `es.csv`, `policy.bin` and
+    /// `checkpoint.bin`.
+    pub fn iteration(&mut self) -> Result<IterationLog, EsError> {
+        let cfg = self.st.config.clone();
+        let sc = self.st.scenario.clone();
+        let it = self.st.iteration;
+        let (rho, sigma, lr) = (cfg.rho as f32, cfg.sigma as f32, cfg.lr as f32);
+        let k = cfg.episodes as u64;
+        let pairs = cfg.population / 2;
+        let n = self.st.net.params.len();
+        let seeds: Vec<u64> = (0..k).map(|j| TRAIN_SEED + k * it as u64 + j).collect();
+        let eps: Vec<Vec<f32>> = (0..pairs)
+            .map(|_| (0..n).map(|_| normal(&mut self.st.rng)).collect())
+            .collect();
+        let theta = self.st.net.params.clone();
+        let cands: Vec<Vec<f32>> = eps
+            .iter()
+            .flat_map(|e| {
+                let plus = theta.iter().zip(e).map(|(t, e)| t + sigma * e).collect();
+                let minus = theta.iter().zip(e).map(|(t, e)| t - sigma * e).collect();
+                [plus, minus]
+            })
+            .collect();
+        // the candidates, split over the cores
+        let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+        let chunk = cands.len().div_ceil(threads);
+        let mut scores = vec![0.0f64; cands.len()];
+        let net = &self.st.net;
+        let results: Vec<Result<(), EsError>> = std::thread::scope(|s| {
+            let handles: Vec<_> = cands
+                .chunks(chunk)
+                .zip(scores.chunks_mut(chunk))
+                .map(|(cs, ss)| {
+                    let (sc, seeds) = (&sc, &seeds);
+                    s.spawn(move || {
+                        for (c, out) in cs.iter().zip(ss.iter_mut()) {
+                            *out = score_params(sc, net, c, rho, seeds)?;
+                        }
+                        Ok(())
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a scoring thread does not panic"))
+                .collect()
+        });
+        results.into_iter().collect::<Result<(), EsError>>()?;
+        let g = estimate(&scores, &eps);
+        // Adam, descending -g (ascending the score)
+        let scale = 1.0 / (2.0 * pairs as f32 * sigma);
+        let t = (it + 1) as i32;
+        let (b1, b2) = (0.9f32, 0.999f32);
+        let st = &mut self.st;
+        for i in 0..n {
+            let gi = -g[i] * scale;
+            st.m1[i] = b1 * st.m1[i] + (1.0 - b1) * gi;
+            st.m2[i] = b2 * st.m2[i] + (1.0 - b2) * gi * gi;
+            let mh = st.m1[i] / (1.0 - b1.powi(t));
+            let vh = st.m2[i] / (1.0 - b2.powi(t));
+            st.net.params[i] -= lr * mh / (vh.sqrt() + 1e-8);
+        }
+        let centre = score_params(&sc, &st.net, &st.net.params, rho, &seeds)?;
+        let mut env = Env::new(sc.clone())?;
+        let planner = score(&mut env, &mut Planner::default(), &seeds);
+        let lo = scores.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        st.rows.push(format!(
+            "{it},{centre},{planner},{},{lo},{hi}",
+            centre / planner - 1.0
+        ));
+        st.iteration += 1;
+        self.write_csv()?;
+        write_atomic(&self.dir.join("policy.bin"), &self.policy_blob()?)?;
+        let bytes = postcard::to_allocvec(&self.st).map_err(|e| io_err(&self.dir, e))?;
+        write_atomic(&self.dir.join("checkpoint.bin"), &bytes)?;
+        Ok(IterationLog {
+            iteration: it,
+            centre,
+            planner,
+            candidates: (lo, hi),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny() -> (EsConfig, Scenario) {
+        let cfg = EsConfig {
+            iterations: 3,
+            hidden: 4,
+            episodes: 2,
+            population: 4,
+            ..EsConfig::default()
+        };
+        let sc = Scenario {
+            slots: 30,
+            n_sensors: 5,
+            observation: aerocharge_core::ObservationMode::Operator,
+            ..Scenario::default()
+        };
+        (cfg, sc)
+    }
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("aerocharge-es-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn the_start_flies_the_planner_exactly() {
+        // output layer 0: the correction is tanh(0) = 0 everywhere
+        let (cfg, sc) = tiny();
+        let run = EsRun::new(cfg.clone(), sc.clone(), &tmp("start")).unwrap();
+        let seeds = [7u64, 8, 9];
+        let es = score_params(&sc, &run.st.net, &run.st.net.params, 0.3, &seeds).unwrap();
+        let mut env = Env::new(sc.clone()).unwrap();
+        let planner = score(&mut env, &mut Planner::default(), &seeds);
+        assert_eq!(es, planner);
+    }
+
+    #[test]
+    fn an_iteration_moves_the_centre_and_resume_is_bit_identical() {
+        let (cfg, sc) = tiny();
+        let (full, part) = (tmp("full"), tmp("part"));
+        let mut a = EsRun::new(cfg.clone(), sc.clone(), &full).unwrap();
+        let start = a.st.net.params.clone();
+        while !a.finished() {
+            a.iteration().unwrap();
+        }
+        // Adam's first step moves every parameter with a nonzero estimate
+        // by about lr; the output layer leaves 0
+        assert_ne!(a.st.net.params, start);
+        let od = sc.observation_len() + 3;
+        assert!(a.st.net.params[(od + 1) * cfg.hidden..]
+            .iter()
+            .any(|&p| p != 0.0));
+        let mut b = EsRun::new(cfg.clone(), sc.clone(), &part).unwrap();
+        b.iteration().unwrap();
+        drop(b);
+        let mut b = EsRun::resume(&part, None).unwrap();
+        assert_eq!(b.st.iteration, 1);
+        while !b.finished() {
+            b.iteration().unwrap();
+        }
+        assert_eq!(a.st, b.st);
+        for f in ["es.csv", "policy.bin", "checkpoint.bin"] {
+            assert_eq!(
+                std::fs::read(full.join(f)).unwrap(),
+                std::fs::read(part.join(f)).unwrap(),
+                "{f}"
+            );
+        }
+        let csv = std::fs::read_to_string(full.join("es.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 1 + cfg.iterations);
+        // the blob flies as a residual, and only as one
+        let blob = std::fs::read(full.join("policy.bin")).unwrap();
+        assert!(KernelPolicy::residual(&blob, &sc, 0.3).is_ok());
+        assert!(KernelPolicy::new(&blob, &sc).is_err());
+    }
+
+    #[test]
+    fn the_estimate_climbs_a_known_score() {
+        // on a smooth score with a known maximum, -sum (x - 1)^2 from x = 0,
+        // the estimate points up the slope in every component
+        let mut r = rng::seeded(3);
+        let (n, pairs, sigma) = (8, 50, 0.1f32);
+        let f = |x: &[f32]| -> f64 { -x.iter().map(|v| f64::from(v - 1.0).powi(2)).sum::<f64>() };
+        let eps: Vec<Vec<f32>> = (0..pairs)
+            .map(|_| (0..n).map(|_| normal(&mut r)).collect())
+            .collect();
+        let scores: Vec<f64> = eps
+            .iter()
+            .flat_map(|e| {
+                let p: Vec<f32> = e.iter().map(|e| sigma * e).collect();
+                let m: Vec<f32> = e.iter().map(|e| -sigma * e).collect();
+                [f(&p), f(&m)]
+            })
+            .collect();
+        let g = estimate(&scores, &eps);
+        assert!(g.iter().all(|&x| x > 0.0), "{g:?}");
+        // one pair by hand: the better of the two gets rank +1/2, the
+        // other -1/2, so the estimate is +-eps
+        let e = vec![vec![1.0f32, -2.0]];
+        assert_eq!(estimate(&[3.0, 1.0], &e), vec![1.0, -2.0]);
+        assert_eq!(estimate(&[1.0, 3.0], &e), vec![-1.0, 2.0]);
+    }
+
+    #[test]
+    fn settings_are_refused_by_name() {
+        let (cfg, sc) = tiny();
+        for (c, field) in [
+            (
+                EsConfig {
+                    rho: 0.0,
+                    ..cfg.clone()
+                },
+                "rho",
+            ),
+            (
+                EsConfig {
+                    rho: f64::NAN,
+                    ..cfg.clone()
+                },
+                "rho",
+            ),
+            (
+                EsConfig {
+                    population: 5,
+                    ..cfg.clone()
+                },
+                "population",
+            ),
+            (
+                EsConfig {
+                    hidden: 1,
+                    ..cfg.clone()
+                },
+                "hidden",
+            ),
+            (
+                EsConfig {
+                    episodes: 0,
+                    ..cfg.clone()
+                },
+                "episodes",
+            ),
+            (
+                EsConfig {
+                    sigma: -1.0,
+                    ..cfg.clone()
+                },
+                "sigma",
+            ),
+            (
+                EsConfig {
+                    lr: f64::INFINITY,
+                    ..cfg.clone()
+                },
+                "lr",
+            ),
+            (
+                EsConfig {
+                    iterations: 0,
+                    ..cfg.clone()
+                },
+                "iterations",
+            ),
+        ] {
+            let e = EsRun::new(c, sc.clone(), &tmp("bad"))
+                .err()
+                .unwrap()
+                .to_string();
+            assert!(e.contains(&format!("`{field}`")), "{e}");
+        }
+        let e = EsRun::resume(&tmp("none"), None).err().unwrap().to_string();
+        assert!(e.contains("checkpoint.bin"), "{e}");
+    }
+}
