@@ -163,6 +163,8 @@ def test_evaluate_refuses_bad_arguments():
     [
         ("docs/results/operator-bc", "scenario.toml", "evaluate-ideal.txt", 0),
         ("docs/results/operator-bc", "scenario-copter.toml", "evaluate-copter.txt", 0),
+        # the shipped default.bin before the log-utility one (slot-ratio reward)
+        ("docs/results/operator-bc", "scenario-copter.toml", "evaluate-copter-slot-ratio.txt", 0),
         # the shipped operator policies, as policies/README.md gives them
         ("policies", "default.toml", "default-evaluate.txt", 0),
         # on 100 unseen layouts
