@@ -3,7 +3,7 @@
 # project's operator recipe (policies/operator-recipe.toml: SAC 64-64, the
 # replay buffer seeded with planner demonstrations and a behaviour-cloning
 # term on them; policies/default.toml: the `operator` observation, the
-# slot-ratio reward, long-term (cumulative) fairness and ArduCopter motion)
+# log-utility reward, long-term (cumulative) fairness and ArduCopter motion)
 # for 600 episodes (about 5 minutes here, plus the first build), then
 # evaluate, through the policy kernel on the same 100 seeds, the freshly
 # trained policy beside the shipped one (policies/default.bin: the same

@@ -368,7 +368,7 @@ impl Trainer {
     }
 
     /// The actor's input at the env's state: the observation (and under
-    /// `residual` the planner's action of the slot after it).
+    /// `residual` the planner's action for the coming slot after it).
     fn observe(&self, out: &mut [f32; IN_MAX]) {
         match &self.residual {
             Some(r) => r.observe(&self.env, out),
