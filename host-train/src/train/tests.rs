@@ -505,7 +505,7 @@ fn bad_config_and_checkpoint_are_errors() {
     std::fs::write(d.join("checkpoint.bin"), [1u8, 0, 0, 0]).unwrap();
     let e = Trainer::resume(&d, None, None).err().unwrap().to_string();
     assert!(
-        e.ends_with("not a readable checkpoint (version 1, expected 4)"),
+        e.ends_with("not a readable checkpoint (version 1, expected 5)"),
         "{e}"
     );
     // PPO has no warm-up to act the tour in
