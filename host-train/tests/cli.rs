@@ -934,3 +934,103 @@ fn bench_env_steps_random_or_constant_actions() {
         "--action [0.0, 1.0]: allowed three finite numbers",
     );
 }
+
+#[test]
+fn es_and_residual_flights_refuse_bad_input_and_fly_their_blob() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let shipped = root.join("policies/default.bin");
+    let scenario = root.join("policies/default.toml");
+    let committed = root.join("docs/results/residual/es-copter.bin");
+    let copter = root.join("docs/results/operator-bc/scenario-copter.toml");
+    // a scale outside (0, 2] is a usage error naming the range
+    usage_error(
+        &aerocharge(&["evaluate", "--residual", "3", "--policy", "tour"]),
+        "allowed a number in (0, 2]",
+        &[],
+    );
+    // a plain policy flown as a residual, and a residual flown plainly, are
+    // refused by the observation lengths they read
+    fails_with(
+        &aerocharge(&[
+            "evaluate",
+            "--residual",
+            "0.3",
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--policy",
+            shipped.to_str().unwrap(),
+        ]),
+        "of 87 values; the scenario gives Operator with 90",
+    );
+    fails_with(
+        &aerocharge(&[
+            "evaluate",
+            "--scenario",
+            copter.to_str().unwrap(),
+            "--policy",
+            committed.to_str().unwrap(),
+        ]),
+        "of 90 values; the scenario gives Operator with 87",
+    );
+    // the committed correction flies as one
+    let out = aerocharge(&[
+        "evaluate",
+        "--residual",
+        "0.3",
+        "--episodes",
+        "2",
+        "--scenario",
+        copter.to_str().unwrap(),
+        "--policy",
+        committed.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // es: settings out of range are named; a run writes its files and resumes
+    let dir = std::env::temp_dir().join(format!("aerocharge-cli-es-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    fails_with(
+        &aerocharge(&["es", "--population", "5", "--out", dir.to_str().unwrap()]),
+        "es field `population`: allowed an even number >= 2",
+    );
+    let small = tmp(
+        "es.toml",
+        "slots = 20\nn_sensors = 4\nobservation = \"operator\"\n",
+    );
+    let args = [
+        "es",
+        "--scenario",
+        small.to_str().unwrap(),
+        "--iterations",
+        "1",
+        "--episodes",
+        "1",
+        "--population",
+        "2",
+        "--hidden",
+        "4",
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    let out = aerocharge(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = aerocharge(&["es", "--resume", dir.to_str().unwrap(), "--iterations", "2"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.join("es.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    fails_with(
+        &aerocharge(&["es", "--resume", root.join("policies").to_str().unwrap()]),
+        "checkpoint.bin",
+    );
+}
