@@ -106,7 +106,8 @@ pub struct KernelPolicy<'a> {
     /// Where set, the kernel's output corrects the planner's action
     /// ([`crate::residual`]).
     residual: Option<Residual>,
-    /// Observations the kernel refused (flown as [`ops::SAFE_ACTION`]).
+    /// Observations the kernel refused (flown as [`ops::SAFE_ACTION`], or
+    /// under a residual as the planner's own action).
     pub refused: u64,
 }
 
@@ -190,16 +191,14 @@ impl Policy for KernelPolicy<'_> {
         }
         .expect("OBS_MAX + 3 fits every layout");
         let obs = self.obs;
-        let u = match self.act_obs(&obs[..n]) {
-            Ok(u) => u,
-            Err(_) => {
+        match (self.act_obs(&obs[..n]), &self.residual) {
+            (Ok(u), Some(r)) => r.action(u),
+            (Ok(u), None) => u,
+            (Err(_), residual) => {
                 self.refused += 1;
-                return ops::SAFE_ACTION;
+                // a residual falls back on the planner's own action
+                residual.as_ref().map_or(ops::SAFE_ACTION, |r| r.base())
             }
-        };
-        match &self.residual {
-            Some(r) => r.action(u),
-            None => u,
         }
     }
 }

@@ -170,3 +170,37 @@ mod tests {
         assert_eq!(env.metrics().unserved_bls, 0, "{:?}", env.delivered());
     }
 }
+
+#[cfg(test)]
+mod kernel_tests {
+    use super::*;
+    use crate::export::{actor_blob, KernelPolicy};
+    use crate::nn::mlp::Mlp;
+    use aerocharge_core::weights::Head;
+    use aerocharge_core::ObservationMode;
+
+    #[test]
+    fn a_refused_observation_flies_the_planners_own_action() {
+        // weights so large that the network overflows: the kernel refuses
+        // every slot, and the residual falls back on the planner exactly
+        let s = Scenario {
+            observation: ObservationMode::Operator,
+            slots: 40,
+            ..Scenario::default()
+        };
+        let od = s.observation_len() + 3;
+        let mut r = aerocharge_core::rng::seeded(1);
+        let mut net = Mlp::<f32>::new(&[od, 4, 3], &[false], 0.0, &mut r);
+        for (i, p) in net.params.iter_mut().enumerate() {
+            *p = if i % 2 == 0 { 3e38 } else { -3e38 };
+        }
+        let blob = actor_blob(&net, s.observation, Head::Deterministic).unwrap();
+        let mut k = KernelPolicy::residual(&blob, &s, 0.3).unwrap();
+        let mut env = Env::new(s.clone()).unwrap();
+        let got = crate::evaluate::run_episode(&mut env, &mut k, 4).unwrap();
+        assert_eq!(k.refused, u64::from(s.slots), "every slot refused");
+        let want = crate::evaluate::run_episode(&mut env, &mut Planner::default(), 4).unwrap();
+        assert_eq!(got.total_data_bits, want.total_data_bits);
+        assert_eq!(got.f1_cumulative, want.f1_cumulative);
+    }
+}
