@@ -25,7 +25,6 @@
 //! their number. `DIR/` holds `config.toml`, `es.csv`, `policy.bin` (the
 //! centre after the last iteration) and `checkpoint.bin` (`--resume`).
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use aerocharge_core::rng::{self, Rng};
@@ -33,6 +32,7 @@ use aerocharge_core::weights::Head;
 use aerocharge_core::{Env, Scenario, ScenarioError};
 use serde::{Deserialize, Serialize};
 
+use crate::evaluate::play_episode;
 use crate::export::{actor_blob, ExportError, KernelPolicy};
 use crate::nn::mlp::Mlp;
 use crate::planner::Planner;
@@ -201,13 +201,8 @@ fn normal(r: &mut Rng) -> f32 {
 pub fn score(env: &mut Env, p: &mut dyn Policy, seeds: &[u64]) -> f64 {
     let mut sum = 0.0;
     for &s in seeds {
-        env.reset(s);
-        p.reset(env, s);
-        while !env.is_done() {
-            let u = p.act(env);
-            env.step(u).expect("kernel and planner actions are finite");
-        }
-        sum += f64::from(env.metrics().f1_cumulative);
+        let m = play_episode(env, p, s).expect("kernel and planner actions are finite");
+        sum += f64::from(m.f1_cumulative);
     }
     sum / seeds.len() as f64
 }
@@ -257,11 +252,7 @@ pub fn estimate(scores: &[f64], eps: &[Vec<f32>]) -> Vec<f32> {
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EsError> {
-    let tmp = path.with_extension("tmp");
-    let mut f = std::fs::File::create(&tmp).map_err(|e| io_err(&tmp, e))?;
-    f.write_all(bytes).map_err(|e| io_err(&tmp, e))?;
-    f.sync_all().map_err(|e| io_err(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
+    crate::atomic::write(path, bytes).map_err(|(p, e)| io_err(&p, e))
 }
 
 impl EsRun {

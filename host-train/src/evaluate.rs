@@ -184,8 +184,33 @@ pub fn run_episode_with(
     env: &mut Env,
     policy: &mut dyn Policy,
     seed: u64,
-    mut after_slot: impl FnMut(&Env),
+    after_slot: impl FnMut(&Env),
 ) -> Result<EpisodeMetrics, EnvError> {
+    play_slots(env, policy, seed, after_slot)?;
+    env.score_bound();
+    Ok(*env.metrics())
+}
+
+/// [`run_episode`] without the upper bound on the collectable data (a few
+/// milliseconds an episode, ten times its slots): its measures but
+/// `data_bound_bits` and `bound_fraction`. For loops that score many
+/// episodes on `f1` alone ([`crate::es`]).
+pub fn play_episode(
+    env: &mut Env,
+    policy: &mut dyn Policy,
+    seed: u64,
+) -> Result<EpisodeMetrics, EnvError> {
+    play_slots(env, policy, seed, |_| {})?;
+    Ok(*env.metrics())
+}
+
+/// The episode's slots from `env.reset(seed)`.
+fn play_slots(
+    env: &mut Env,
+    policy: &mut dyn Policy,
+    seed: u64,
+    mut after_slot: impl FnMut(&Env),
+) -> Result<(), EnvError> {
     env.reset(seed);
     policy.reset(env, seed);
     while !env.is_done() {
@@ -193,8 +218,7 @@ pub fn run_episode_with(
         env.step(u)?;
         after_slot(env);
     }
-    env.score_bound();
-    Ok(*env.metrics())
+    Ok(())
 }
 
 /// Runs one episode of `policy` from `env.reset(seed)` and returns the

@@ -116,14 +116,18 @@ impl<'a> KernelPolicy<'a> {
     pub fn new(bytes: &'a [u8], scenario: &Scenario) -> Result<Self, ExportError> {
         let net = Kernel::from_bytes(bytes)?;
         net.header().check_fits(scenario)?;
-        Ok(KernelPolicy {
+        Ok(KernelPolicy::flying(net, None))
+    }
+
+    fn flying(net: Kernel<'a>, residual: Option<Residual>) -> Self {
+        KernelPolicy {
             net,
             math: MathChoice::Build,
             scratch: Box::default(),
             obs: [0.0; OBS_MAX + 3],
-            residual: None,
+            residual,
             refused: 0,
-        })
+        }
     }
 
     /// The kernel as a residual of scale `rho` on the planner
@@ -143,14 +147,10 @@ impl<'a> KernelPolicy<'a> {
                 scenario_dim: want,
             }));
         }
-        Ok(KernelPolicy {
+        Ok(KernelPolicy::flying(
             net,
-            math: MathChoice::Build,
-            scratch: Box::default(),
-            obs: [0.0; OBS_MAX + 3],
-            residual: Some(Residual::new(rho, scenario)),
-            refused: 0,
-        })
+            Some(Residual::new(rho, scenario)),
+        ))
     }
 
     /// True for an int8 blob.

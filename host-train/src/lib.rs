@@ -23,6 +23,7 @@
 #![deny(missing_docs)]
 
 pub mod algo;
+mod atomic;
 pub mod bench;
 pub mod csv_row;
 pub mod diagnose;
