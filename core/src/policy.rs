@@ -378,21 +378,20 @@ mod tests {
         let mut out = [0u8; 4096];
         // wrong version
         let mut hv = h.clone();
-        hv.version = 2;
-        let n = {
-            let blob = Blob {
-                header: Header {
-                    checksum: crc32(&p),
-                    ..hv
-                },
-                pad: &[],
-                params: &p,
-            };
-            postcard::to_slice(&blob, &mut out).unwrap().len()
-        };
+        hv.version = 3;
+        let n = Blob {
+            header: Header {
+                checksum: crc32(&p),
+                ..hv
+            },
+            pad: &[],
+            params: &p,
+        }
+        .write(&mut out)
+        .unwrap();
         assert_eq!(
             PolicyNet::from_bytes(&out[..n]).unwrap_err(),
-            WeightError::UnsupportedVersion { found: 2 }
+            WeightError::UnsupportedVersion { found: 3 }
         );
         // wrong shape
         let mut hs = h.clone();
@@ -460,7 +459,7 @@ mod tests {
     #[test]
     fn aligned_and_byte_paths_agree() {
         let b = blob();
-        let (blob_parsed, _): (Blob, &[u8]) = postcard::take_from_bytes(&b).unwrap();
+        let (blob_parsed, _) = Blob::read(&b).unwrap();
         let offset = blob_parsed.params.as_ptr() as usize - b.as_ptr() as usize;
         assert_eq!(offset % 4, 0, "parameters at a multiple of 4");
         // the same bytes at an address one past a 4-aligned one

@@ -361,6 +361,7 @@ mod tests {
             pfam_mask,
             pfam_lambda: 1e-4,
             checksum: 0,
+            action: crate::weights::ActionMode::Absolute,
         };
         let mut out = std::vec![0u8; params.len() + 256];
         let n = encode_q8(&h, params, &mut out).unwrap();

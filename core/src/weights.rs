@@ -5,7 +5,7 @@
 //!
 //! ## Version 1
 //!
-//! A `postcard` encoding of [`Blob`]: a [`Header`] (magic, format version,
+//! A `postcard` encoding of a blob: a header (magic, format version,
 //! observation mode and size, layer sizes, output head, PFAM placement and
 //! `lambda`, CRC-32 of the parameters), 0-3 padding bytes, and the
 //! parameters as one length-prefixed byte string, starting at a multiple of
@@ -17,9 +17,20 @@
 //!   `f32`;
 //! - `b"ACQ8"` ([`crate::qpolicy::Q8_MAGIC`], int8): see [`crate::qpolicy`].
 //!
-//! The committed blob `core/tests/golden/small-v1.bin` pins the encoding
-//! byte for byte: a change of format fails `golden_v1_blob_is_byte_exact`,
-//! and must come with a new [`FORMAT_VERSION`].
+//! ## Version 2
+//!
+//! Version 1 with one more header field after the checksum: the
+//! [`ActionMode`], how the network's output is flown (as it is, or as a
+//! residual correction of scale `rho` on the planner, [`crate::residual`]).
+//! The encoder writes the oldest version that holds the header: version 1
+//! for [`ActionMode::Absolute`] (so every blob written before version 2
+//! exists is still what the encoder writes today, byte for byte), version 2
+//! for a residual. The decoder reads both; a version-1 blob is `Absolute`.
+//!
+//! The committed blobs `core/tests/golden/small-v1.bin` and `small-v2.bin`
+//! pin the encodings byte for byte: a change of format fails
+//! `golden_blobs_are_byte_exact`, and must come with a new
+//! [`FORMAT_VERSION`].
 
 use serde::{Deserialize, Serialize};
 
@@ -29,8 +40,11 @@ use crate::ACTION_DIM;
 
 /// The blob's first four bytes.
 pub const MAGIC: [u8; 4] = *b"ACPW";
-/// The format version this kernel reads and writes.
-pub const FORMAT_VERSION: u16 = 1;
+/// The newest format version this kernel reads and writes.
+pub const FORMAT_VERSION: u16 = 2;
+/// The oldest format version this kernel reads (and writes for an
+/// [`ActionMode::Absolute`] policy).
+pub const OLDEST_VERSION: u16 = 1;
 /// Widest layer (inputs included) the kernel accepts; fixes [`crate::policy::Scratch`].
 pub const MAX_WIDTH: usize = 256;
 /// Most linear layers the kernel accepts.
@@ -55,12 +69,48 @@ impl Head {
     }
 }
 
+/// How the network's output `u` in `[-1, 1]^3` becomes the flown action
+/// (format version 2; a version-1 blob is [`ActionMode::Absolute`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ActionMode {
+    /// `a = u`: the action of Eq. 14-16 itself.
+    Absolute,
+    /// `a = clip(b + rho u, -1, 1)`, `b` the planner's action
+    /// ([`crate::residual`]); the network reads the observation with `b`
+    /// appended (`obs_dim` = the scenario's observation + 3).
+    Residual {
+        /// The correction's scale, in `(0, 2]`.
+        rho: f32,
+    },
+}
+
+impl ActionMode {
+    /// The residual's `rho`, if one.
+    pub fn rho(self) -> Option<f32> {
+        match self {
+            ActionMode::Absolute => None,
+            ActionMode::Residual { rho } => Some(rho),
+        }
+    }
+
+    /// Values the network reads beyond the scenario's observation (the
+    /// planner's action under a residual).
+    pub const fn extra_inputs(self) -> usize {
+        match self {
+            ActionMode::Absolute => 0,
+            ActionMode::Residual { .. } => crate::ACTION_DIM,
+        }
+    }
+}
+
 /// The blob's header.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Header {
     /// [`MAGIC`].
     pub magic: [u8; 4],
-    /// [`FORMAT_VERSION`].
+    /// The format version: set by the encoder ([`OLDEST_VERSION`] for an
+    /// absolute policy, [`FORMAT_VERSION`] for a residual), read back by
+    /// the decoder.
     pub version: u16,
     /// The observation layout the policy was trained on.
     pub observation: ObservationMode,
@@ -78,20 +128,73 @@ pub struct Header {
     pub pfam_lambda: f32,
     /// CRC-32 of the parameter bytes.
     pub checksum: u32,
+    /// How the output is flown (version 2; `Absolute` in version 1).
+    pub action: ActionMode,
+}
+
+/// The version-1 header on the wire: [`Header`] without `action`.
+#[derive(Serialize, Deserialize)]
+struct HeaderV1 {
+    magic: [u8; 4],
+    version: u16,
+    observation: ObservationMode,
+    obs_dim: u16,
+    action_dim: u8,
+    head: Head,
+    sizes: heapless::Vec<u16, { MAX_LAYERS + 1 }>,
+    pfam_mask: u8,
+    pfam_lambda: f32,
+    checksum: u32,
+}
+
+impl HeaderV1 {
+    fn of(h: &Header) -> Self {
+        HeaderV1 {
+            magic: h.magic,
+            version: h.version,
+            observation: h.observation,
+            obs_dim: h.obs_dim,
+            action_dim: h.action_dim,
+            head: h.head,
+            sizes: h.sizes.clone(),
+            pfam_mask: h.pfam_mask,
+            pfam_lambda: h.pfam_lambda,
+            checksum: h.checksum,
+        }
+    }
+
+    fn into_header(self) -> Header {
+        Header {
+            magic: self.magic,
+            version: self.version,
+            observation: self.observation,
+            obs_dim: self.obs_dim,
+            action_dim: self.action_dim,
+            head: self.head,
+            sizes: self.sizes,
+            pfam_mask: self.pfam_mask,
+            pfam_lambda: self.pfam_lambda,
+            checksum: self.checksum,
+            action: ActionMode::Absolute,
+        }
+    }
 }
 
 impl Header {
     /// Checks that a policy with this header reads `scenario`'s observation:
-    /// the same layout and length. The one fit check every consumer of a
-    /// blob (evaluation, firmware, bridge) runs.
+    /// the same layout, and its length (plus the planner's action under a
+    /// residual). The one fit check every consumer of a blob (evaluation,
+    /// firmware, bridge, Python) runs.
     pub fn check_fits(&self, scenario: &Scenario) -> Result<(), FitError> {
         let err = FitError {
             policy_mode: self.observation,
             policy_dim: usize::from(self.obs_dim),
             scenario_mode: scenario.observation,
             scenario_dim: scenario.observation_len(),
+            action: self.action,
         };
-        if err.policy_mode == err.scenario_mode && err.policy_dim == err.scenario_dim {
+        let extra = self.action.extra_inputs();
+        if err.policy_mode == err.scenario_mode && err.policy_dim == err.scenario_dim + extra {
             Ok(())
         } else {
             Err(err)
@@ -100,34 +203,118 @@ impl Header {
 }
 
 /// A policy trained for another observation than the scenario's.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
-#[error(
-    "policy takes {policy_mode:?} observations of {policy_dim} values; \
-     the scenario gives {scenario_mode:?} with {scenario_dim}"
-)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FitError {
     /// The blob's observation layout.
     pub policy_mode: ObservationMode,
-    /// The blob's observation length.
+    /// The blob's network input length.
     pub policy_dim: usize,
     /// The scenario's layout.
     pub scenario_mode: ObservationMode,
     /// The scenario's observation length.
     pub scenario_dim: usize,
+    /// The blob's action mode.
+    pub action: ActionMode,
+}
+
+impl core::fmt::Display for FitError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self.action {
+            ActionMode::Absolute => write!(
+                f,
+                "policy takes {:?} observations of {} values",
+                self.policy_mode, self.policy_dim
+            )?,
+            ActionMode::Residual { rho } => write!(
+                f,
+                "policy (a residual of rho {rho} on the planner) takes {:?} observations of {} \
+                 values and the planner's 3-value action",
+                self.policy_mode,
+                self.policy_dim.saturating_sub(crate::ACTION_DIM)
+            )?,
+        }
+        write!(
+            f,
+            "; the scenario gives {:?} with {}",
+            self.scenario_mode, self.scenario_dim
+        )
+    }
+}
+
+impl core::error::Error for FitError {}
+
+/// The whole blob on the wire, either header version.
+#[derive(Serialize, Deserialize)]
+struct Wire<'a, H> {
+    header: H,
+    #[serde(borrow)]
+    pad: &'a [u8],
+    #[serde(borrow)]
+    params: &'a [u8],
 }
 
 /// The whole blob: the header, padding, and the borrowed parameter bytes.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Blob<'a> {
     /// The header.
     pub header: Header,
     /// 0 to 3 zero bytes that put the parameters at a multiple of 4 from
     /// the blob's start, so a 4-aligned blob has 4-aligned parameters.
-    #[serde(borrow)]
     pub pad: &'a [u8],
     /// Little-endian `f32` parameters, layer by layer (`W` rows, then `b`).
-    #[serde(borrow)]
     pub params: &'a [u8],
+}
+
+impl<'a> Blob<'a> {
+    /// Decodes a blob's structure (either version, by the version after
+    /// the magic), checking nothing else; returns the bytes after it.
+    pub fn read(bytes: &'a [u8]) -> Result<(Blob<'a>, &'a [u8]), WeightError> {
+        let err = |e| match e {
+            postcard::Error::DeserializeUnexpectedEnd => WeightError::Truncated,
+            _ => WeightError::Malformed,
+        };
+        let ((_, version), _): (([u8; 4], u16), _) =
+            postcard::take_from_bytes(bytes).map_err(err)?;
+        if version == 1 {
+            let (w, rest): (Wire<'a, HeaderV1>, _) =
+                postcard::take_from_bytes(bytes).map_err(err)?;
+            let blob = Blob {
+                header: w.header.into_header(),
+                pad: w.pad,
+                params: w.params,
+            };
+            Ok((blob, rest))
+        } else {
+            let (w, rest): (Wire<'a, Header>, _) = postcard::take_from_bytes(bytes).map_err(err)?;
+            let blob = Blob {
+                header: w.header,
+                pad: w.pad,
+                params: w.params,
+            };
+            Ok((blob, rest))
+        }
+    }
+
+    /// Encodes the blob in its header's version into `out`; returns the
+    /// length. Nothing is checked (see [`encode`]).
+    pub fn write(&self, out: &mut [u8]) -> Result<usize, WeightError> {
+        let used = if self.header.version == 1 {
+            let w = Wire {
+                header: HeaderV1::of(&self.header),
+                pad: self.pad,
+                params: self.params,
+            };
+            postcard::to_slice(&w, out).map(|u| u.len())
+        } else {
+            let w = Wire {
+                header: &self.header,
+                pad: self.pad,
+                params: self.params,
+            };
+            postcard::to_slice(&w, out).map(|u| u.len())
+        };
+        used.map_err(|_| WeightError::BufferTooSmall)
+    }
 }
 
 /// Why a weight blob was refused.
@@ -147,7 +334,9 @@ pub enum WeightError {
     #[error("not an AeroCharge weight blob (bad magic)")]
     BadMagic,
     /// A format version this kernel does not read.
-    #[error("weight format version {found}, this kernel reads {FORMAT_VERSION}")]
+    #[error(
+        "weight format version {found}, this kernel reads {OLDEST_VERSION} to {FORMAT_VERSION}"
+    )]
     UnsupportedVersion {
         /// The blob's version.
         found: u16,
@@ -193,8 +382,21 @@ pub(crate) fn check_shape(h: &Header, magic: [u8; 4]) -> Result<(), WeightError>
     if h.magic != magic {
         return Err(WeightError::BadMagic);
     }
-    if h.version != FORMAT_VERSION {
+    if !(OLDEST_VERSION..=FORMAT_VERSION).contains(&h.version) {
         return Err(WeightError::UnsupportedVersion { found: h.version });
+    }
+    if let ActionMode::Residual { rho } = h.action {
+        if h.version < 2 {
+            return Err(WeightError::Shape("a residual needs format version 2"));
+        }
+        if !(rho.is_finite() && rho > 0.0 && rho <= 2.0) {
+            return Err(WeightError::Shape("residual rho must be in (0, 2]"));
+        }
+        if usize::from(h.obs_dim) <= ACTION_DIM {
+            return Err(WeightError::Shape(
+                "a residual reads more than the planner's action",
+            ));
+        }
     }
     let sizes = &h.sizes;
     if sizes.len() < 2 {
@@ -253,6 +455,10 @@ pub(crate) fn encode_as(
 ) -> Result<usize, WeightError> {
     let mut header = header.clone();
     header.checksum = crc32(params_le);
+    header.version = match header.action {
+        ActionMode::Absolute => OLDEST_VERSION,
+        ActionMode::Residual { .. } => FORMAT_VERSION,
+    };
     check_shape(&header, magic)?;
     if params_le.len() != expected {
         return Err(WeightError::ParamLength {
@@ -264,14 +470,12 @@ pub(crate) fn encode_as(
     // the parameters start right after the blob minus their own length.
     let zeros = [0u8; 3];
     for pad in 0..4 {
-        let blob = Blob {
+        let used = Blob {
             header: header.clone(),
             pad: &zeros[..pad],
             params: params_le,
-        };
-        let used = postcard::to_slice(&blob, out)
-            .map(|used| used.len())
-            .map_err(|_| WeightError::BufferTooSmall)?;
+        }
+        .write(out)?;
         if (used - params_le.len()) % 4 == 0 {
             return Ok(used);
         }
@@ -288,11 +492,7 @@ pub(crate) fn decode_as<'a>(
     magic: [u8; 4],
     param_len: impl Fn(&[u16]) -> usize,
 ) -> Result<Blob<'a>, WeightError> {
-    let (blob, rest): (Blob<'a>, &[u8]) =
-        postcard::take_from_bytes(bytes).map_err(|e| match e {
-            postcard::Error::DeserializeUnexpectedEnd => WeightError::Truncated,
-            _ => WeightError::Malformed,
-        })?;
+    let (blob, rest) = Blob::read(bytes)?;
     check_shape(&blob.header, magic)?;
     if blob.pad.len() > 3 {
         return Err(WeightError::Shape("more than 3 padding bytes"));
@@ -339,7 +539,7 @@ pub(crate) mod tests {
         }
         let h = Header {
             magic: MAGIC,
-            version: FORMAT_VERSION,
+            version: OLDEST_VERSION,
             observation: ObservationMode::Paper,
             obs_dim: 4,
             action_dim: 3,
@@ -348,6 +548,7 @@ pub(crate) mod tests {
             pfam_mask: 1,
             pfam_lambda: 1e-4,
             checksum: 0,
+            action: ActionMode::Absolute,
         };
         let n = param_count(&h.sizes);
         let params: std::vec::Vec<u8> = (0..n)
@@ -365,14 +566,35 @@ pub(crate) mod tests {
         out
     }
 
+    /// [`small`] as a residual of `rho` 0.25 (format version 2).
+    pub(crate) fn small_residual() -> (Header, std::vec::Vec<u8>) {
+        let (h, p) = small();
+        let h = Header {
+            version: FORMAT_VERSION,
+            action: ActionMode::Residual { rho: 0.25 },
+            ..h
+        };
+        (h, p)
+    }
+
+    fn encoded((h, p): (Header, std::vec::Vec<u8>)) -> std::vec::Vec<u8> {
+        let mut out = std::vec![0u8; 4096];
+        let n = encode(&h, &p, &mut out).unwrap();
+        out.truncate(n);
+        out
+    }
+
     /// The committed version-1 encoding of [`small`].
     const GOLDEN_V1: &[u8] = include_bytes!("../tests/golden/small-v1.bin");
+    /// The committed version-2 encoding of [`small_residual`].
+    const GOLDEN_V2: &[u8] = include_bytes!("../tests/golden/small-v2.bin");
 
     #[test]
-    fn golden_v1_blob_is_byte_exact() {
+    fn golden_blobs_are_byte_exact() {
         if std::env::var_os("AEROCHARGE_BLESS_GOLDEN").is_some() {
             // only for a deliberate new format (with a new FORMAT_VERSION)
             std::fs::write("tests/golden/small-v1.bin", blob()).unwrap();
+            std::fs::write("tests/golden/small-v2.bin", encoded(small_residual())).unwrap();
             return;
         }
         // the encoder writes exactly the committed bytes ...
@@ -386,13 +608,13 @@ pub(crate) mod tests {
             b"ACPW\x01\x00\x04\x03\x00\x04\x04\x05\x05\x06"
         );
         let (h, p) = small();
-        let (decoded, rest): (Blob, &[u8]) = postcard::take_from_bytes(GOLDEN_V1).unwrap();
+        let (decoded, rest) = Blob::read(GOLDEN_V1).unwrap();
         assert!(rest.is_empty());
         assert_eq!(
             decoded.header,
             Header {
                 checksum: crc32(&p),
-                ..h
+                ..h.clone()
             }
         );
         assert_eq!(decoded.params, &p[..]);
@@ -401,6 +623,100 @@ pub(crate) mod tests {
         assert_eq!(&GOLDEN_V1[at..], &p[..]);
         // 91 parameters of 4 bytes after a 28-byte header (with padding)
         assert_eq!(GOLDEN_V1.len(), 28 + 4 * 91);
+
+        // version 2: the same header with version 2, then after the
+        // checksum the action mode (Residual = variant 1) and rho as 4
+        // little-endian bytes
+        assert_eq!(
+            encoded(small_residual()),
+            GOLDEN_V2,
+            "the v2 encoding changed"
+        );
+        assert_eq!(&GOLDEN_V2[..5], b"ACPW\x02");
+        assert_eq!(&GOLDEN_V2[5..14], &GOLDEN_V1[5..14]);
+        let crc = crc32(&p);
+        // the v1 header ends with the checksum (a varint), then padding:
+        // the v2 one puts [1, 0.25f32 LE] right after that checksum
+        let mut v1_head = std::vec![0u8; 64];
+        let k = postcard::to_slice(&HeaderV1::of(&Header { checksum: crc, ..h }), &mut v1_head)
+            .unwrap()
+            .len();
+        assert_eq!(&GOLDEN_V2[5..k], &GOLDEN_V1[5..k]);
+        assert_eq!(GOLDEN_V2[k], 1);
+        assert_eq!(&GOLDEN_V2[k + 1..k + 5], &0.25f32.to_le_bytes());
+        let (decoded, rest) = Blob::read(GOLDEN_V2).unwrap();
+        assert!(rest.is_empty());
+        assert_eq!(decoded.header.action, ActionMode::Residual { rho: 0.25 });
+        assert_eq!(decoded.header.version, 2);
+        assert_eq!(decoded.params, &p[..]);
+        assert_eq!((GOLDEN_V2.len() - p.len()) % 4, 0);
+    }
+
+    #[test]
+    fn the_encoder_writes_the_oldest_version_that_holds_the_header() {
+        // whatever version the caller put in the header
+        for v in [0u16, 1, 2, 7] {
+            let (h, p) = small();
+            let b = encoded((Header { version: v, ..h }, p.clone()));
+            assert_eq!(b, GOLDEN_V1);
+            let (h, _) = small_residual();
+            let b = encoded((Header { version: v, ..h }, p));
+            assert_eq!(b, GOLDEN_V2);
+        }
+    }
+
+    #[test]
+    fn a_bad_residual_is_refused_by_name() {
+        let mut out = [0u8; 4096];
+        for rho in [0.0f32, -0.1, 2.5, f32::NAN, f32::INFINITY] {
+            let (h, p) = small_residual();
+            let h = Header {
+                action: ActionMode::Residual { rho },
+                ..h
+            };
+            assert_eq!(
+                encode(&h, &p, &mut out),
+                Err(WeightError::Shape("residual rho must be in (0, 2]")),
+                "{rho}"
+            );
+        }
+        // a v1 header cannot say residual: the bytes of GOLDEN_V2 with the
+        // version set back to 1 decode as a (malformed) v1 blob
+        let mut b = GOLDEN_V2.to_vec();
+        b[4] = 1;
+        assert!(decode_as(&b, MAGIC, |s| 4 * param_count(s)).is_err());
+        // and a residual's own check: version 2 required
+        let (h, _) = small_residual();
+        assert_eq!(
+            check_shape(&Header { version: 1, ..h }, MAGIC),
+            Err(WeightError::Shape("a residual needs format version 2"))
+        );
+    }
+
+    #[test]
+    fn a_residual_fits_the_observation_plus_the_planners_action() {
+        // 4 inputs = 1 + 3: no layout has 1 value, so the residual fits
+        // nothing here; widen the net to the paper layout of N = 1 (4) + 3
+        let (h, _) = small_residual();
+        let one = Scenario {
+            n_sensors: 1,
+            sensors: heapless::Vec::new(),
+            ..Scenario::default()
+        };
+        let e = h.check_fits(&one).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "policy (a residual of rho 0.25 on the planner) takes Paper observations of 1 \
+             values and the planner's 3-value action; the scenario gives Paper with 4"
+        );
+        let h7 = Header { obs_dim: 7, ..h };
+        assert_eq!(h7.check_fits(&one), Ok(()));
+        // the same width read as an absolute policy does not fit
+        let abs = Header {
+            action: ActionMode::Absolute,
+            ..h7
+        };
+        assert!(abs.check_fits(&one).is_err());
     }
 
     #[test]

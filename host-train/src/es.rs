@@ -28,7 +28,7 @@
 use std::path::{Path, PathBuf};
 
 use aerocharge_core::rng::{self, Rng};
-use aerocharge_core::weights::Head;
+use aerocharge_core::weights::{ActionMode, Head};
 use aerocharge_core::{Env, Scenario, ScenarioError};
 use serde::{Deserialize, Serialize};
 
@@ -208,10 +208,15 @@ pub fn score(env: &mut Env, p: &mut dyn Policy, seeds: &[u64]) -> f64 {
 }
 
 /// The correction with parameters `params` as a kernel blob.
-fn blob(sc: &Scenario, net: &Mlp<f32>, params: &[f32]) -> Result<Vec<u8>, ExportError> {
+fn blob(sc: &Scenario, net: &Mlp<f32>, params: &[f32], rho: f32) -> Result<Vec<u8>, ExportError> {
     let mut m = net.clone();
     m.params.copy_from_slice(params);
-    actor_blob(&m, sc.observation, Head::Deterministic)
+    actor_blob(
+        &m,
+        sc.observation,
+        Head::Deterministic,
+        ActionMode::Residual { rho },
+    )
 }
 
 /// The correction with parameters `params`, flown through the kernel on
@@ -223,8 +228,8 @@ fn score_params(
     rho: f32,
     seeds: &[u64],
 ) -> Result<f64, EsError> {
-    let b = blob(sc, net, params)?;
-    let mut p = KernelPolicy::residual(&b, sc, rho)?;
+    let b = blob(sc, net, params, rho)?;
+    let mut p = KernelPolicy::new(&b, sc)?;
     let mut env = Env::new(sc.clone())?;
     Ok(score(&mut env, &mut p, seeds))
 }
@@ -325,9 +330,16 @@ impl EsRun {
         self.st.iteration >= self.st.config.iterations
     }
 
-    /// The centre as a weight blob (fly it with `--residual rho`).
+    /// The centre as a weight blob (a residual blob: its header records
+    /// `rho`).
     pub fn policy_blob(&self) -> Result<Vec<u8>, EsError> {
-        Ok(blob(&self.st.scenario, &self.st.net, &self.st.net.params)?)
+        let rho = self.st.config.rho as f32;
+        Ok(blob(
+            &self.st.scenario,
+            &self.st.net,
+            &self.st.net.params,
+            rho,
+        )?)
     }
 
     fn write_csv(&self) -> Result<(), EsError> {
@@ -498,10 +510,10 @@ mod tests {
         }
         let csv = std::fs::read_to_string(full.join("es.csv")).unwrap();
         assert_eq!(csv.lines().count(), 1 + cfg.iterations);
-        // the blob flies as a residual, and only as one
+        // the blob says it is a residual of the run's rho, and flies as one
         let blob = std::fs::read(full.join("policy.bin")).unwrap();
-        assert!(KernelPolicy::residual(&blob, &sc, 0.3).is_ok());
-        assert!(KernelPolicy::new(&blob, &sc).is_err());
+        let k = KernelPolicy::new(&blob, &sc).unwrap();
+        assert_eq!(k.rho(), Some(0.3));
     }
 
     #[test]

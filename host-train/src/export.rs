@@ -5,13 +5,13 @@ use aerocharge_core::kernel::{Kernel, KernelScratch};
 use aerocharge_core::ops::KernelError;
 use aerocharge_core::policy::PolicyNet;
 use aerocharge_core::qpolicy;
-use aerocharge_core::weights::{FitError, Head, Header, WeightError};
+use aerocharge_core::weights::{ActionMode, FitError, Head, Header, WeightError};
 use aerocharge_core::{ops, weights};
 use aerocharge_core::{Env, Metric, ObservationMode, Scenario, OBS_MAX};
 
 use crate::nn::mlp::Mlp;
 use crate::policy::Policy;
-use crate::residual::Residual;
+use crate::residual::Pilot;
 
 /// Why an actor could not be exported or a blob not flown.
 #[derive(Debug, thiserror::Error)]
@@ -37,11 +37,12 @@ pub enum ExportError {
 }
 
 /// Encodes `actor` (its parameters already in the kernel's layout) as a
-/// weight blob.
+/// weight blob flown as `action` says.
 pub fn actor_blob(
     actor: &Mlp<f32>,
     observation: ObservationMode,
     head: Head,
+    action: ActionMode,
 ) -> Result<Vec<u8>, ExportError> {
     if actor.sizes.len() > weights::MAX_LAYERS + 1 {
         return Err(ExportError::Shape(
@@ -72,6 +73,7 @@ pub fn actor_blob(
         pfam_mask: mask,
         pfam_lambda: actor.lambda as f32,
         checksum: 0,
+        action,
     };
     let params: Vec<u8> = actor.params.iter().flat_map(|p| p.to_le_bytes()).collect();
     let mut out = vec![0u8; params.len() + 256];
@@ -98,64 +100,39 @@ pub enum MathChoice {
 /// `aerocharge evaluate --policy policy.bin` and the in-training
 /// evaluations run.
 pub struct KernelPolicy<'a> {
-    net: Kernel<'a>,
+    /// The kernel, over the planner when the blob's header says residual.
+    pilot: Pilot<'a>,
     math: MathChoice,
     scratch: Box<KernelScratch>,
     /// The observation, and room for a residual's base action after it.
     obs: [f32; OBS_MAX + 3],
-    /// Where set, the kernel's output corrects the planner's action
-    /// ([`crate::residual`]).
-    residual: Option<Residual>,
     /// Observations the kernel refused (flown as [`ops::SAFE_ACTION`], or
     /// under a residual as the planner's own action).
     pub refused: u64,
 }
 
 impl<'a> KernelPolicy<'a> {
-    /// Checks the blob and that it fits `scenario`'s observation.
+    /// Checks the blob and that it fits `scenario`'s observation (plus the
+    /// planner's action for a residual blob, flown as its header says).
     pub fn new(bytes: &'a [u8], scenario: &Scenario) -> Result<Self, ExportError> {
         let net = Kernel::from_bytes(bytes)?;
-        net.header().check_fits(scenario)?;
-        Ok(KernelPolicy::flying(net, None))
-    }
-
-    fn flying(net: Kernel<'a>, residual: Option<Residual>) -> Self {
-        KernelPolicy {
-            net,
+        Ok(KernelPolicy {
+            pilot: Pilot::new(net, scenario)?,
             math: MathChoice::Build,
             scratch: Box::default(),
             obs: [0.0; OBS_MAX + 3],
-            residual,
             refused: 0,
-        }
-    }
-
-    /// The kernel as a residual of scale `rho` on the planner
-    /// ([`crate::residual`]): the blob must read `scenario`'s observation
-    /// plus the planner's 3 action values. Such a blob fits no scenario on
-    /// its own, so [`KernelPolicy::new`], the bridge and the firmware loop
-    /// refuse it.
-    pub fn residual(bytes: &'a [u8], scenario: &Scenario, rho: f32) -> Result<Self, ExportError> {
-        let net = Kernel::from_bytes(bytes)?;
-        let h = net.header();
-        let want = scenario.observation_len() + 3;
-        if h.observation != scenario.observation || usize::from(h.obs_dim) != want {
-            return Err(ExportError::Fit(FitError {
-                policy_mode: h.observation,
-                policy_dim: usize::from(h.obs_dim),
-                scenario_mode: scenario.observation,
-                scenario_dim: want,
-            }));
-        }
-        Ok(KernelPolicy::flying(
-            net,
-            Some(Residual::new(rho, scenario)),
-        ))
+        })
     }
 
     /// True for an int8 blob.
     pub fn is_q8(&self) -> bool {
-        self.net.is_q8()
+        self.pilot.kernel().is_q8()
+    }
+
+    /// The residual's scale, for a residual blob.
+    pub fn rho(&self) -> Option<f32> {
+        self.pilot.residual().map(|r| r.rho())
     }
 
     /// The same kernel with the transcendental functions of `math`.
@@ -163,43 +140,39 @@ impl<'a> KernelPolicy<'a> {
         KernelPolicy { math, ..self }
     }
 
-    /// The kernel's action for an observation.
+    /// The kernel's output for a network input (the observation, plus the
+    /// planner's action for a residual blob).
     pub fn act_obs(&mut self, obs: &[f32]) -> Result<[f32; 3], KernelError> {
-        match self.math {
-            MathChoice::Build => self.net.act(obs, &mut self.scratch),
-            MathChoice::Libm => self.net.act_in::<ops::Libm>(obs, &mut self.scratch),
-            MathChoice::Horner => self.net.act_in::<ops::Horner>(obs, &mut self.scratch),
-            MathChoice::Fast => self.net.act_in::<ops::Fast>(obs, &mut self.scratch),
-        }
+        infer(self.pilot.kernel(), self.math, obs, &mut self.scratch)
+    }
+}
+
+fn infer(
+    net: &Kernel<'_>,
+    math: MathChoice,
+    obs: &[f32],
+    scratch: &mut KernelScratch,
+) -> Result<[f32; 3], KernelError> {
+    match math {
+        MathChoice::Build => net.act(obs, scratch),
+        MathChoice::Libm => net.act_in::<ops::Libm>(obs, scratch),
+        MathChoice::Horner => net.act_in::<ops::Horner>(obs, scratch),
+        MathChoice::Fast => net.act_in::<ops::Fast>(obs, scratch),
     }
 }
 
 impl Policy for KernelPolicy<'_> {
-    fn reset(&mut self, env: &Env, seed: u64) {
-        if let Some(r) = &mut self.residual {
-            r.reset(env, seed);
-        }
+    fn reset(&mut self, env: &Env, _seed: u64) {
+        self.pilot.reset(env);
     }
 
     fn act(&mut self, env: &Env) -> [f32; 3] {
-        let n = match &mut self.residual {
-            Some(r) => {
-                r.plan(env);
-                r.observe(env, &mut self.obs)
-            }
-            None => env.observe(&mut self.obs),
-        }
-        .expect("OBS_MAX + 3 fits every layout");
-        let obs = self.obs;
-        match (self.act_obs(&obs[..n]), &self.residual) {
-            (Ok(u), Some(r)) => r.action(u),
-            (Ok(u), None) => u,
-            (Err(_), residual) => {
-                self.refused += 1;
-                // a residual falls back on the planner's own action
-                residual.as_ref().map_or(ops::SAFE_ACTION, |r| r.base())
-            }
-        }
+        let (math, scratch) = (self.math, &mut self.scratch);
+        let d = self
+            .pilot
+            .decide(env, &mut self.obs, |k, o| infer(k, math, o, scratch));
+        self.refused += d.refused.is_some() as u64;
+        d.action
     }
 }
 
@@ -208,8 +181,7 @@ impl Policy for KernelPolicy<'_> {
 /// `w_q = round(w / s_w)`; biases stay `f32`.
 pub fn quantize_blob(f32_blob: &[u8]) -> Result<Vec<u8>, ExportError> {
     PolicyNet::from_bytes(f32_blob)?;
-    let (blob, _): (weights::Blob, &[u8]) =
-        postcard::take_from_bytes(f32_blob).map_err(|_| WeightError::Malformed)?;
+    let (blob, _) = weights::Blob::read(f32_blob)?;
     let params: Vec<f32> = blob
         .params
         .chunks_exact(4)
@@ -391,7 +363,13 @@ mod tests {
     fn quantized_actions_track_the_float_ones() {
         let mut r = rng::seeded(3);
         let sac = Sac::<f32>::new(SacConfig::default(), 42, 3, &mut r);
-        let blob = actor_blob(&sac.st.actor, ObservationMode::Paper, Head::Gaussian).unwrap();
+        let blob = actor_blob(
+            &sac.st.actor,
+            ObservationMode::Paper,
+            Head::Gaussian,
+            ActionMode::Absolute,
+        )
+        .unwrap();
         let q8 = quantize_blob(&blob).unwrap();
         // about a quarter of the size
         assert!(q8.len() * 3 < blob.len(), "{} vs {}", q8.len(), blob.len());
@@ -421,7 +399,13 @@ mod tests {
         // a PFAM actor (SimAM after the first hidden layer, the exp's user)
         let mut r = rng::seeded(5);
         let sac = Sac::<f32>::new(SacConfig::default(), 42, 3, &mut r);
-        let blob = actor_blob(&sac.st.actor, ObservationMode::Paper, Head::Gaussian).unwrap();
+        let blob = actor_blob(
+            &sac.st.actor,
+            ObservationMode::Paper,
+            Head::Gaussian,
+            ActionMode::Absolute,
+        )
+        .unwrap();
         let sc = Scenario::default();
         let h = math_report(&blob, &sc, MathChoice::Horner, 500, 2).unwrap();
         assert!(

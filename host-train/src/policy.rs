@@ -41,49 +41,14 @@ pub fn baseline(name: &str) -> Option<Box<dyn Policy>> {
     })
 }
 
+use aerocharge_core::planner::nearest_neighbour_order;
+pub(crate) use aerocharge_core::planner::towards;
+
 /// Full transmit power: `u_3 = 1` maps to `P_max^U`.
 const FULL_POWER: f32 = 1.0;
 
-/// The action that flies from the UAV's position towards `target` at most
-/// `speed` m/s, each axis within the per-slot cap.
-pub(crate) fn towards(env: &Env, target: [f32; 2], speed_mps: f32) -> [f32; 3] {
-    let sc = env.scenario();
-    let [x, y] = env.steered_position();
-    let (dx, dy) = (target[0] - x, target[1] - y);
-    let dist = (dx * dx + dy * dy).sqrt();
-    if dist < 1e-3 {
-        return [0.0, 0.0, FULL_POWER];
-    }
-    let step = dist.min(speed_mps * sc.slot_s);
-    let (sx, sy) = (dx / dist * step, dy / dist * step);
-    // Keep the direction when the per-axis cap binds: scale both axes.
-    let over = (sx.abs().max(sy.abs()) / sc.max_step_m).max(1.0);
-    [
-        sx / over / sc.max_step_m,
-        sy / over / sc.max_step_m,
-        FULL_POWER,
-    ]
-}
-
 fn dist2(a: [f32; 2], b: [f32; 2]) -> f32 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
-}
-
-/// The nearest-neighbour order through `points` from `start`: always the
-/// nearest point not yet taken (ties: the first found). O(N^2).
-pub(crate) fn nearest_neighbour_order(points: &[[f32; 2]], start: [f32; 2]) -> Vec<usize> {
-    let mut left: Vec<usize> = (0..points.len()).collect();
-    let mut order = Vec::with_capacity(points.len());
-    let mut at = start;
-    while !left.is_empty() {
-        let k = (0..left.len())
-            .min_by(|&a, &b| dist2(at, points[left[a]]).total_cmp(&dist2(at, points[left[b]])))
-            .expect("left is not empty");
-        let i = left.swap_remove(k);
-        at = points[i];
-        order.push(i);
-    }
-    order
 }
 
 /// Nearest-neighbour tour; see the module docs.
@@ -113,7 +78,10 @@ impl Policy for Tour {
     fn reset(&mut self, env: &Env, _seed: u64) {
         let sc = env.scenario();
         let sensors = env.sensors();
-        self.order = nearest_neighbour_order(sensors, env.steered_position());
+        self.order = nearest_neighbour_order(sensors, env.steered_position())
+            .iter()
+            .map(|&j| usize::from(j))
+            .collect();
         self.next = 0;
         self.hovered = 0;
         self.hover_cap = (sc.slots / sensors.len() as u32).max(1);

@@ -938,45 +938,25 @@ fn bench_env_steps_random_or_constant_actions() {
 #[test]
 fn es_and_residual_flights_refuse_bad_input_and_fly_their_blob() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
-    let shipped = root.join("policies/default.bin");
-    let scenario = root.join("policies/default.toml");
     let committed = root.join("docs/results/residual/es-copter.bin");
     let copter = root.join("docs/results/operator-bc/scenario-copter.toml");
-    // a scale outside (0, 2] is a usage error naming the range
-    usage_error(
-        &aerocharge(&["evaluate", "--residual", "3", "--policy", "tour"]),
-        "allowed a number in (0, 2]",
-        &[],
-    );
-    // a plain policy flown as a residual, and a residual flown plainly, are
-    // refused by the observation lengths they read
-    fails_with(
-        &aerocharge(&[
-            "evaluate",
-            "--residual",
-            "0.3",
-            "--scenario",
-            scenario.to_str().unwrap(),
-            "--policy",
-            shipped.to_str().unwrap(),
-        ]),
-        "of 87 values; the scenario gives Operator with 90",
-    );
+    // a residual blob's header says what it reads: flown in a scenario of
+    // another observation it is refused, naming both
+    let ego = tmp("ego.toml", "observation = \"ego\"\nmotion = \"copter\"\n");
     fails_with(
         &aerocharge(&[
             "evaluate",
             "--scenario",
-            copter.to_str().unwrap(),
+            ego.to_str().unwrap(),
             "--policy",
             committed.to_str().unwrap(),
         ]),
-        "of 90 values; the scenario gives Operator with 87",
+        "policy (a residual of rho 0.3 on the planner) takes Operator observations of 87 \
+         values and the planner's 3-value action; the scenario gives Ego with 63",
     );
-    // the committed correction flies as one
+    // the committed correction flies as one, by its header alone
     let out = aerocharge(&[
         "evaluate",
-        "--residual",
-        "0.3",
         "--episodes",
         "2",
         "--scenario",

@@ -32,9 +32,9 @@ fn the_committed_corrections_give_their_numbers_and_beat_the_planner() {
         .unwrap();
         let blob = std::fs::read(dir.join(format!("es-{motion}.bin"))).unwrap();
         let text = std::fs::read_to_string(dir.join(format!("evaluate-{motion}.txt"))).unwrap();
-        // not a plain policy: it reads the planner's action too
-        assert!(KernelPolicy::new(&blob, &sc).is_err());
-        let mut p = KernelPolicy::residual(&blob, &sc, 0.3).unwrap();
+        // its header says it is a residual of rho 0.3 (format version 2)
+        let mut p = KernelPolicy::new(&blob, &sc).unwrap();
+        assert_eq!(p.rho(), Some(0.3));
         let es = evaluate(&sc, "es", &mut p, 100, 0, || {}).unwrap();
         assert_eq!(p.refused, 0);
         let planner = evaluate(&sc, "planner", &mut Planner::default(), 100, 0, || {}).unwrap();

@@ -83,18 +83,6 @@ pub struct EvaluateArgs {
     /// Also write the first episode's per-slot CSV (the columns of `trace`).
     #[arg(long)]
     trace: Option<PathBuf>,
-    /// Fly each weight file as a correction of this scale on the planner
-    /// (a run trained with `residual = RHO`; docs/learning.md).
-    #[arg(long, value_parser = residual_scale)]
-    residual: Option<f32>,
-}
-
-/// `--residual`: a scale in `(0, 2]`.
-fn residual_scale(s: &str) -> std::result::Result<f32, String> {
-    match s.parse::<f32>() {
-        Ok(x) if x > 0.0 && x <= 2.0 => Ok(x),
-        _ => Err(format!("`{s}`: allowed a number in (0, 2]")),
-    }
 }
 
 /// Evaluates one policy, or compares several on the same seeds.
@@ -107,13 +95,7 @@ pub fn evaluate(a: EvaluateArgs) -> Result<()> {
     let mut all = Vec::new();
     for n in &a.policy {
         let blob = policy_blob(n)?;
-        let mut p = match (a.residual, blob.as_deref()) {
-            (Some(rho), Some(b)) => Box::new(
-                aerocharge_train::export::KernelPolicy::residual(b, &s, rho)
-                    .with_context(|| format!("{n} (--residual {rho})"))?,
-            ),
-            _ => load_policy(n, blob.as_deref(), &s)?,
-        };
+        let mut p = load_policy(n, blob.as_deref(), &s)?;
         let bar = progress(a.episodes, "episodes");
         all.push(evaluate::evaluate(
             &s,

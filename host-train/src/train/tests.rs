@@ -250,7 +250,6 @@ fn demonstrations_are_marked_and_behaviour_cloning_needs_them() {
 
 #[test]
 fn the_demonstrator_takes_over_from_the_learners_state() {
-    use crate::policy::Policy as _;
     // after a warm-up of one episode, demo_share = 1 hands every episode to
     // the planner at a drawn slot: the learner's actions before it (not
     // marked), the planner's re-planned from the state reached after it
@@ -287,7 +286,7 @@ fn the_demonstrator_takes_over_from_the_learners_state() {
         for slot in 0..t_len {
             let a: [f32; 3] = b.act[3 * slot..3 * slot + 3].try_into().unwrap();
             if slot == from {
-                planner.reset(&env, seed);
+                planner.reset(&env);
             }
             if slot >= from {
                 assert_eq!(a, planner.act(&env), "episode {k}, slot {slot}");
@@ -617,12 +616,12 @@ fn a_residual_run_corrects_the_planner_and_flies_through_the_kernel() {
         t.episode().unwrap();
     }
     let blob = std::fs::read(dir.join("policy.bin")).unwrap();
-    assert!(KernelPolicy::new(&blob, &sc).is_err(), "not a plain policy");
-    let mut k = KernelPolicy::residual(&blob, &sc, 0.3).unwrap();
+    let mut k = KernelPolicy::new(&blob, &sc).unwrap();
+    assert_eq!(k.rho(), Some(0.3), "the header records the residual");
     let m = crate::evaluate::run_episode(&mut first, &mut k, 0).unwrap();
     assert_eq!(k.refused, 0);
     assert!(m.total_data_bits > 0.0);
-    // a plain blob is refused as a residual, by the observation it reads
+    // a plain run writes a plain blob
     let (plain, _) = tiny();
     let pdir = tmp("residual-plain");
     let mut cfg2 = plain.clone();
@@ -630,7 +629,7 @@ fn a_residual_run_corrects_the_planner_and_flies_through_the_kernel() {
     cfg2.learning_starts = 10_000;
     run(&cfg2, &sc, &pdir);
     let pblob = std::fs::read(pdir.join("policy.bin")).unwrap();
-    assert!(KernelPolicy::residual(&pblob, &sc, 0.3).is_err());
+    assert_eq!(KernelPolicy::new(&pblob, &sc).unwrap().rho(), None);
     // the residual's limits are refused by name
     for (bad, what) in [(2.5, "[0, 2]"), (f64::NAN, "[0, 2]")] {
         cfg.residual = bad;

@@ -173,16 +173,22 @@ impl Trainer {
     /// The actor as a weight blob.
     pub fn policy_blob(&self) -> Result<Vec<u8>, TrainError> {
         let (actor, head) = self.learner.actor();
-        Ok(actor_blob(actor, self.ck.scenario.observation, head)?)
+        let action = match &self.residual {
+            Some(r) => aerocharge_core::weights::ActionMode::Residual { rho: r.rho() },
+            None => aerocharge_core::weights::ActionMode::Absolute,
+        };
+        Ok(actor_blob(
+            actor,
+            self.ck.scenario.observation,
+            head,
+            action,
+        )?)
     }
 
     /// Evaluates the current actor through the kernel.
     pub fn evaluate(&self, episodes: usize) -> Result<Evaluation, TrainError> {
         let blob = self.policy_blob()?;
-        let mut p = match &self.residual {
-            Some(r) => KernelPolicy::residual(&blob, &self.ck.scenario, r.rho())?,
-            None => KernelPolicy::new(&blob, &self.ck.scenario)?,
-        };
+        let mut p = KernelPolicy::new(&blob, &self.ck.scenario)?;
         Ok(evaluate(
             &self.ck.scenario,
             &self.ck.config.name(),
@@ -207,7 +213,7 @@ impl Trainer {
             self.demo.reset(&self.env, episode_seed);
         }
         if let Some(r) = &mut self.residual {
-            r.reset(&self.env, episode_seed);
+            r.reset(&self.env);
             r.plan(&self.env);
         }
         let acc = if matches!(self.learner, Learner::Ppo(_)) {

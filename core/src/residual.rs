@@ -1,0 +1,374 @@
+//! `residual`: a learned correction on top of the planner (residual policy
+//! learning: Silver et al. 2018, "Residual Policy Learning"; Johannink et
+//! al. 2019, "Residual Reinforcement Learning for Robot Control"), and
+//! [`Pilot`], what flies any blob: the kernel alone, or the kernel over the
+//! planner when the blob's header says [`ActionMode::Residual`]. An option
+//! beyond the paper (`docs/learning.md`, "Residual on the planner").
+//!
+//! Each slot the planner ([`crate::planner`]) proposes its action `b_t`; the
+//! network reads the scenario's observation with `b_t` appended (`n + 3`
+//! values) and outputs `u_t in [-1, 1]^3`; the UAV flies
+//!
+//! ```text
+//! a_t = clip(b_t + rho u_t, -1, 1)      (per component)
+//! ```
+//!
+//! A network that outputs 0 flies the planner exactly, and it sees what the
+//! planner's route pointer and dwell counter decided, which the observation
+//! alone does not carry. The planner counts its target as reached within
+//! `rho max_step sqrt 2 + 1 mm` (the most one correction moves the steered
+//! position) instead of 1 mm, so a corrected UAV still dwells and moves on.
+//!
+//! The planner is called exactly once per slot, at the state the slot's
+//! action is chosen in ([`Residual::plan`]): it keeps a route pointer and a
+//! dwell count, so a second call would move them on.
+
+use crate::env::{Env, EnvError};
+use crate::kernel::Kernel;
+use crate::ops::{KernelError, SAFE_ACTION};
+use crate::planner::{Planner, PlannerConfig};
+use crate::scenario::Scenario;
+use crate::weights::{ActionMode, FitError};
+use crate::ACTION_DIM;
+
+/// The planner and the correction's scale; see the module docs.
+#[derive(Clone, Debug)]
+pub struct Residual {
+    planner: Planner,
+    rho: f32,
+    base: [f32; ACTION_DIM],
+}
+
+impl Residual {
+    /// A residual of scale `rho` (in `(0, 2]`, as the weight format checks)
+    /// over the planner's tuned settings, its reach widened for
+    /// `scenario`'s per-slot step.
+    pub fn new(rho: f32, scenario: &Scenario) -> Self {
+        let cfg = PlannerConfig {
+            reach_m: rho * scenario.max_step_m * core::f32::consts::SQRT_2 + 1e-3,
+            ..PlannerConfig::default()
+        };
+        Residual {
+            planner: Planner::new(cfg),
+            rho,
+            base: [0.0; ACTION_DIM],
+        }
+    }
+
+    /// The correction's scale `rho`.
+    pub fn rho(&self) -> f32 {
+        self.rho
+    }
+
+    /// The planner underneath.
+    pub fn planner(&self) -> &Planner {
+        &self.planner
+    }
+
+    /// After [`Env::reset`]: the planner plans its route for the episode.
+    pub fn reset(&mut self, env: &Env) {
+        self.planner.reset(env);
+        self.base = [0.0; ACTION_DIM];
+    }
+
+    /// The planner's action for the coming slot, `b_t` (call once per slot,
+    /// before [`Residual::observe`] and [`Residual::action`]).
+    pub fn plan(&mut self, env: &Env) {
+        self.base = self.planner.act(env);
+    }
+
+    /// The planner's action of the slot, `b_t`.
+    pub fn base(&self) -> [f32; ACTION_DIM] {
+        self.base
+    }
+
+    /// The network's input: `env`'s observation, then `b_t`; its length.
+    pub fn observe(&self, env: &Env, out: &mut [f32]) -> Result<usize, EnvError> {
+        let n = env.observe(out)?;
+        let got = out.len();
+        let tail = out
+            .get_mut(n..n + ACTION_DIM)
+            .ok_or(EnvError::ObservationBuffer {
+                need: n + ACTION_DIM,
+                got,
+            })?;
+        tail.copy_from_slice(&self.base);
+        Ok(n + ACTION_DIM)
+    }
+
+    /// The action flown: `clip(b_t + rho u, -1, 1)` per component.
+    pub fn action(&self, u: [f32; ACTION_DIM]) -> [f32; ACTION_DIM] {
+        core::array::from_fn(|k| (self.base[k] + self.rho * u[k]).clamp(-1.0, 1.0))
+    }
+}
+
+/// One slot's decision by a [`Pilot`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    /// The action to fly, in `[-1, 1]^3`.
+    pub action: [f32; ACTION_DIM],
+    /// Why the kernel's output was not flown, if it was not: the action is
+    /// then the fallback (the planner's own under a residual, else
+    /// [`SAFE_ACTION`]).
+    pub refused: Option<KernelError>,
+}
+
+/// What flies a blob: its kernel, and the planner under it when its header
+/// says [`ActionMode::Residual`]. The one loop every consumer of a blob
+/// (host evaluation, the firmware loop, the MAVLink bridge, Python) runs.
+#[derive(Clone, Debug)]
+pub struct Pilot<'a> {
+    kernel: Kernel<'a>,
+    residual: Option<Residual>,
+}
+
+impl<'a> Pilot<'a> {
+    /// The kernel as its header says to fly it in `scenario`; a blob that
+    /// reads another observation is a [`FitError`] naming both.
+    pub fn new(kernel: Kernel<'a>, scenario: &Scenario) -> Result<Self, FitError> {
+        kernel.header().check_fits(scenario)?;
+        let residual = match kernel.header().action {
+            ActionMode::Absolute => None,
+            ActionMode::Residual { rho } => Some(Residual::new(rho, scenario)),
+        };
+        Ok(Pilot { kernel, residual })
+    }
+
+    /// The kernel.
+    pub fn kernel(&self) -> &Kernel<'a> {
+        &self.kernel
+    }
+
+    /// The residual's planner and scale, if the blob is a residual.
+    pub fn residual(&self) -> Option<&Residual> {
+        self.residual.as_ref()
+    }
+
+    /// The network's input length: the observation's, plus 3 under a
+    /// residual.
+    pub fn input_len(&self) -> usize {
+        usize::from(self.kernel.header().obs_dim)
+    }
+
+    /// After [`Env::reset`] (a residual plans its route).
+    pub fn reset(&mut self, env: &Env) {
+        if let Some(r) = &mut self.residual {
+            r.reset(env);
+        }
+    }
+
+    /// The slot's action in `env`'s state: the observation is written into
+    /// `obs` (at least [`Pilot::input_len`] values), `infer` runs the kernel
+    /// on it (the caller picks the math and may time it), and the output is
+    /// flown as the header says. Never panics: a refused observation, a
+    /// kernel error or a non-finite output flies the fallback, and says so.
+    pub fn decide(
+        &mut self,
+        env: &Env,
+        obs: &mut [f32],
+        infer: impl FnOnce(&Kernel<'a>, &[f32]) -> Result<[f32; ACTION_DIM], KernelError>,
+    ) -> Decision {
+        let expected = self.input_len();
+        let n = match &mut self.residual {
+            Some(r) => {
+                r.plan(env);
+                r.observe(env, obs)
+            }
+            None => env.observe(obs),
+        };
+        let u = match n {
+            Ok(n) => obs.get(..n).map_or(
+                Err(KernelError::ObservationLength { expected, got: n }),
+                |o| infer(&self.kernel, o),
+            ),
+            Err(_) => Err(KernelError::ObservationLength {
+                expected,
+                got: obs.len(),
+            }),
+        };
+        let u = u.and_then(|u| {
+            if u.iter().all(|v| v.is_finite()) {
+                Ok(u)
+            } else {
+                Err(KernelError::NonFiniteOutput)
+            }
+        });
+        match (u, &self.residual) {
+            (Ok(u), Some(r)) => Decision {
+                action: r.action(u),
+                refused: None,
+            },
+            (Ok(u), None) => Decision {
+                action: u.map(|v| v.clamp(-1.0, 1.0)),
+                refused: None,
+            },
+            (Err(e), residual) => Decision {
+                action: residual.as_ref().map_or(SAFE_ACTION, |r| r.base()),
+                refused: Some(e),
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::weights::{encode, Head, Header, MAGIC, OLDEST_VERSION};
+    use crate::{MotionMode, ObservationMode, OBS_MAX};
+    use std::vec;
+    use std::vec::Vec;
+
+    /// A 2-layer blob reading `obs_dim` values whose every parameter is
+    /// `w` (so its output is `tanh` of a constant sum: 0 for `w = 0`).
+    fn blob(obs_dim: u16, w: f32, action: ActionMode) -> Vec<u8> {
+        let mut sizes = heapless::Vec::new();
+        for s in [obs_dim, 4, 6] {
+            sizes.push(s).unwrap();
+        }
+        let h = Header {
+            magic: MAGIC,
+            version: OLDEST_VERSION,
+            observation: ObservationMode::Operator,
+            obs_dim,
+            action_dim: 3,
+            head: Head::Gaussian,
+            sizes,
+            pfam_mask: 0,
+            pfam_lambda: 0.0,
+            checksum: 0,
+            action,
+        };
+        let n = crate::weights::param_count(&h.sizes);
+        let params: Vec<u8> = (0..n).flat_map(|_| w.to_le_bytes()).collect();
+        let mut out = vec![0u8; 8 * n + 256];
+        let len = encode(&h, &params, &mut out).unwrap();
+        out.truncate(len);
+        out
+    }
+
+    fn scenario(motion: MotionMode) -> Scenario {
+        Scenario {
+            observation: ObservationMode::Operator,
+            motion,
+            slots: 60,
+            ..Scenario::default()
+        }
+    }
+
+    /// Flies a whole episode; returns the total data and the refusals.
+    fn fly(pilot: &mut Pilot<'_>, env: &mut Env, seed: u64) -> (f32, u32) {
+        let mut obs = [0.0f32; OBS_MAX + 3];
+        let mut scratch = crate::kernel::KernelScratch::new();
+        env.reset(seed);
+        pilot.reset(env);
+        let mut refused = 0;
+        while !env.is_done() {
+            let d = pilot.decide(env, &mut obs, |k, o| k.act(o, &mut scratch));
+            refused += d.refused.is_some() as u32;
+            env.step(d.action).unwrap();
+        }
+        (env.metrics().total_data_bits, refused)
+    }
+
+    fn planner_data(env: &mut Env, seed: u64) -> f32 {
+        let mut p = Planner::default();
+        env.reset(seed);
+        p.reset(env);
+        while !env.is_done() {
+            let a = p.act(env);
+            env.step(a).unwrap();
+        }
+        env.metrics().total_data_bits
+    }
+
+    #[test]
+    fn a_zero_residual_flies_the_planner() {
+        for motion in [MotionMode::Ideal, MotionMode::Copter] {
+            let s = scenario(motion);
+            let n = s.observation_len() as u16 + 3;
+            let b = blob(n, 0.0, ActionMode::Residual { rho: 0.3 });
+            let mut pilot = Pilot::new(Kernel::from_bytes(&b).unwrap(), &s).unwrap();
+            assert_eq!(pilot.residual().map(Residual::rho), Some(0.3));
+            let mut env = Env::new(s).unwrap();
+            let (got, refused) = fly(&mut pilot, &mut env, 3);
+            assert_eq!(refused, 0);
+            assert_eq!(got, planner_data(&mut env, 3), "{motion:?}");
+        }
+    }
+
+    #[test]
+    fn a_refused_slot_falls_back_by_mode() {
+        // weights so large the network overflows: every slot refused
+        let s = scenario(MotionMode::Ideal);
+        let n = s.observation_len() as u16;
+        let mut env = Env::new(s.clone()).unwrap();
+        // a residual flies the planner's own action
+        let b = blob(n + 3, 3e38, ActionMode::Residual { rho: 0.3 });
+        let mut pilot = Pilot::new(Kernel::from_bytes(&b).unwrap(), &s).unwrap();
+        let (got, refused) = fly(&mut pilot, &mut env, 4);
+        assert_eq!(refused, s.slots);
+        assert_eq!(got, planner_data(&mut env, 4));
+        // an absolute policy holds at the lowest power
+        let b = blob(n, 3e38, ActionMode::Absolute);
+        let mut pilot = Pilot::new(Kernel::from_bytes(&b).unwrap(), &s).unwrap();
+        env.reset(4);
+        pilot.reset(&env);
+        let mut obs = [0.0f32; OBS_MAX + 3];
+        let mut scratch = crate::kernel::KernelScratch::new();
+        let d = pilot.decide(&env, &mut obs, |k, o| k.act(o, &mut scratch));
+        assert_eq!(d.action, SAFE_ACTION);
+        assert_eq!(d.refused, Some(KernelError::NonFiniteOutput));
+        // an observation buffer too short: refused, not overrun
+        let mut short = [0.0f32; 5];
+        let d = pilot.decide(&env, &mut short, |k, o| k.act(o, &mut scratch));
+        assert!(matches!(
+            d.refused,
+            Some(KernelError::ObservationLength { .. })
+        ));
+        // a non-finite output of the closure: refused
+        let d = pilot.decide(&env, &mut obs, |_, _| Ok([f32::NAN, 0.0, 0.0]));
+        assert_eq!(d.refused, Some(KernelError::NonFiniteOutput));
+        assert_eq!(d.action, SAFE_ACTION);
+    }
+
+    #[test]
+    fn the_action_is_the_clipped_sum() {
+        let s = Scenario::default();
+        let env = Env::new(s.clone()).unwrap();
+        let mut r = Residual::new(0.5, &s);
+        r.reset(&env);
+        r.base = [0.8, -0.2, 1.0];
+        // 0.8 + 0.5 = 1.3 -> 1; -0.2 - 0.5 = -0.7; 1 - 0.5 = 0.5
+        assert_eq!(r.action([1.0, -1.0, -1.0]), [1.0, -0.7, 0.5]);
+        assert_eq!(r.action([0.0; 3]), [0.8, -0.2, 1.0]);
+        let mut buf = [0.0f32; OBS_MAX + 3];
+        let n = r.observe(&env, &mut buf).unwrap();
+        assert_eq!(n, s.observation_len() + 3);
+        assert_eq!(&buf[n - 3..n], &[0.8, -0.2, 1.0]);
+        let mut short = vec![0.0f32; s.observation_len()];
+        assert!(r.observe(&env, &mut short).is_err());
+    }
+
+    #[test]
+    fn a_blob_for_another_mode_is_refused_by_name() {
+        let s = scenario(MotionMode::Copter);
+        let n = s.observation_len() as u16;
+        // a residual's width read as absolute, and the other way round
+        for (dim, action) in [
+            (n + 3, ActionMode::Absolute),
+            (n, ActionMode::Residual { rho: 0.3 }),
+        ] {
+            let b = blob(dim, 0.0, action);
+            let e = Pilot::new(Kernel::from_bytes(&b).unwrap(), &s).unwrap_err();
+            assert_eq!(e.action, action);
+            assert_eq!(e.scenario_dim, usize::from(n));
+        }
+        let b = blob(n, 0.0, ActionMode::Residual { rho: 0.3 });
+        let e = Pilot::new(Kernel::from_bytes(&b).unwrap(), &s).unwrap_err();
+        assert_eq!(
+            std::string::ToString::to_string(&e),
+            "policy (a residual of rho 0.3 on the planner) takes Operator observations of 84 \
+             values and the planner's 3-value action; the scenario gives Operator with 87"
+        );
+    }
+}
