@@ -20,8 +20,8 @@
 use core::marker::PhantomData;
 
 use aerocharge_core::kernel::{Kernel, KernelScratch};
-use aerocharge_core::ops::SAFE_ACTION;
 use aerocharge_core::ops::{KernelMath, Math};
+use aerocharge_core::residual::Pilot;
 use aerocharge_core::weights::{FitError, WeightError};
 use aerocharge_core::{Env, EnvError, EpisodeMetrics, Scenario, ScenarioError, OBS_MAX};
 
@@ -65,22 +65,27 @@ pub struct LoopStats {
     pub max_ticks: u64,
     /// All steps' work, ticks.
     pub total_ticks: u64,
-    /// Observations the kernel refused (the step flew [`SAFE_ACTION`]).
+    /// Observations the kernel refused (the step flew
+    /// [`aerocharge_core::ops::SAFE_ACTION`], or under a residual blob the
+    /// planner's own action).
     pub refused: u32,
 }
 
 /// The control loop: environment (standing in for the vehicle and the
 /// sensors), kernel, and the accounting. Fixed size; the weights are
-/// borrowed (from flash on the microcontroller), float or int8 alike.
+/// borrowed (from flash on the microcontroller), float or int8 alike, and
+/// flown as their header says: the network's action, or its correction on
+/// the planner ([`aerocharge_core::residual`]), which then runs here too.
 /// `M` is the kernel's `exp` and `tanh`: by default core's
 /// [`Math`] (core's own `exp` and libm's `tanh`, `ops::Horner`; micromath's
 /// with the `fast-math` feature, which the firmware image leaves off).
 pub struct Controller<'w, M: KernelMath = Math> {
     math: PhantomData<M>,
     env: Env,
-    net: Kernel<'w>,
+    pilot: Pilot<'w>,
     scratch: KernelScratch,
-    obs: [f32; OBS_MAX],
+    /// The observation, and a residual's planner action after it.
+    obs: [f32; OBS_MAX + 3],
     period: u64,
     budget: u64,
     stats: LoopStats,
@@ -112,14 +117,13 @@ impl<'w, M: KernelMath> Controller<'w, M> {
         budget: u64,
     ) -> Result<Self, FirmwareError> {
         scenario.validate()?;
-        let net = Kernel::from_bytes(weights)?;
-        net.header().check_fits(&scenario)?;
+        let pilot = Pilot::new(Kernel::from_bytes(weights)?, &scenario)?;
         Ok(Controller {
             math: PhantomData,
             env: Env::new(scenario)?,
-            net,
+            pilot,
             scratch: KernelScratch::new(),
-            obs: [0.0; OBS_MAX],
+            obs: [0.0; OBS_MAX + 3],
             period,
             budget,
             stats: LoopStats::default(),
@@ -129,23 +133,20 @@ impl<'w, M: KernelMath> Controller<'w, M> {
     /// Starts an episode with `seed` and clears the accounting.
     pub fn reset(&mut self, seed: u64) {
         self.env.reset(seed);
+        self.pilot.reset(&self.env);
         self.stats = LoopStats::default();
     }
 
-    /// The kernel's action for the current state (or [`SAFE_ACTION`], counted,
-    /// if it refuses the observation).
+    /// The action for the current state: the kernel's (over the planner's
+    /// for a residual blob), or the fallback, counted, if it refuses the
+    /// observation.
     fn decide(&mut self) -> [f32; 3] {
-        let n = match self.env.observe(&mut self.obs) {
-            Ok(n) => n,
-            Err(_) => return SAFE_ACTION,
-        };
-        match self.net.act_in::<M>(&self.obs[..n], &mut self.scratch) {
-            Ok(u) => u,
-            Err(_) => {
-                self.stats.refused += 1;
-                SAFE_ACTION
-            }
-        }
+        let scratch = &mut self.scratch;
+        let d = self
+            .pilot
+            .decide(&self.env, &mut self.obs, |k, o| k.act_in::<M>(o, scratch));
+        self.stats.refused += d.refused.is_some() as u32;
+        d.action
     }
 
     /// One slot: read the state, decide, act; time the work, account for
@@ -190,7 +191,13 @@ impl<'w, M: KernelMath> Controller<'w, M> {
 
     /// The kernel (float or int8, by the blob's magic).
     pub fn kernel(&self) -> &Kernel<'w> {
-        &self.net
+        self.pilot.kernel()
+    }
+
+    /// What flies the blob: the kernel, and the planner under it for a
+    /// residual.
+    pub fn pilot(&self) -> &Pilot<'w> {
+        &self.pilot
     }
 }
 
@@ -198,12 +205,22 @@ impl<'w, M: KernelMath> Controller<'w, M> {
 mod tests {
     extern crate std;
     use super::*;
-    use aerocharge_core::weights::{encode, param_count, Head, Header, FORMAT_VERSION, MAGIC};
+    use aerocharge_core::planner::Planner;
+    use aerocharge_core::weights::{
+        encode, param_count, ActionMode, Head, Header, FORMAT_VERSION, MAGIC,
+    };
+    use aerocharge_core::MotionMode;
     use aerocharge_core::ObservationMode;
     use std::vec::Vec;
 
     /// A 42-8-6 policy with parameters `0.05 sin(k)`.
     fn blob(obs_dim: u16) -> Vec<u8> {
+        blob_as(obs_dim, ObservationMode::Paper, 0.05, ActionMode::Absolute)
+    }
+
+    /// An `obs_dim`-8-6 policy for `mode` with parameters `scale sin(k)`,
+    /// flown as `action` says.
+    fn blob_as(obs_dim: u16, mode: ObservationMode, scale: f32, action: ActionMode) -> Vec<u8> {
         let mut sizes = heapless::Vec::new();
         for s in [obs_dim, 8, 6] {
             sizes.push(s).unwrap();
@@ -211,7 +228,7 @@ mod tests {
         let h = Header {
             magic: MAGIC,
             version: FORMAT_VERSION,
-            observation: ObservationMode::Paper,
+            observation: mode,
             obs_dim,
             action_dim: 3,
             head: Head::Gaussian,
@@ -219,9 +236,10 @@ mod tests {
             pfam_mask: 1,
             pfam_lambda: 1e-4,
             checksum: 0,
+            action,
         };
         let p: Vec<u8> = (0..param_count(&h.sizes))
-            .flat_map(|k| (0.05 * (k as f32).sin()).to_le_bytes())
+            .flat_map(|k| (scale * (k as f32).sin()).to_le_bytes())
             .collect();
         let mut out = std::vec![0u8; p.len() + 128];
         let n = encode(&h, &p, &mut out).unwrap();
@@ -382,6 +400,56 @@ mod tests {
         assert!(matches!(
             Controller::new(bad, &b, 1, 1),
             Err(FirmwareError::Scenario(_))
+        ));
+    }
+
+    /// A clock at 0: no accounting, only the episode.
+    struct Zero;
+
+    impl Clock for Zero {
+        fn now(&mut self) -> u64 {
+            0
+        }
+    }
+
+    #[test]
+    fn a_residual_blob_flies_its_correction_on_the_planner() {
+        // the planner runs in the loop: a zero correction flies it exactly,
+        // a non-zero one flies clip(b + rho u), on its own route
+        let sc = Scenario {
+            observation: ObservationMode::Operator,
+            motion: MotionMode::Copter,
+            slots: 80,
+            ..Scenario::default()
+        };
+        let n = sc.observation_len() as u16 + 3;
+        let rho = ActionMode::Residual { rho: 0.3 };
+        let mut env = Env::new(sc.clone()).unwrap();
+        env.reset(6);
+        let mut p = Planner::default();
+        p.reset(&env);
+        while !env.is_done() {
+            let a = p.act(&env);
+            env.step(a).unwrap();
+        }
+        let zero = blob_as(n, ObservationMode::Operator, 0.0, rho);
+        let mut c = Controller::new(sc.clone(), &zero, 1, 1).unwrap();
+        assert_eq!(c.pilot().residual().map(|r| r.rho()), Some(0.3));
+        let m = c.run_episode(6, &mut Zero).unwrap();
+        assert_eq!(&m, env.metrics());
+        assert_eq!(c.stats().refused, 0);
+        let some = blob_as(n, ObservationMode::Operator, 0.05, rho);
+        let mut c = Controller::new(sc.clone(), &some, 1, 1).unwrap();
+        let m = c.run_episode(6, &mut Zero).unwrap();
+        assert_ne!(m.total_data_bits, env.metrics().total_data_bits);
+        // a residual's width flown as a plain policy is refused by name
+        let plain = blob_as(n, ObservationMode::Operator, 0.0, ActionMode::Absolute);
+        assert!(matches!(
+            Controller::new(sc, &plain, 1, 1),
+            Err(FirmwareError::Fit(FitError {
+                action: ActionMode::Absolute,
+                ..
+            }))
         ));
     }
 }

@@ -21,9 +21,19 @@
 //! 4. scores the new centre and the planner on the same `K` episodes (the
 //!    paired gain `es.csv` logs).
 //!
+//! Every `validate_every` iterations the centre is also flown on
+//! `validation_episodes` episodes of their own (seeds [`VALIDATION_SEED`]..,
+//! apart from the training and the evaluation seeds) beside the planner:
+//! the centre with the highest cumulative `f1` among those whose mean final
+//! Jain is at least the planner's and that never touched the border there
+//! is kept as `policy-best.bin` (model selection on the operator's
+//! constraints, never on the evaluation seeds; it changes nothing of the
+//! run itself).
+//!
 //! The candidates are scored on all cores; the result does not depend on
-//! their number. `DIR/` holds `config.toml`, `es.csv`, `policy.bin` (the
-//! centre after the last iteration) and `checkpoint.bin` (`--resume`).
+//! their number. `DIR/` holds `config.toml`, `es.csv`, `validation.csv`,
+//! `policy.bin` (the centre after the last iteration), `policy-best.bin`
+//! (once a validated centre qualifies) and `checkpoint.bin` (`--resume`).
 
 use std::path::{Path, PathBuf};
 
@@ -40,6 +50,11 @@ use crate::policy::Policy;
 
 /// First training episode seed: apart from 0..99 and `EVAL_SEED..`.
 pub const TRAIN_SEED: u64 = 20_000_000;
+
+/// First validation episode seed: apart from the training seeds (up to
+/// `TRAIN_SEED + K * iterations`, below this for any run under 625 000
+/// iterations of 16), the evaluation seeds and `EVAL_SEED..`.
+pub const VALIDATION_SEED: u64 = 30_000_000;
 
 /// The run's settings, with the defaults of docs/learning.md's runs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -61,6 +76,11 @@ pub struct EsConfig {
     pub lr: f64,
     /// Seed of the initial hidden layer and of the noise. Default 229.
     pub seed: u64,
+    /// Validate the centre every this many iterations (0: never). Default
+    /// 10.
+    pub validate_every: usize,
+    /// Validation episodes, >= 1. Default 50.
+    pub validation_episodes: usize,
 }
 
 impl Default for EsConfig {
@@ -74,6 +94,8 @@ impl Default for EsConfig {
             sigma: 0.1,
             lr: 0.03,
             seed: 229,
+            validate_every: 10,
+            validation_episodes: 50,
         }
     }
 }
@@ -103,6 +125,9 @@ impl EsConfig {
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return bad("lr", "finite and > 0");
+        }
+        if self.validation_episodes == 0 {
+            return bad("validation_episodes", ">= 1");
         }
         Ok(())
     }
@@ -143,7 +168,7 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> EsError {
 }
 
 /// Checkpoint format version.
-const ES_CHECKPOINT_VERSION: u32 = 1;
+const ES_CHECKPOINT_VERSION: u32 = 2;
 
 /// Everything a run needs to go on, bit for bit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -163,6 +188,46 @@ pub struct EsState {
     rng: Rng,
     /// `es.csv`'s rows.
     rows: Vec<String>,
+    /// `validation.csv`'s rows.
+    validation_rows: Vec<String>,
+    /// The planner's mean cumulative f1 and final Jain on the validation
+    /// episodes (computed at the first validation).
+    planner_validation: Option<(f64, f64)>,
+    /// The best qualifying centre: its iteration count, validation f1 and
+    /// parameters.
+    best: Option<(usize, f64, Vec<f32>)>,
+}
+
+/// The operator's measures of one policy on the validation episodes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Validation {
+    /// Mean cumulative f1.
+    pub f1: f64,
+    /// Mean final cumulative Jain.
+    pub jain: f64,
+    /// Border slots, all episodes together.
+    pub border_slots: u64,
+}
+
+/// `validation.csv`'s header.
+pub const VALIDATION_HEADER: &str =
+    "iterations,f1_cumulative,final_jain,border_slots,planner_f1_cumulative,planner_final_jain,qualifies,best";
+
+/// The measures of `p` on `seeds`.
+pub fn validate(env: &mut Env, p: &mut dyn Policy, seeds: &[u64]) -> Validation {
+    let (mut f1, mut jain, mut border) = (0.0, 0.0, 0);
+    for &s in seeds {
+        let m = play_episode(env, p, s).expect("kernel and planner actions are finite");
+        f1 += f64::from(m.f1_cumulative);
+        jain += f64::from(m.final_jain);
+        border += u64::from(m.border_slots);
+    }
+    let n = seeds.len() as f64;
+    Validation {
+        f1: f1 / n,
+        jain: jain / n,
+        border_slots: border,
+    }
 }
 
 /// One iteration's log: the centre's and the planner's mean cumulative `f1`
@@ -294,6 +359,9 @@ impl EsRun {
                 iteration: 0,
                 rng: r,
                 rows: Vec::new(),
+                validation_rows: Vec::new(),
+                planner_validation: None,
+                best: None,
             },
             dir: dir.to_owned(),
         };
@@ -342,14 +410,72 @@ impl EsRun {
         )?)
     }
 
-    fn write_csv(&self) -> Result<(), EsError> {
-        let mut text = String::from(ES_HEADER);
-        text.push('\n');
-        for r in &self.st.rows {
-            text += r;
-            text.push('\n');
+    /// The best validated centre as a weight blob, once one qualified:
+    /// its iteration count and the blob.
+    pub fn best_blob(&self) -> Result<Option<(usize, Vec<u8>)>, EsError> {
+        let rho = self.st.config.rho as f32;
+        match &self.st.best {
+            None => Ok(None),
+            Some((it, _, params)) => Ok(Some((
+                *it,
+                blob(&self.st.scenario, &self.st.net, params, rho)?,
+            ))),
         }
-        write_atomic(&self.dir.join("es.csv"), text.as_bytes())
+    }
+
+    fn write_csv(&self) -> Result<(), EsError> {
+        for (name, header, rows) in [
+            ("es.csv", ES_HEADER, &self.st.rows),
+            (
+                "validation.csv",
+                VALIDATION_HEADER,
+                &self.st.validation_rows,
+            ),
+        ] {
+            let mut text = String::from(header);
+            text.push('\n');
+            for r in rows {
+                text += r;
+                text.push('\n');
+            }
+            write_atomic(&self.dir.join(name), text.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// Validates the centre (after `done` iterations) and keeps it as the
+    /// best if it qualifies and beats the best so far.
+    fn validate_centre(&mut self, done: usize) -> Result<(), EsError> {
+        let cfg = &self.st.config;
+        let sc = self.st.scenario.clone();
+        let seeds: Vec<u64> = (0..cfg.validation_episodes as u64)
+            .map(|j| VALIDATION_SEED + j)
+            .collect();
+        let mut env = Env::new(sc.clone())?;
+        let (pf1, pjain) = match self.st.planner_validation {
+            Some(p) => p,
+            None => {
+                let v = validate(&mut env, &mut Planner::default(), &seeds);
+                (v.f1, v.jain)
+            }
+        };
+        self.st.planner_validation = Some((pf1, pjain));
+        let b = self.policy_blob()?;
+        let v = validate(&mut env, &mut KernelPolicy::new(&b, &sc)?, &seeds);
+        let qualifies = v.jain >= pjain && v.border_slots == 0;
+        let better = self.st.best.as_ref().is_none_or(|(_, f1, _)| v.f1 > *f1);
+        if qualifies && better {
+            self.st.best = Some((done, v.f1, self.st.net.params.clone()));
+        }
+        self.st.validation_rows.push(format!(
+            "{done},{},{},{},{pf1},{pjain},{},{}",
+            v.f1,
+            v.jain,
+            v.border_slots,
+            u8::from(qualifies),
+            u8::from(qualifies && better)
+        ));
+        Ok(())
     }
 
     /// One iteration (see the module docs), then `es.csv`, `policy.bin` and
@@ -424,6 +550,14 @@ impl EsRun {
             centre / planner - 1.0
         ));
         st.iteration += 1;
+        let every = st.config.validate_every;
+        if every > 0 && st.iteration % every == 0 {
+            let done = st.iteration;
+            self.validate_centre(done)?;
+            if let Some((_, b)) = self.best_blob()? {
+                write_atomic(&self.dir.join("policy-best.bin"), &b)?;
+            }
+        }
         self.write_csv()?;
         write_atomic(&self.dir.join("policy.bin"), &self.policy_blob()?)?;
         let bytes = postcard::to_allocvec(&self.st).map_err(|e| io_err(&self.dir, e))?;
@@ -465,6 +599,77 @@ mod tests {
     }
 
     #[test]
+    fn validation_keeps_the_best_qualifying_centre_and_changes_nothing_else() {
+        let (mut cfg, sc) = tiny();
+        cfg.iterations = 4;
+        cfg.validation_episodes = 3;
+        let (with, without) = (tmp("val"), tmp("noval"));
+        cfg.validate_every = 1;
+        let mut a = EsRun::new(cfg.clone(), sc.clone(), &with).unwrap();
+        cfg.validate_every = 0;
+        let mut b = EsRun::new(cfg.clone(), sc.clone(), &without).unwrap();
+        while !a.finished() {
+            a.iteration().unwrap();
+            b.iteration().unwrap();
+        }
+        // the run itself is the same with or without validation
+        assert_eq!(a.st.net, b.st.net);
+        for f in ["es.csv", "policy.bin"] {
+            assert_eq!(
+                std::fs::read(with.join(f)).unwrap(),
+                std::fs::read(without.join(f)).unwrap()
+            );
+        }
+        // one validation row per iteration, recomputed here by hand
+        let text = std::fs::read_to_string(with.join("validation.csv")).unwrap();
+        let rows: Vec<Vec<f64>> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), 4);
+        let seeds: Vec<u64> = (0..3).map(|j| VALIDATION_SEED + j).collect();
+        let mut env = Env::new(sc.clone()).unwrap();
+        let p = validate(&mut env, &mut Planner::default(), &seeds);
+        let mut best: Option<(usize, f64)> = None;
+        for r in &rows {
+            assert_eq!((r[4], r[5]), (p.f1, p.jain), "the planner's, every row");
+            let qualifies = r[2] >= p.jain && r[3] == 0.0;
+            assert_eq!(r[6], f64::from(u8::from(qualifies)));
+            if qualifies && best.is_none_or(|(_, f1)| r[1] > f1) {
+                best = Some((r[0] as usize, r[1]));
+            }
+        }
+        match (best, a.best_blob().unwrap()) {
+            (None, None) => assert!(!with.join("policy-best.bin").exists()),
+            (Some((it, f1)), Some((got, blob))) => {
+                assert_eq!(it, got);
+                assert_eq!(std::fs::read(with.join("policy-best.bin")).unwrap(), blob);
+                // the kept blob scores its row's f1 on the validation seeds
+                let v = validate(
+                    &mut env,
+                    &mut KernelPolicy::new(&blob, &sc).unwrap(),
+                    &seeds,
+                );
+                assert_eq!(v.f1, f1);
+            }
+            (want, got) => panic!("best {want:?}, kept {:?}", got.map(|g| g.0)),
+        }
+        assert!(!without.join("policy-best.bin").exists());
+        // the field's range is named
+        let e = EsConfig {
+            validation_episodes: 0,
+            ..EsConfig::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "es field `validation_episodes`: allowed >= 1"
+        );
+    }
+
+    #[test]
     fn the_start_flies_the_planner_exactly() {
         // output layer 0: the correction is tanh(0) = 0 everywhere
         let (cfg, sc) = tiny();
@@ -501,7 +706,7 @@ mod tests {
             b.iteration().unwrap();
         }
         assert_eq!(a.st, b.st);
-        for f in ["es.csv", "policy.bin", "checkpoint.bin"] {
+        for f in ["es.csv", "validation.csv", "policy.bin", "checkpoint.bin"] {
             assert_eq!(
                 std::fs::read(full.join(f)).unwrap(),
                 std::fs::read(part.join(f)).unwrap(),

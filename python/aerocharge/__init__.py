@@ -34,6 +34,7 @@ __all__ = [
     "Env",
     "VectorEnv",
     "Policy",
+    "Pilot",
     "evaluate",
     "baselines",
     "scenario_toml",
@@ -335,12 +336,20 @@ class Policy:
     checksum; float or int8) and, given an env, that it reads the env's
     observation. ``act(obs)`` takes one observation ``(obs_dim,)`` or a batch
     ``(B, obs_dim)`` and returns ``(3,)`` or ``(B, 3)`` actions in ``[-1, 1]``.
+
+    A residual blob (``rho`` is not None; the shipped ``policies/default.bin``
+    is one) corrects the planner: it reads the env's observation followed by
+    the planner's action ``b`` (``obs_dim`` = the env's + 3) and ``act``
+    returns ``clip(b + rho u, -1, 1)``. ``evaluate`` flies it with the
+    planner, as the CLI, the firmware loop and the MAVLink bridge do, and
+    ``Pilot(policy, env)`` flies it step by step in an ``Env``.
     """
 
     def __init__(self, blob: bytes, name: str = "<blob>"):
         if not isinstance(blob, (bytes, bytearray, memoryview)):
             raise ValueError(f"blob: allowed bytes, got {type(blob).__name__}")
-        self._core = _core.Policy(bytes(blob), name)
+        self._blob = bytes(blob)
+        self._core = _core.Policy(self._blob, name)
         self.name = name
 
     @classmethod
@@ -377,6 +386,11 @@ class Policy:
         return self._core.observation_mode
 
     @property
+    def rho(self) -> Optional[float]:
+        """A residual blob's correction scale, else None."""
+        return self._core.rho
+
+    @property
     def quantized(self) -> bool:
         return self._core.quantized
 
@@ -393,6 +407,54 @@ class Policy:
         raise ValueError(f"obs: expected shape ({self.obs_dim},) or (B, {self.obs_dim}), got {o.shape}")
 
     __call__ = act
+
+
+class Pilot:
+    """A ``Policy`` flown in one ``Env`` step by step, as ``evaluate``, the
+    firmware loop and the MAVLink bridge fly it: for a residual blob the
+    planner runs on the env's own state (once per slot) and the kernel
+    corrects its action; a plain blob is the kernel on the observation.
+
+    ``pilot.reset()`` after each ``env.reset(...)``, then ``pilot.act()``
+    gives the action of the env's coming slot::
+
+        env = aerocharge.Env("policies/default.toml")
+        pilot = aerocharge.Pilot(aerocharge.Policy.load("policies/default.bin"), env)
+        obs, info = env.reset(seed=0)
+        pilot.reset()
+        truncated = False
+        while not truncated:
+            obs, reward, terminated, truncated, info = env.step(pilot.act())
+
+    A slot the kernel refuses flies the fallback (the planner's own action,
+    or holding at the lowest power) and is counted in ``refused``.
+    """
+
+    def __init__(self, policy: "Policy", env: Any):
+        if not isinstance(policy, Policy):
+            raise ValueError(f"policy: allowed an aerocharge.Policy, got {type(policy).__name__}")
+        e = env.unwrapped if isinstance(env, gym.Env) else env
+        if not isinstance(e, Env):
+            raise ValueError(f"env: allowed an aerocharge.Env, got {type(env).__name__}")
+        self._env = e
+        self._core = _core.Pilot(policy._blob, e._core, policy.name)
+        self.policy = policy
+
+    def reset(self) -> None:
+        """Call after ``env.reset(...)``: a residual's planner plans its route."""
+        self._core.reset(self._env._core)
+
+    def act(self) -> np.ndarray:
+        """The action ``(3,)`` for the env's coming slot."""
+        return self._core.act(self._env._core)
+
+    @property
+    def refused(self) -> int:
+        return self._core.refused
+
+    @property
+    def rho(self) -> Optional[float]:
+        return self._core.rho
 
 
 def _core_scenario(venv: VectorEnv) -> str:

@@ -18,6 +18,7 @@ use std::path::Path;
 
 use aerocharge_core::kernel::{Kernel, KernelScratch};
 use aerocharge_core::ops::KernelError;
+use aerocharge_core::residual::Pilot as CorePilot;
 use aerocharge_core::{Env, EpisodeMetrics, ObservationMode, Scenario, SlotInfo, OBS_MAX};
 use aerocharge_train::evaluate::{self as eval, Evaluation};
 use aerocharge_train::export::KernelPolicy;
@@ -701,10 +702,20 @@ impl Policy {
 
     /// The kernel's action for one observation: the decoded kernel and its
     /// scratch, nothing decoded or allocated per call. The kernel refuses
-    /// a wrong length or a non-finite value.
+    /// a wrong length or a non-finite value. For a residual blob the input
+    /// ends with the planner's action `b` and the action is
+    /// `clip(b + rho u, -1, 1)`, as `aerocharge_core::residual` flies it.
     fn act_row(&mut self, obs: &[f32]) -> Result<[f32; 3], KernelError> {
         let Policy { net, scratch, .. } = self;
-        net.borrow_dependent().act(obs, scratch)
+        let k = net.borrow_dependent();
+        let u = k.act(obs, scratch)?;
+        Ok(match k.header().action.rho() {
+            None => u,
+            Some(rho) => {
+                let b = &obs[obs.len() - 3..];
+                core::array::from_fn(|j| (b[j] + rho * u[j]).clamp(-1.0, 1.0))
+            }
+        })
     }
 }
 
@@ -718,7 +729,8 @@ impl Policy {
         let net = OwnedKernel::try_new(blob, |b| Kernel::from_bytes(b))
             .map_err(|e| value_error(format!("{source}: {e}")))?;
         let h = net.borrow_dependent().header();
-        if h.observation.sensors(usize::from(h.obs_dim)).is_none() {
+        let n = usize::from(h.obs_dim).checked_sub(h.action.extra_inputs());
+        if n.and_then(|n| h.observation.sensors(n)).is_none() {
             return Err(value_error(format!(
                 "{source}: the blob's {} values fit no {} observation",
                 h.obs_dim,
@@ -738,7 +750,15 @@ impl Policy {
         self.kernel(&s).map(|_| ())
     }
 
-    /// Observation length the blob reads.
+    /// A residual blob's `rho` (it corrects the planner's action), else
+    /// None.
+    #[getter]
+    fn rho(&self) -> Option<f32> {
+        self.net.borrow_dependent().header().action.rho()
+    }
+
+    /// Input length the blob reads (the observation, plus the planner's
+    /// 3-value action for a residual).
     #[getter]
     fn obs_dim(&self) -> usize {
         usize::from(self.net.borrow_dependent().header().obs_dim)
@@ -796,6 +816,113 @@ impl Policy {
         }
         let a = numpy::ndarray::Array2::from_shape_vec((o.nrows(), 3), out).map_err(value_error)?;
         Ok(PyArray2::from_owned_array(py, a))
+    }
+}
+
+self_cell::self_cell!(
+    /// The blob and what flies it ([`aerocharge_core::residual::Pilot`]:
+    /// the kernel, over the planner for a residual blob), decoded and
+    /// checked once against the env's scenario.
+    struct OwnedPilot {
+        owner: Vec<u8>,
+        #[covariant]
+        dependent: CorePilot,
+    }
+);
+
+/// A blob flown in one [`Core`] env step by step, as the CLI, the firmware
+/// loop and the bridge fly it: for a residual blob the planner runs on the
+/// env's state, once per slot.
+#[pyclass(module = "aerocharge._core", name = "Pilot")]
+pub struct PilotCore {
+    pilot: OwnedPilot,
+    /// The scenario the blob was checked against (the env's).
+    scenario: Scenario,
+    obs: Box<[f32; OBS_MAX + 3]>,
+    scratch: Box<KernelScratch>,
+    /// Slots the kernel refused (flown as the fallback).
+    refused: u64,
+    /// The env was reset since the pilot was made (its route is planned).
+    ready: bool,
+}
+
+impl PilotCore {
+    fn same_env(&self, core: &Core) -> PyResult<()> {
+        if core.env.scenario() == &self.scenario {
+            Ok(())
+        } else {
+            Err(value_error(
+                "env: not the scenario this Pilot was made for (make one per env)",
+            ))
+        }
+    }
+}
+
+#[pymethods]
+impl PilotCore {
+    /// `Pilot(blob, core, source)`: the blob checked against the env's
+    /// scenario.
+    #[new]
+    #[pyo3(signature = (blob, core, source="<blob>"))]
+    fn new(blob: Vec<u8>, core: PyRef<'_, Core>, source: &str) -> PyResult<Self> {
+        let s = core.env.scenario().clone();
+        let pilot = OwnedPilot::try_new(blob, |b| {
+            let k = Kernel::from_bytes(b).map_err(|e| e.to_string())?;
+            CorePilot::new(k, &s).map_err(|e| e.to_string())
+        })
+        .map_err(|e| value_error(format!("{source}: {e}")))?;
+        Ok(PilotCore {
+            pilot,
+            scenario: s,
+            obs: Box::new([0.0; OBS_MAX + 3]),
+            scratch: Box::default(),
+            refused: 0,
+            ready: false,
+        })
+    }
+
+    /// After the env's `reset`: a residual's planner plans its route.
+    fn reset(&mut self, core: PyRef<'_, Core>) -> PyResult<()> {
+        self.same_env(&core)?;
+        self.pilot.with_dependent_mut(|_, p| p.reset(&core.env));
+        self.ready = true;
+        Ok(())
+    }
+
+    /// The action for the env's coming slot, `(3,)`.
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        core: PyRef<'_, Core>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        self.same_env(&core)?;
+        if !self.ready {
+            return Err(PyRuntimeError::new_err(
+                "act before reset: call pilot.reset() after env.reset()",
+            ));
+        }
+        let PilotCore {
+            pilot,
+            obs,
+            scratch,
+            ..
+        } = self;
+        let d = pilot
+            .with_dependent_mut(|_, p| p.decide(&core.env, &mut obs[..], |k, o| k.act(o, scratch)));
+        self.refused += d.refused.is_some() as u64;
+        Ok(PyArray1::from_slice(py, &d.action))
+    }
+
+    /// Slots whose kernel output was refused (the fallback flown).
+    #[getter]
+    fn refused(&self) -> u64 {
+        self.refused
+    }
+
+    /// A residual blob's `rho`, else None.
+    #[getter]
+    fn rho(&self) -> Option<f32> {
+        self.pilot.borrow_dependent().residual().map(|r| r.rho())
     }
 }
 
@@ -915,6 +1042,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Core>()?;
     m.add_class::<VectorCore>()?;
     m.add_class::<Policy>()?;
+    m.add_class::<PilotCore>()?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(baselines, m)?)?;
     m.add_function(wrap_pyfunction!(merge_toml, m)?)?;

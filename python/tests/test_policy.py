@@ -197,3 +197,84 @@ def test_the_behaviour_cloned_operator_policies_give_the_documented_numbers(root
             g = got[k]["summary"]
             g = next(s["mean"] for s in g if s["metric"] == metric)
             assert g == pytest.approx(w, rel=1e-6, abs=1e-4), (names[k], metric)
+
+
+RESIDUAL = ("docs/results/residual/es-copter.bin", "docs/results/operator-bc/scenario-copter.toml")
+
+
+def test_a_residual_blob_says_so_and_evaluates_as_the_cli(cli, root, tmp_path, monkeypatch):
+    # weight format 2 records rho; evaluate flies the planner under it
+    monkeypatch.chdir(root)
+    blob, scenario = RESIDUAL
+    p = aerocharge.Policy.load(blob, scenario)
+    assert p.rho == pytest.approx(0.3)
+    assert p.obs_dim == 87 + 3
+    assert aerocharge.Policy.load("policies/paper-metric.bin").rho is None
+    want = _cli_eval(cli, root, blob, 20, scenario, tmp_path)
+    assert aerocharge.evaluate(p, episodes=20, scenario=scenario) == want
+    # in another observation it is refused, naming both
+    with pytest.raises(ValueError, match=r"residual of rho 0.3 on the planner\) takes Operator observations of 87"):
+        aerocharge.Policy.load(blob, {"observation": "ego"})
+
+
+def test_act_on_a_residual_input_is_the_clipped_correction(root):
+    blob, scenario = RESIDUAL
+    p = aerocharge.Policy.load(root / blob)
+    r = np.random.default_rng(0)
+    obs = r.uniform(0, 1, (16, 90)).astype(np.float32)
+    obs[:, -3:] = r.uniform(-1, 1, (16, 3))
+    got = p.act(obs)
+    # the kernel's own output u, read through a plain copy of the blob
+    # would need a second format; instead: rho u = got - b wherever unclipped
+    b = obs[:, -3:]
+    u = (got - b) / 0.3
+    inside = np.abs(b + 0.3 * u) < 1 - 1e-6
+    assert inside.any()
+    assert np.all(np.abs(u[inside]) <= 1 + 1e-5)
+    assert np.all(np.abs(got) <= 1)
+    # each row alone: the same action
+    for i in range(16):
+        np.testing.assert_array_equal(p.act(obs[i]), got[i])
+
+
+def test_a_pilot_flies_the_residual_step_by_step_as_evaluate_does(root):
+    blob, scenario = RESIDUAL
+    p = aerocharge.Policy.load(root / blob)
+    env = aerocharge.Env(root / scenario)
+    pilot = aerocharge.Pilot(p, env)
+    assert pilot.rho == pytest.approx(0.3)
+    want = aerocharge.evaluate(p, episodes=3, scenario=root / scenario)["episodes"]
+    for seed in range(3):
+        env.reset(seed=seed)
+        pilot.reset()
+        truncated = False
+        while not truncated:
+            _, _, _, truncated, info = env.step(pilot.act())
+        ep = info["episode"]
+        w = want[seed]["metrics"] if "metrics" in want[seed] else want[seed]
+        for k in ("f1_cumulative", "total_data_bits", "final_jain", "border_slots"):
+            assert np.float32(ep[k]) == np.float32(w[k]), (seed, k)
+    assert pilot.refused == 0
+    # a plain blob in a Pilot is the kernel on the observation
+    plain = aerocharge.Policy.load(root / "policies/paper-metric.bin")
+    penv = aerocharge.Env(root / "policies/paper-metric.toml")
+    pp = aerocharge.Pilot(plain, penv)
+    obs, _ = penv.reset(seed=1)
+    pp.reset()
+    np.testing.assert_array_equal(pp.act(), plain.act(obs))
+
+
+def test_a_pilot_refuses_misuse_by_name(root):
+    blob, scenario = RESIDUAL
+    p = aerocharge.Policy.load(root / blob)
+    with pytest.raises(ValueError, match="takes Operator observations of 87"):
+        aerocharge.Pilot(p, aerocharge.Env(observation="ego"))
+    env = aerocharge.Env(root / scenario)
+    pilot = aerocharge.Pilot(p, env)
+    env.reset(seed=0)
+    with pytest.raises(RuntimeError, match="act before reset"):
+        pilot.act()
+    with pytest.raises(ValueError, match="allowed an aerocharge.Env"):
+        aerocharge.Pilot(p, "not an env")
+    with pytest.raises(ValueError, match="allowed an aerocharge.Policy"):
+        aerocharge.Pilot(blob, env)

@@ -18,7 +18,13 @@ fn check(cfg: SacConfig, obs_dim: usize, weight_scale: f32, mode: ObservationMod
         .params
         .iter_mut()
         .for_each(|p| *p *= weight_scale);
-    let blob = actor_blob(&sac.st.actor, mode, Head::Gaussian).unwrap();
+    let blob = actor_blob(
+        &sac.st.actor,
+        mode,
+        Head::Gaussian,
+        aerocharge_core::weights::ActionMode::Absolute,
+    )
+    .unwrap();
     let net = PolicyNet::from_bytes(&blob).unwrap();
     let mut scratch = Scratch::new();
     let mut cache = MlpCache::default();

@@ -152,7 +152,13 @@ fn pymavlink_vehicle_takes_the_bridge_through_the_ardupilot_handshake() {
 
     let mut r = rng::seeded(5);
     let sac = Sac::<f32>::new(SacConfig::default(), 42, 3, &mut r);
-    let blob = actor_blob(&sac.st.actor, ObservationMode::Paper, Head::Gaussian).unwrap();
+    let blob = actor_blob(
+        &sac.st.actor,
+        ObservationMode::Paper,
+        Head::Gaussian,
+        aerocharge_core::weights::ActionMode::Absolute,
+    )
+    .unwrap();
     let cfg = BridgeConfig {
         autopilot: Autopilot::ArduPilot,
         scenario: Scenario {

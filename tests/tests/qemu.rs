@@ -13,7 +13,10 @@
 //! observations, n*3 f32 actions, u64 seed, u32 slots, then the 7 f32
 //! metrics of `Metric::FIRMWARE_GOLDEN` (f1, f2, total data, final Jain,
 //! lost, backlog left, return) of the float blob's episode, and the same 7
-//! of the int8 blob's episode.
+//! of the int8 blob's episode; then the shipped policy's (shipped.bin,
+//! `policies/default.bin`, a residual on the planner) scenario
+//! (`policies/default.toml`) as u32 length + postcard bytes, u64 seed, u32
+//! slots and the 7 metrics of its episode.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -29,6 +32,8 @@ use aerocharge_train::nn::mlp::MlpCache;
 
 const SEED: u64 = 7;
 const N_OBS: usize = 64;
+/// The seed of the shipped policy's episode.
+const SHIPPED_SEED: u64 = 3;
 
 struct Zero;
 impl Clock for Zero {
@@ -54,6 +59,7 @@ fn golden(dir: &Path) {
         &sac.st.actor,
         aerocharge_core::ObservationMode::Paper,
         Head::Gaussian,
+        aerocharge_core::weights::ActionMode::Absolute,
     )
     .unwrap();
     std::fs::write(dir.join("policy.bin"), &blob).unwrap();
@@ -89,6 +95,23 @@ fn golden(dir: &Path) {
     // and the int8 blob flown by the same loop
     let mut c = Controller::<Horner>::new_in(sc.clone(), &q8, 1, 1).unwrap();
     let m = c.run_episode(SEED, &mut Zero).unwrap();
+    for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
+        g.extend_from_slice(&m.get(metric).to_le_bytes());
+    }
+    // the shipped policy on its own scenario, as the image flies it
+    let shipped = std::fs::read(root().join("policies/default.bin")).unwrap();
+    std::fs::write(dir.join("shipped.bin"), &shipped).unwrap();
+    let ssc =
+        aerocharge_train::scenario_file::load(Some(&root().join("policies/default.toml"))).unwrap();
+    let mut buf = [0u8; 4096];
+    let bytes = postcard::to_slice(&ssc, &mut buf).unwrap();
+    g.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
+    g.extend_from_slice(&bytes);
+    let mut c = Controller::<Horner>::new_in(ssc.clone(), &shipped, 1, 1).unwrap();
+    let m = c.run_episode(SHIPPED_SEED, &mut Zero).unwrap();
+    assert_eq!(c.stats().refused, 0);
+    g.extend_from_slice(&SHIPPED_SEED.to_le_bytes());
+    g.extend_from_slice(&ssc.slots.to_le_bytes());
     for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
         g.extend_from_slice(&m.get(metric).to_le_bytes());
     }

@@ -422,7 +422,13 @@ fn a_policy_gone_non_finite_holds_and_lands() {
     let mut r = aerocharge_core::rng::seeded(9);
     let mut sac = Sac::<f32>::new(SacConfig::default(), 42, 3, &mut r);
     sac.st.actor.params.iter_mut().for_each(|p| *p *= 1e15);
-    let blob = actor_blob(&sac.st.actor, ObservationMode::Paper, Head::Gaussian).unwrap();
+    let blob = actor_blob(
+        &sac.st.actor,
+        ObservationMode::Paper,
+        Head::Gaussian,
+        aerocharge_core::weights::ActionMode::Absolute,
+    )
+    .unwrap();
     let (s, mut b) = short(Autopilot::ArduPilot, 8);
     b.end = EndAction::Land;
     let f = fly_full(
@@ -740,7 +746,13 @@ fn zigzag_policy() -> Vec<u8> {
     p[b2] = level;
     p[b2 + 1] = 0.1f32.atanh();
     p[b2 + 2] = 3.0;
-    actor_blob(&actor, ObservationMode::Extended, Head::Deterministic).unwrap()
+    actor_blob(
+        &actor,
+        ObservationMode::Extended,
+        Head::Deterministic,
+        aerocharge_core::weights::ActionMode::Absolute,
+    )
+    .unwrap()
 }
 
 #[test]
@@ -1019,7 +1031,13 @@ fn constant_step_policy(step_m: f32) -> Vec<u8> {
     let n = actor.params.len();
     actor.params[n - 3] = (step_m / 20.0).atanh();
     actor.params[n - 1] = 3.0;
-    actor_blob(&actor, ObservationMode::Paper, Head::Deterministic).unwrap()
+    actor_blob(
+        &actor,
+        ObservationMode::Paper,
+        Head::Deterministic,
+        aerocharge_core::weights::ActionMode::Absolute,
+    )
+    .unwrap()
 }
 
 /// Writes the constant-step policies of the lag measurement below as

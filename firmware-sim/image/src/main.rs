@@ -6,6 +6,10 @@
 //!     blob and another with the int8 blob, each one's metrics against the
 //!     host's run of the same loop and seed (libm's exp and tanh on both;
 //!     `fast-math` is measured beside them, not flown).
+//! (c) The shipped policy (`policies/default.bin`, a residual on the
+//!     planner: the planner's 2-opt / Or-opt route and dwell rules run here
+//!     too) on its own scenario, decoded from the golden data, against the
+//!     host's episode.
 //! Then the cost: instructions per inference per layer, from SysTick
 //! under `-icount shift=0` (1 instruction = 1 ns; SysTick at 25 MHz, so one
 //! tick = 40 instructions).
@@ -39,6 +43,10 @@ static POLICY: &[u8] = &POLICY_ALIGNED.0;
 static POLICY_Q8_ALIGNED: &Aligned<[u8]> =
     &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/policy_q8.bin")));
 static POLICY_Q8: &[u8] = &POLICY_Q8_ALIGNED.0;
+/// The shipped policy, 4-aligned.
+static SHIPPED_ALIGNED: &Aligned<[u8]> =
+    &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/shipped.bin")));
+static SHIPPED: &[u8] = &SHIPPED_ALIGNED.0;
 /// Golden data from the host (see `tests/tests/qemu.rs` for the layout).
 static GOLDEN: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/golden.bin"));
 
@@ -196,16 +204,17 @@ fn finish(t: &Tally) -> ! {
 
 /// One episode of `blob` in the firmware loop, its metrics against the
 /// host's run of the same loop (`want`), and the loop's accounting.
+#[allow(clippy::too_many_arguments)]
 fn episode(
     t: &mut Tally,
     label: &str,
     blob: &'static [u8],
+    scenario: Scenario,
     seed: u64,
     slots: u32,
     want: &[f32],
     clock: &mut SysTickClock,
 ) {
-    let scenario = Scenario::default();
     // period and budget: 25 ms of SysTick each (far above one step here)
     let mut c = match Controller::new(scenario, blob, 625_000, 625_000) {
         Ok(c) => c,
@@ -467,12 +476,41 @@ fn main() -> ! {
         t.check("golden episode", false);
         finish(&t)
     };
+    let mut want = [0.0f32; aerocharge_core::Metric::FIRMWARE_GOLDEN.len()];
     for (label, blob) in [("float", POLICY), ("int8", POLICY_Q8)] {
-        let mut want = [0.0f32; aerocharge_core::Metric::FIRMWARE_GOLDEN.len()];
         for w in want.iter_mut() {
             *w = r.f32().unwrap_or(f32::NAN);
         }
-        episode(&mut t, label, blob, seed, slots, &want, &mut clock);
+        let sc = Scenario::default();
+        episode(&mut t, label, blob, sc, seed, slots, &want, &mut clock);
     }
+
+    // (c) the shipped policy on its scenario (postcard-encoded)
+    let scenario = r
+        .u32()
+        .and_then(|n| r.take(n as usize))
+        .and_then(|b| postcard::from_bytes::<Scenario>(b).ok());
+    let Some(scenario) = scenario else {
+        t.check("golden scenario of the shipped policy", false);
+        finish(&t)
+    };
+    let (Some(seed), Some(slots)) = (r.u64(), r.u32()) else {
+        t.check("golden episode of the shipped policy", false);
+        finish(&t)
+    };
+    for w in want.iter_mut() {
+        *w = r.f32().unwrap_or(f32::NAN);
+    }
+    let residual = aerocharge_core::kernel::Kernel::from_bytes(SHIPPED)
+        .ok()
+        .and_then(|k| k.header().action.rho());
+    hprintln!(
+        "shipped: {} weight bytes, residual rho {:?}",
+        SHIPPED.len(),
+        residual
+    );
+    episode(
+        &mut t, "shipped", SHIPPED, scenario, seed, slots, &want, &mut clock,
+    );
     finish(&t)
 }

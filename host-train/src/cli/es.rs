@@ -39,6 +39,13 @@ pub struct EsArgs {
     /// Seed of the initial network and the noise [229].
     #[arg(long, conflicts_with = "resume")]
     seed: Option<u64>,
+    /// Validate the centre every N iterations, 0 never [10]; the best
+    /// qualifying one is policy-best.bin.
+    #[arg(long, conflicts_with = "resume")]
+    validate_every: Option<usize>,
+    /// Validation episodes [50].
+    #[arg(long, conflicts_with = "resume")]
+    validation_episodes: Option<usize>,
     /// Run directory.
     #[arg(long, required_unless_present = "resume")]
     out: Option<PathBuf>,
@@ -62,6 +69,8 @@ pub fn es(a: EsArgs) -> Result<()> {
                 sigma: a.sigma.unwrap_or(d.sigma),
                 lr: a.lr.unwrap_or(d.lr),
                 seed: a.seed.unwrap_or(d.seed),
+                validate_every: a.validate_every.unwrap_or(d.validate_every),
+                validation_episodes: a.validation_episodes.unwrap_or(d.validation_episodes),
             };
             (EsRun::new(cfg, load_scenario(&a.scenario)?, &dir)?, dir)
         }
@@ -87,9 +96,15 @@ pub fn es(a: EsArgs) -> Result<()> {
         ))?;
     }
     emitln(&format!(
-        "{}: fly it with `aerocharge evaluate --residual {} --policy {}`",
+        "{}: the final centre, a residual of rho {} on the planner (`aerocharge evaluate --policy` flies it)",
         dir.join("policy.bin").display(),
         run.st.config.rho,
-        dir.join("policy.bin").display()
-    ))
+    ))?;
+    match run.best_blob()? {
+        Some((it, _)) => emitln(&format!(
+            "{}: the best validated centre (after {it} iterations; validation.csv)",
+            dir.join("policy-best.bin").display()
+        )),
+        None => emitln("no validated centre qualified (validation.csv): no policy-best.bin"),
+    }
 }

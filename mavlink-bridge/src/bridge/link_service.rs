@@ -18,8 +18,7 @@ impl<'p> Bridge<'p> {
         log: Option<Box<dyn Write + Send>>,
     ) -> Result<Bridge<'p>, BridgeError> {
         cfg.validate()?;
-        let kernel = Kernel::from_bytes(policy)?;
-        kernel.header().check_fits(&cfg.scenario)?;
+        let pilot = Pilot::new(Kernel::from_bytes(policy)?, &cfg.scenario)?;
         let link = open(address, &cfg)?;
         let log = log
             .map(csv_log::CsvLog::new)
@@ -30,7 +29,7 @@ impl<'p> Bridge<'p> {
             frame: AreaFrame::new(&cfg.scenario, cfg.origin_m, cfg.heading_deg),
             address: address.to_string(),
             link,
-            kernel,
+            pilot,
             scratch: Box::default(),
             clock,
             target_ids: (1, 1),

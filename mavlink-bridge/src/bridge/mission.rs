@@ -232,13 +232,15 @@ impl<'p> Bridge<'p> {
         let sc = self.cfg.scenario.clone();
         let mut twin = Env::new(sc.clone())?;
         twin.reset(self.cfg.seed);
+        // a residual blob's planner plans its route in the twin
+        self.pilot.reset(&twin);
         let t_d = f64::from(sc.slot_s);
         let mut target = sc.uav_start_m;
         let down = self.altitude_ned();
         let [n0, e0] = self.frame.to_ned(target);
         let mut prev_ned = [n0, e0, down];
         self.stream = Some(Stream::fixed(prev_ned));
-        let mut obs = [0.0f32; OBS_MAX];
+        let mut obs = [0.0f32; OBS_MAX + 3];
         let mut p_u_prev: Option<f32> = None;
         let mut anchor = self.clock.now();
         let mut since_anchor = 0u32;
@@ -301,16 +303,19 @@ impl<'p> Bridge<'p> {
             if k == sc.slots {
                 break;
             }
-            let n = twin.observe(&mut obs).unwrap_or(0);
-            let t0 = Instant::now();
-            let result = self.kernel.act(&obs[..n], &mut self.scratch);
-            let inference_us = t0.elapsed().as_secs_f32() * 1e6;
-            // a kernel error (non-finite output, say) or a non-finite action
-            // flies SAFE_ACTION: hold the last target at minimum power
-            let (u, refused) = match result {
-                Ok(u) if u.iter().all(|v| v.is_finite()) => (u, false),
-                _ => (SAFE_ACTION, true),
-            };
+            // the kernel's action (its correction on the planner's, for a
+            // residual blob); a kernel error (non-finite output, say) or a
+            // non-finite action flies the fallback: SAFE_ACTION, holding the
+            // last target at minimum power, or a residual's planner action
+            let scratch = &mut self.scratch;
+            let mut inference_us = 0.0;
+            let d = self.pilot.decide(&twin, &mut obs, |k, o| {
+                let t0 = Instant::now();
+                let r = k.act(o, scratch);
+                inference_us = t0.elapsed().as_secs_f32() * 1e6;
+                r
+            });
+            let (u, refused) = (d.action, d.refused.is_some());
             self.report.refused_actions += refused as u32;
             let (ax, ay, p_u) = controls(&sc, u.map(|v| v.clamp(-1.0, 1.0)));
             target = self.frame.fence([target[0] + ax, target[1] + ay]);

@@ -39,8 +39,12 @@
 //! older than `stale_s` is never acted on); map NED to the area frame
 //! ([`AreaFrame`]); step the twin of the BLS field ([`Env::step_at`] with
 //! the reported position, so the observation's backlogs and slot count
-//! follow the flight); run core's kernel; refuse a non-finite action (the
-//! slot flies [`SAFE_ACTION`]: hold, minimum power); clamp to `[-1, 1]^3`;
+//! follow the flight); run core's kernel, through
+//! [`aerocharge_core::residual::Pilot`]: for a residual blob (its header
+//! says so) the planner runs in the twin, its action is appended to the
+//! observation and the kernel's output corrects it; refuse a non-finite
+//! action (the slot flies [`aerocharge_core::ops::SAFE_ACTION`]: hold, minimum power; a residual
+//! flies the planner's own action); clamp to `[-1, 1]^3`;
 //! map to `(a_x, a_y, P_U)` ([`controls`]); form the absolute target
 //! `previous target + (a_x, a_y)` clamped to the area: a geofence that holds
 //! whatever the policy says. The target goes out at once as
@@ -80,7 +84,7 @@ use std::time::{Duration, Instant};
 
 use aerocharge_core::env::controls;
 use aerocharge_core::kernel::{Kernel, KernelScratch};
-use aerocharge_core::ops::SAFE_ACTION;
+use aerocharge_core::residual::Pilot;
 use aerocharge_core::weights::{FitError, WeightError};
 use aerocharge_core::{Env, EpisodeMetrics, Scenario, ScenarioError, OBS_MAX};
 
@@ -163,7 +167,8 @@ pub struct SlotRecord {
     pub t_s: f64,
     /// The kernel's action (after the non-finite check, before clamping).
     pub action: [f32; 3],
-    /// The action was refused and [`SAFE_ACTION`] flown.
+    /// The action was refused and the fallback flown ([`aerocharge_core::ops::SAFE_ACTION`], or a
+    /// residual's planner action).
     pub refused: bool,
     /// Commanded target, area frame, m.
     pub target_m: [f32; 2],
@@ -252,7 +257,8 @@ pub struct Bridge<'p> {
     cfg: BridgeConfig,
     address: String,
     link: Link,
-    kernel: Kernel<'p>,
+    /// The kernel, over the planner (run in the twin) for a residual blob.
+    pilot: Pilot<'p>,
     scratch: Box<KernelScratch>,
     clock: Clock,
     frame: AreaFrame,
