@@ -58,3 +58,56 @@ fn the_committed_corrections_give_their_numbers_and_beat_the_planner() {
         }
     }
 }
+
+#[test]
+fn the_shipped_default_meets_every_part_3_target_under_copter_motion() {
+    // policies/default.bin (the validated ES residual) on its own
+    // scenario, 100 evaluation episodes, against the planner and the tour:
+    // cumulative f1 and total data above both with the 95 % intervals
+    // apart, final Jain no lower, f2 at most 5 % above, 0 border slots;
+    // and the numbers of policies/default-evaluate.txt
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let sc =
+        aerocharge_train::scenario_file::load(Some(&root.join("policies/default.toml"))).unwrap();
+    assert_eq!(sc.motion, aerocharge_core::MotionMode::Copter);
+    let blob = std::fs::read(root.join("policies/default.bin")).unwrap();
+    let text = std::fs::read_to_string(root.join("policies/default-evaluate.txt")).unwrap();
+    let mut p = KernelPolicy::new(&blob, &sc).unwrap();
+    assert_eq!(p.rho(), Some(0.3), "the shipped policy is a residual");
+    let ours = evaluate(&sc, "default", &mut p, 100, 0, || {}).unwrap();
+    assert_eq!(p.refused, 0);
+    let mut tour = aerocharge_train::policy::baseline("tour").unwrap();
+    let baselines = [
+        evaluate(&sc, "planner", &mut Planner::default(), 100, 0, || {}).unwrap(),
+        evaluate(&sc, "tour", tour.as_mut(), 100, 0, || {}).unwrap(),
+    ];
+    let stat = |e: &aerocharge_train::evaluate::Evaluation, m| *e.get(m).unwrap();
+    for (m, name) in [
+        (Metric::F1Cumulative, "f1_cumulative"),
+        (Metric::TotalDataBits, "total_data_bits"),
+        (Metric::FinalJain, "final_jain"),
+        (Metric::F2, "f2"),
+    ] {
+        let want = committed(&text, name);
+        let got = stat(&ours, m).mean;
+        assert!(
+            (got - want).abs() <= 1e-6 * want.abs() + 1e-4,
+            "{name}: {got} against the committed {want}"
+        );
+    }
+    for b in &baselines {
+        for m in [Metric::F1Cumulative, Metric::TotalDataBits] {
+            let (a, c) = (stat(&ours, m), stat(b, m));
+            assert!(
+                a.mean - a.ci95 > c.mean + c.ci95,
+                "{m:?} against {}",
+                b.policy
+            );
+        }
+        let jain = |e| stat(e, Metric::FinalJain).mean;
+        assert!(jain(&ours) >= jain(b), "final Jain against {}", b.policy);
+        let f2 = |e| stat(e, Metric::F2).mean;
+        assert!(f2(&ours) <= 1.05 * f2(b), "f2 against {}", b.policy);
+    }
+    assert_eq!(stat(&ours, Metric::BorderSlots).mean, 0.0);
+}

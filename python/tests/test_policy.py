@@ -165,6 +165,8 @@ def test_evaluate_refuses_bad_arguments():
         ("docs/results/operator-bc", "scenario-copter.toml", "evaluate-copter.txt", 0),
         # the shipped default.bin before the log-utility one (slot-ratio reward)
         ("docs/results/operator-bc", "scenario-copter.toml", "evaluate-copter-slot-ratio.txt", 0),
+        # the SAC log-utility default.bin shipped before the ES residual
+        ("docs/results/operator-bc", "scenario-log-utility-copter.toml", "evaluate-copter-log-utility.txt", 0),
         # the shipped operator policies, as policies/README.md gives them
         ("policies", "default.toml", "default-evaluate.txt", 0),
         # on 100 unseen layouts
@@ -224,14 +226,16 @@ def test_act_on_a_residual_input_is_the_clipped_correction(root):
     obs = r.uniform(0, 1, (16, 90)).astype(np.float32)
     obs[:, -3:] = r.uniform(-1, 1, (16, 3))
     got = p.act(obs)
-    # the kernel's own output u, read through a plain copy of the blob
-    # would need a second format; instead: rho u = got - b wherever unclipped
     b = obs[:, -3:]
-    u = (got - b) / 0.3
-    inside = np.abs(b + 0.3 * u) < 1 - 1e-6
-    assert inside.any()
-    assert np.all(np.abs(u[inside]) <= 1 + 1e-5)
+    # the correction moves each component by at most rho, inside [-1, 1]
+    assert np.all(np.abs(got - b) <= 0.3 + 1e-6)
     assert np.all(np.abs(got) <= 1)
+    # and it is not zero: the committed correction does something
+    assert np.abs(got - b).max() > 1e-3
+    # the same observation with b = 0 gives at most rho
+    zero = obs.copy()
+    zero[:, -3:] = 0
+    assert np.all(np.abs(p.act(zero)) <= 0.3 + 1e-6)
     # each row alone: the same action
     for i in range(16):
         np.testing.assert_array_equal(p.act(obs[i]), got[i])
