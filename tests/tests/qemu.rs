@@ -106,7 +106,7 @@ fn golden(dir: &Path) {
     let mut buf = [0u8; 4096];
     let bytes = postcard::to_slice(&ssc, &mut buf).unwrap();
     g.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
-    g.extend_from_slice(&bytes);
+    g.extend_from_slice(bytes);
     let mut c = Controller::<Horner>::new_in(ssc.clone(), &shipped, 1, 1).unwrap();
     let m = c.run_episode(SHIPPED_SEED, &mut Zero).unwrap();
     assert_eq!(c.stats().refused, 0);
