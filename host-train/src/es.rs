@@ -81,6 +81,10 @@ pub struct EsConfig {
     pub validate_every: usize,
     /// Validation episodes, >= 1. Default 50.
     pub validation_episodes: usize,
+    /// Fair bits taken off an episode's score per border slot, >= 0: the
+    /// fitness is `f1_cumulative - border_cost * border_slots`. Default 0
+    /// (the score is the cumulative f1 alone).
+    pub border_cost: f64,
 }
 
 impl Default for EsConfig {
@@ -96,6 +100,7 @@ impl Default for EsConfig {
             seed: 229,
             validate_every: 10,
             validation_episodes: 50,
+            border_cost: 0.0,
         }
     }
 }
@@ -128,6 +133,9 @@ impl EsConfig {
         }
         if self.validation_episodes == 0 {
             return bad("validation_episodes", ">= 1");
+        }
+        if !(self.border_cost >= 0.0 && self.border_cost.is_finite()) {
+            return bad("border_cost", "finite and >= 0");
         }
         Ok(())
     }
@@ -262,12 +270,13 @@ fn normal(r: &mut Rng) -> f32 {
     (-2.0 * u1.ln()).sqrt() * (2.0 * std::f32::consts::PI * u2).cos()
 }
 
-/// Mean cumulative `f1` of `p` over `seeds` (no upper bound scored).
-pub fn score(env: &mut Env, p: &mut dyn Policy, seeds: &[u64]) -> f64 {
+/// Mean over `seeds` of `p`'s cumulative `f1` less `border_cost` per
+/// border slot (no upper bound scored).
+pub fn score(env: &mut Env, p: &mut dyn Policy, seeds: &[u64], border_cost: f64) -> f64 {
     let mut sum = 0.0;
     for &s in seeds {
         let m = play_episode(env, p, s).expect("kernel and planner actions are finite");
-        sum += f64::from(m.f1_cumulative);
+        sum += f64::from(m.f1_cumulative) - border_cost * f64::from(m.border_slots);
     }
     sum / seeds.len() as f64
 }
@@ -292,11 +301,12 @@ fn score_params(
     params: &[f32],
     rho: f32,
     seeds: &[u64],
+    border_cost: f64,
 ) -> Result<f64, EsError> {
     let b = blob(sc, net, params, rho)?;
     let mut p = KernelPolicy::new(&b, sc)?;
     let mut env = Env::new(sc.clone())?;
-    Ok(score(&mut env, &mut p, seeds))
+    Ok(score(&mut env, &mut p, seeds, border_cost))
 }
 
 /// The ascent direction's estimate, before its `1 / (P sigma)`:
@@ -485,6 +495,7 @@ impl EsRun {
         let sc = self.st.scenario.clone();
         let it = self.st.iteration;
         let (rho, sigma, lr) = (cfg.rho as f32, cfg.sigma as f32, cfg.lr as f32);
+        let cost = cfg.border_cost;
         let k = cfg.episodes as u64;
         let pairs = cfg.population / 2;
         let n = self.st.net.params.len();
@@ -514,7 +525,7 @@ impl EsRun {
                     let (sc, seeds) = (&sc, &seeds);
                     s.spawn(move || {
                         for (c, out) in cs.iter().zip(ss.iter_mut()) {
-                            *out = score_params(sc, net, c, rho, seeds)?;
+                            *out = score_params(sc, net, c, rho, seeds, cost)?;
                         }
                         Ok(())
                     })
@@ -540,9 +551,9 @@ impl EsRun {
             let vh = st.m2[i] / (1.0 - b2.powi(t));
             st.net.params[i] -= lr * mh / (vh.sqrt() + 1e-8);
         }
-        let centre = score_params(&sc, &st.net, &st.net.params, rho, &seeds)?;
+        let centre = score_params(&sc, &st.net, &st.net.params, rho, &seeds, cost)?;
         let mut env = Env::new(sc.clone())?;
-        let planner = score(&mut env, &mut Planner::default(), &seeds);
+        let planner = score(&mut env, &mut Planner::default(), &seeds, cost);
         let lo = scores.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         st.rows.push(format!(
@@ -670,14 +681,38 @@ mod tests {
     }
 
     #[test]
+    fn the_border_cost_comes_off_the_score_per_border_slot() {
+        // a policy flying into the east border every slot
+        struct East;
+        impl Policy for East {
+            fn reset(&mut self, _: &Env, _: u64) {}
+            fn act(&mut self, _: &Env) -> [f32; 3] {
+                [1.0, 0.0, 1.0]
+            }
+        }
+        let (_, sc) = tiny();
+        let mut env = Env::new(sc).unwrap();
+        let seeds = [3u64, 4];
+        let plain = score(&mut env, &mut East, &seeds, 0.0);
+        let costly = score(&mut env, &mut East, &seeds, 250.0);
+        let border: f64 = seeds
+            .iter()
+            .map(|&s| f64::from(play_episode(&mut env, &mut East, s).unwrap().border_slots))
+            .sum::<f64>()
+            / 2.0;
+        assert!(border > 10.0, "{border}");
+        assert!((plain - costly - 250.0 * border).abs() < 1e-6);
+    }
+
+    #[test]
     fn the_start_flies_the_planner_exactly() {
         // output layer 0: the correction is tanh(0) = 0 everywhere
         let (cfg, sc) = tiny();
         let run = EsRun::new(cfg.clone(), sc.clone(), &tmp("start")).unwrap();
         let seeds = [7u64, 8, 9];
-        let es = score_params(&sc, &run.st.net, &run.st.net.params, 0.3, &seeds).unwrap();
+        let es = score_params(&sc, &run.st.net, &run.st.net.params, 0.3, &seeds, 0.0).unwrap();
         let mut env = Env::new(sc.clone()).unwrap();
-        let planner = score(&mut env, &mut Planner::default(), &seeds);
+        let planner = score(&mut env, &mut Planner::default(), &seeds, 0.0);
         assert_eq!(es, planner);
     }
 
@@ -752,6 +787,20 @@ mod tests {
     fn settings_are_refused_by_name() {
         let (cfg, sc) = tiny();
         for (c, field) in [
+            (
+                EsConfig {
+                    border_cost: -1.0,
+                    ..cfg.clone()
+                },
+                "border_cost",
+            ),
+            (
+                EsConfig {
+                    border_cost: f64::INFINITY,
+                    ..cfg.clone()
+                },
+                "border_cost",
+            ),
             (
                 EsConfig {
                     rho: 0.0,

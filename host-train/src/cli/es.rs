@@ -46,6 +46,9 @@ pub struct EsArgs {
     /// Validation episodes [50].
     #[arg(long, conflicts_with = "resume")]
     validation_episodes: Option<usize>,
+    /// Fair bits off an episode's score per border slot [0].
+    #[arg(long, conflicts_with = "resume")]
+    border_cost: Option<f64>,
     /// Run directory.
     #[arg(long, required_unless_present = "resume")]
     out: Option<PathBuf>,
@@ -71,6 +74,7 @@ pub fn es(a: EsArgs) -> Result<()> {
                 seed: a.seed.unwrap_or(d.seed),
                 validate_every: a.validate_every.unwrap_or(d.validate_every),
                 validation_episodes: a.validation_episodes.unwrap_or(d.validation_episodes),
+                border_cost: a.border_cost.unwrap_or(d.border_cost),
             };
             (EsRun::new(cfg, load_scenario(&a.scenario)?, &dir)?, dir)
         }
