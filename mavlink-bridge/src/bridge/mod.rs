@@ -300,4 +300,27 @@ mod tests {
             assert!(matches!(r, Err(BridgeError::Weights(_))), "{:?}", r.err());
         }
     }
+
+    #[test]
+    fn a_residual_blob_connects_only_to_its_own_observation() {
+        // the committed ES residual reads the `operator` observation (87
+        // values) and the planner's action: flown on its own scenario it
+        // connects; on the default (`paper`) scenario it is refused by name
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let blob = std::fs::read(root.join("docs/results/residual/es-copter.bin")).unwrap();
+        let mut cfg = BridgeConfig::default();
+        let r = Bridge::connect(cfg.clone(), &blob, "udpout:127.0.0.1:9", None);
+        let e = r.err().expect("refused on the paper observation");
+        assert!(matches!(e, BridgeError::Fit(_)), "{e:?}");
+        assert!(
+            e.to_string().contains(
+                "policy (a residual of rho 0.3 on the planner) takes Operator observations of 87"
+            ),
+            "{e}"
+        );
+        cfg.scenario.observation = aerocharge_core::ObservationMode::Operator;
+        cfg.scenario.motion = aerocharge_core::MotionMode::Copter;
+        let b = Bridge::connect(cfg, &blob, "udpout:127.0.0.1:9", None).unwrap();
+        assert_eq!(b.pilot.residual().map(|r| r.rho()), Some(0.3));
+    }
 }
