@@ -27,6 +27,9 @@ fn main() -> Result<()> {
     let blob = actor_blob(&net, sc.observation, Head::Deterministic, rho)?;
     KernelPolicy::new(&blob, &sc)?;
     std::fs::write(output, &blob).with_context(|| output.clone())?;
-    println!("{output}: the planner as a {}-byte residual blob for {scenario}", blob.len());
+    println!(
+        "{output}: the planner as a {}-byte residual blob for {scenario}",
+        blob.len()
+    );
     Ok(())
 }
