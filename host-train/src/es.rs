@@ -13,7 +13,7 @@
 //!    antithetic candidates `theta +- sigma eps_j` on the same `K` training
 //!    episodes (seeds `TRAIN_SEED + K i ..`, apart from the evaluation seeds
 //!    0..99 and the trainer's `EVAL_SEED..`: common random numbers), each
-//!    flown through the kernel as `evaluate --residual` flies it;
+//!    flown through the kernel as `evaluate` flies the blob (a residual: its header says so);
 //! 2. ranks the scores into `s in [-1/2, 1/2]` (centred ranks: invariant to
 //!    the scale of `f1`) and estimates the ascent direction
 //!    `g = 1 / (P sigma) sum_j (s_j+ - s_j-) eps_j`;
