@@ -98,8 +98,14 @@ impl Residual {
 
     /// The action flown: `clip(b_t + rho u, -1, 1)` per component.
     pub fn action(&self, u: [f32; ACTION_DIM]) -> [f32; ACTION_DIM] {
-        core::array::from_fn(|k| (self.base[k] + self.rho * u[k]).clamp(-1.0, 1.0))
+        correct(self.base, self.rho, u)
     }
+}
+
+/// `clip(b + rho u, -1, 1)` per component: the planner's action `b`
+/// corrected by the network's output `u`.
+pub fn correct(b: [f32; ACTION_DIM], rho: f32, u: [f32; ACTION_DIM]) -> [f32; ACTION_DIM] {
+    core::array::from_fn(|k| (b[k] + rho * u[k]).clamp(-1.0, 1.0))
 }
 
 /// One slot's decision by a [`Pilot`].

@@ -273,12 +273,8 @@ fn normal(r: &mut Rng) -> f32 {
 /// Mean over `seeds` of `p`'s cumulative `f1` less `border_cost` per
 /// border slot (no upper bound scored).
 pub fn score(env: &mut Env, p: &mut dyn Policy, seeds: &[u64], border_cost: f64) -> f64 {
-    let mut sum = 0.0;
-    for &s in seeds {
-        let m = play_episode(env, p, s).expect("kernel and planner actions are finite");
-        sum += f64::from(m.f1_cumulative) - border_cost * f64::from(m.border_slots);
-    }
-    sum / seeds.len() as f64
+    let v = validate(env, p, seeds);
+    v.f1 - border_cost * v.border_slots as f64 / seeds.len() as f64
 }
 
 /// The correction with parameters `params` as a kernel blob.

@@ -454,7 +454,7 @@ class Pilot:
 
     @property
     def rho(self) -> Optional[float]:
-        return self._core.rho
+        return self.policy.rho
 
 
 def _core_scenario(venv: VectorEnv) -> str:

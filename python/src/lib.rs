@@ -713,7 +713,7 @@ impl Policy {
             None => u,
             Some(rho) => {
                 let b = &obs[obs.len() - 3..];
-                core::array::from_fn(|j| (b[j] + rho * u[j]).clamp(-1.0, 1.0))
+                aerocharge_core::residual::correct([b[0], b[1], b[2]], rho, u)
             }
         })
     }
@@ -917,12 +917,6 @@ impl PilotCore {
     #[getter]
     fn refused(&self) -> u64 {
         self.refused
-    }
-
-    /// A residual blob's `rho`, else None.
-    #[getter]
-    fn rho(&self) -> Option<f32> {
-        self.pilot.borrow_dependent().residual().map(|r| r.rho())
     }
 }
 
