@@ -101,6 +101,10 @@ pub struct Planner {
     aimed: Option<u8>,
     /// The leave fraction of the scenario's motion.
     leave: f32,
+    /// What the leave fraction is multiplied by (1 after
+    /// [`Planner::reset`]; a residual with a learned dwell sets it,
+    /// [`crate::residual`]).
+    leave_scale: f32,
     dwell_cap: u32,
     speed_mps: f32,
     /// Mean arrivals per BLS and slot, bit.
@@ -174,6 +178,7 @@ impl Planner {
             MotionMode::Ideal => self.cfg.leave_fraction,
             MotionMode::Copter => self.cfg.copter_leave_fraction,
         };
+        self.leave_scale = 1.0;
         self.arrivals_per_slot = match sc.traffic {
             TrafficMode::Bernoulli => sc.p_request * sc.request_mean_bits,
             TrafficMode::FullBuffer => sc.buffer_bits,
@@ -197,6 +202,23 @@ impl Planner {
         let holds = a[0] == 0.0 && a[1] == 0.0 && dist([x, y], goal) < self.cfg.reach_m;
         self.aimed = (dist(landing, goal) < 1e-3 || holds).then_some(target);
         a
+    }
+
+    /// Multiplies the leave fraction of the coming decisions by `scale`,
+    /// clamped to `[1/4, 4]` (a non-finite `scale` is taken as 1): a larger
+    /// one dwells longer above each BLS, a smaller one moves on sooner.
+    /// [`Planner::reset`] sets it back to 1.
+    pub fn set_leave_scale(&mut self, scale: f32) {
+        self.leave_scale = if scale.is_finite() {
+            scale.clamp(0.25, 4.0)
+        } else {
+            1.0
+        };
+    }
+
+    /// The leave fraction in force: the motion's, times the scale.
+    pub fn leave_fraction(&self) -> f32 {
+        self.leave * self.leave_scale
     }
 
     /// True when the UAV should pass BLS `j` over on its way.
@@ -249,7 +271,7 @@ impl Planner {
             // the copter is still closing in on its target: hold the target
             // there if the backlog is worth a dwell, else fly on at once
             let full = env.capacity_bits(0.0, sc.p_u_max_w);
-            if backlog(target) >= self.leave * full && full > 0.0 {
+            if backlog(target) >= self.leave_fraction() * full && full > 0.0 {
                 return [0.0, 0.0, FULL_POWER];
             }
             self.advance(env);
@@ -258,7 +280,7 @@ impl Planner {
         }
         if arrived {
             let here = env.capacity_bits(offset, sc.p_u_max_w);
-            let worth = backlog(target) >= self.leave * here && here > 0.0;
+            let worth = backlog(target) >= self.leave_fraction() * here && here > 0.0;
             if worth && self.dwelt < self.dwell_cap {
                 self.dwelt += 1;
                 return [0.0, 0.0, FULL_POWER];

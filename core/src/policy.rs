@@ -378,7 +378,7 @@ mod tests {
         let mut out = [0u8; 4096];
         // wrong version
         let mut hv = h.clone();
-        hv.version = 3;
+        hv.version = crate::weights::FORMAT_VERSION + 1;
         let n = Blob {
             header: Header {
                 checksum: crc32(&p),
@@ -391,7 +391,9 @@ mod tests {
         .unwrap();
         assert_eq!(
             PolicyNet::from_bytes(&out[..n]).unwrap_err(),
-            WeightError::UnsupportedVersion { found: 3 }
+            WeightError::UnsupportedVersion {
+                found: crate::weights::FORMAT_VERSION + 1
+            }
         );
         // wrong shape
         let mut hs = h.clone();

@@ -19,6 +19,25 @@
 //! `rho max_step sqrt 2 + 1 mm` (the most one correction moves the steered
 //! position) instead of 1 mm, so a corrected UAV still dwells and moves on.
 //!
+//! **Learned dwell** ([`ActionMode::ResidualDwell`]). The planner always
+//! transmits at full power, and where it stops is decided by one constant,
+//! its leave fraction: it stays above a BLS while the backlog is worth that
+//! many slots' delivery. Under this mode the network's third output sets
+//! that fraction instead of correcting the power:
+//!
+//! ```text
+//! a_t = (clip(b_t,1 + rho u_t,1), clip(b_t,2 + rho u_t,2), b_t,3)
+//! leave_{t+1} = 4^{u_t,3} leave        (u_t,3 in [-1, 1]: 1/4 to 4 times)
+//! ```
+//!
+//! so the planner's dwell at slot `t + 1` follows the state at `t`
+//! (backlogs, shares, the time left, the vehicle's lag). The corrected move
+//! is fenced ([`fence`]): it never carries the steered position within
+//! [`FENCE_MARGIN_M`] of the area's edge unless the planner's own move
+//! does, so the correction never costs a border slot. Zero outputs still
+//! fly the planner exactly (`4^0 = 1`, and the planner's move is inside
+//! the fence).
+//!
 //! The planner is called exactly once per slot, at the state the slot's
 //! action is chosen in ([`Residual::plan`]): it keeps a route pointer and a
 //! dwell count, so a second call would move them on.
@@ -36,6 +55,8 @@ use crate::ACTION_DIM;
 pub struct Residual {
     planner: Planner,
     rho: f32,
+    /// The third output sets the dwell ([`ActionMode::ResidualDwell`]).
+    dwell: bool,
     base: [f32; ACTION_DIM],
 }
 
@@ -51,7 +72,33 @@ impl Residual {
         Residual {
             planner: Planner::new(cfg),
             rho,
+            dwell: false,
             base: [0.0; ACTION_DIM],
+        }
+    }
+
+    /// [`Residual::new`] with a learned dwell ([`ActionMode::ResidualDwell`]).
+    pub fn with_dwell(rho: f32, scenario: &Scenario) -> Self {
+        Residual {
+            dwell: true,
+            ..Residual::new(rho, scenario)
+        }
+    }
+
+    /// The residual a blob's action mode asks for (`None`: absolute).
+    pub fn for_mode(mode: ActionMode, scenario: &Scenario) -> Option<Self> {
+        match mode {
+            ActionMode::Absolute => None,
+            ActionMode::Residual { rho } => Some(Residual::new(rho, scenario)),
+            ActionMode::ResidualDwell { rho } => Some(Residual::with_dwell(rho, scenario)),
+        }
+    }
+
+    /// Its action mode.
+    pub fn mode(&self) -> ActionMode {
+        match self.dwell {
+            false => ActionMode::Residual { rho: self.rho },
+            true => ActionMode::ResidualDwell { rho: self.rho },
         }
     }
 
@@ -96,9 +143,17 @@ impl Residual {
         Ok(n + ACTION_DIM)
     }
 
-    /// The action flown: `clip(b_t + rho u, -1, 1)` per component.
-    pub fn action(&self, u: [f32; ACTION_DIM]) -> [f32; ACTION_DIM] {
-        correct(self.base, self.rho, u)
+    /// The action flown in `env`'s state for the network's output `u`
+    /// ([`flown`]); under a learned dwell, fenced ([`fence`]), and the
+    /// planner's leave fraction for the next slot set to `4^{u_3}` times
+    /// its own.
+    pub fn action(&mut self, env: &Env, u: [f32; ACTION_DIM]) -> [f32; ACTION_DIM] {
+        let a = flown(self.mode(), self.base, u).unwrap_or(self.base);
+        if !self.dwell {
+            return a;
+        }
+        self.planner.set_leave_scale(dwell_scale(u[2]));
+        fence(env, self.base, a)
     }
 }
 
@@ -106,6 +161,54 @@ impl Residual {
 /// corrected by the network's output `u`.
 pub fn correct(b: [f32; ACTION_DIM], rho: f32, u: [f32; ACTION_DIM]) -> [f32; ACTION_DIM] {
     core::array::from_fn(|k| (b[k] + rho * u[k]).clamp(-1.0, 1.0))
+}
+
+/// The action a residual of `mode` flies for the planner's `b` and the
+/// network's `u`: [`correct`], but for a learned dwell's power, which is
+/// the planner's. `None` for an absolute mode (no planner).
+pub fn flown(
+    mode: ActionMode,
+    b: [f32; ACTION_DIM],
+    u: [f32; ACTION_DIM],
+) -> Option<[f32; ACTION_DIM]> {
+    match mode {
+        ActionMode::Absolute => None,
+        ActionMode::Residual { rho } => Some(correct(b, rho, u)),
+        ActionMode::ResidualDwell { rho } => {
+            let a = correct(b, rho, u);
+            Some([a[0], a[1], b[2]])
+        }
+    }
+}
+
+/// Inside the fence: no move closer than this to the area's edge, m.
+pub const FENCE_MARGIN_M: f32 = 1e-2;
+
+/// The move of `a` limited, axis by axis, so that the steered position
+/// ([`Env::steered_position`]) stays at least [`FENCE_MARGIN_M`] inside the
+/// area: a correction never carries the UAV's target onto the border (the
+/// slot that would pay `r_P`), as a flight controller's geofence holds a
+/// commanded position. The planner's own move `b` is always allowed (each
+/// axis's bounds are widened to hold it), so a zero correction flies the
+/// planner exactly. The power is `a`'s.
+pub fn fence(env: &Env, b: [f32; ACTION_DIM], a: [f32; ACTION_DIM]) -> [f32; ACTION_DIM] {
+    let sc = env.scenario();
+    let p = env.steered_position();
+    let inv_step = 1.0 / sc.max_step_m;
+    let size = [sc.area_width_m, sc.area_height_m];
+    let mut out = a;
+    for k in 0..2 {
+        let lo = ((FENCE_MARGIN_M - p[k]) * inv_step).min(b[k]);
+        let hi = ((size[k] - FENCE_MARGIN_M - p[k]) * inv_step).max(b[k]);
+        out[k] = a[k].clamp(lo, hi);
+    }
+    out
+}
+
+/// A learned dwell's leave-fraction multiplier `4^{u_3}` for `u_3` in
+/// `[-1, 1]` (clamped): `1/4` to `4`, `1` at 0.
+pub fn dwell_scale(u3: f32) -> f32 {
+    libm::exp2f(2.0 * u3.clamp(-1.0, 1.0))
 }
 
 /// One slot's decision by a [`Pilot`].
@@ -133,10 +236,7 @@ impl<'a> Pilot<'a> {
     /// reads another observation is a [`FitError`] naming both.
     pub fn new(kernel: Kernel<'a>, scenario: &Scenario) -> Result<Self, FitError> {
         kernel.header().check_fits(scenario)?;
-        let residual = match kernel.header().action {
-            ActionMode::Absolute => None,
-            ActionMode::Residual { rho } => Some(Residual::new(rho, scenario)),
-        };
+        let residual = Residual::for_mode(kernel.header().action, scenario);
         Ok(Pilot { kernel, residual })
     }
 
@@ -199,9 +299,9 @@ impl<'a> Pilot<'a> {
                 Err(KernelError::NonFiniteOutput)
             }
         });
-        match (u, &self.residual) {
+        match (u, &mut self.residual) {
             (Ok(u), Some(r)) => Decision {
-                action: r.action(u),
+                action: r.action(env, u),
                 refused: None,
             },
             (Ok(u), None) => Decision {
@@ -345,14 +445,101 @@ mod tests {
         r.reset(&env);
         r.base = [0.8, -0.2, 1.0];
         // 0.8 + 0.5 = 1.3 -> 1; -0.2 - 0.5 = -0.7; 1 - 0.5 = 0.5
-        assert_eq!(r.action([1.0, -1.0, -1.0]), [1.0, -0.7, 0.5]);
-        assert_eq!(r.action([0.0; 3]), [0.8, -0.2, 1.0]);
+        assert_eq!(r.action(&env, [1.0, -1.0, -1.0]), [1.0, -0.7, 0.5]);
+        assert_eq!(r.action(&env, [0.0; 3]), [0.8, -0.2, 1.0]);
+        // a learned dwell keeps the planner's power and sets its dwell:
+        // 4^{-1/2} = 1/2 of the leave fraction
+        assert_eq!(
+            flown(
+                ActionMode::ResidualDwell { rho: 0.5 },
+                r.base,
+                [1.0, -1.0, -1.0]
+            ),
+            Some([1.0, -0.7, 1.0])
+        );
+        assert_eq!(flown(ActionMode::Absolute, r.base, [1.0; 3]), None);
+        let mut d = Residual::with_dwell(0.5, &s);
+        d.reset(&env);
+        d.base = r.base;
+        let leave = d.planner().leave_fraction();
+        // the UAV starts at (100, 100), inside the fence on every side
+        assert_eq!(d.action(&env, [1.0, -1.0, -0.5]), [1.0, -0.7, 1.0]);
+        assert_eq!(d.planner().leave_fraction(), 0.5 * leave);
+        d.action(&env, [0.0, 0.0, 1.0]);
+        assert_eq!(d.planner().leave_fraction(), 4.0 * leave);
+        assert_eq!(dwell_scale(0.0), 1.0);
+        assert_eq!(dwell_scale(-7.0), 0.25);
         let mut buf = [0.0f32; OBS_MAX + 3];
         let n = r.observe(&env, &mut buf).unwrap();
         assert_eq!(n, s.observation_len() + 3);
         assert_eq!(&buf[n - 3..n], &[0.8, -0.2, 1.0]);
         let mut short = vec![0.0f32; s.observation_len()];
         assert!(r.observe(&env, &mut short).is_err());
+    }
+
+    #[test]
+    fn the_fence_holds_a_correction_inside_the_area_and_the_planners_move() {
+        // the UAV 5 m from the west edge: a full westward correction
+        // (-20 m) stops 1 cm inside; eastward and the planner's own move
+        // pass unchanged
+        let s = Scenario {
+            uav_start_m: [5.0, 200.0],
+            ..Scenario::default()
+        };
+        let mut env = Env::new(s.clone()).unwrap();
+        env.reset(0);
+        let a = fence(&env, [0.0, 0.0, 1.0], [-1.0, 0.5, 1.0]);
+        assert_eq!(a[0], (FENCE_MARGIN_M - 5.0) / 20.0);
+        assert_eq!(&a[1..], &[0.5, 1.0]);
+        assert_eq!(
+            fence(&env, [0.0, 0.0, 1.0], [1.0, 0.5, 0.2]),
+            [1.0, 0.5, 0.2]
+        );
+        assert_eq!(
+            fence(&env, [-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0]),
+            [-1.0, 0.0, 1.0]
+        );
+        // the moved position is inside: no border slot
+        env.step(a).unwrap();
+        assert!(!env.last_slot().border_hit);
+        assert!(env.position()[0] > 0.0);
+    }
+
+    #[test]
+    fn a_learned_dwell_flies_the_planner_at_zero_and_never_touches_the_border() {
+        for motion in [MotionMode::Ideal, MotionMode::Copter] {
+            let s = scenario(motion);
+            let n = s.observation_len() as u16 + 3;
+            let mut env = Env::new(s.clone()).unwrap();
+            // zero outputs: the planner, to the bit
+            let b = blob(n, 0.0, ActionMode::ResidualDwell { rho: 0.3 });
+            let mut pilot = Pilot::new(Kernel::from_bytes(&b).unwrap(), &s).unwrap();
+            assert_eq!(
+                pilot.residual().map(Residual::mode),
+                Some(ActionMode::ResidualDwell { rho: 0.3 })
+            );
+            let (got, refused) = fly(&mut pilot, &mut env, 3);
+            assert_eq!(refused, 0);
+            assert_eq!(got, planner_data(&mut env, 3), "{motion:?}");
+            // a constant push south-west at full scale: a plain residual
+            // pays border slots, the fenced one none
+            let push = |pilot: &mut Pilot<'_>, env: &mut Env| {
+                env.reset(3);
+                pilot.reset(env);
+                let mut obs = [0.0f32; OBS_MAX + 3];
+                while !env.is_done() {
+                    let d = pilot.decide(env, &mut obs, |_, _| Ok([-1.0, -1.0, 0.0]));
+                    env.step(d.action).unwrap();
+                }
+                env.metrics().border_slots
+            };
+            let plain = blob(n, 0.0, ActionMode::Residual { rho: 2.0 });
+            let mut p = Pilot::new(Kernel::from_bytes(&plain).unwrap(), &s).unwrap();
+            assert!(push(&mut p, &mut env) > 0, "{motion:?}");
+            let fenced = blob(n, 0.0, ActionMode::ResidualDwell { rho: 2.0 });
+            let mut p = Pilot::new(Kernel::from_bytes(&fenced).unwrap(), &s).unwrap();
+            assert_eq!(push(&mut p, &mut env), 0, "{motion:?}");
+        }
     }
 
     #[test]
@@ -363,6 +550,7 @@ mod tests {
         for (dim, action) in [
             (n + 3, ActionMode::Absolute),
             (n, ActionMode::Residual { rho: 0.3 }),
+            (n, ActionMode::ResidualDwell { rho: 0.3 }),
         ] {
             let b = blob(dim, 0.0, action);
             let e = Pilot::new(Kernel::from_bytes(&b).unwrap(), &s).unwrap_err();

@@ -27,7 +27,17 @@
 //! exists is still what the encoder writes today, byte for byte), version 2
 //! for a residual. The decoder reads both; a version-1 blob is `Absolute`.
 //!
-//! The committed blobs `core/tests/golden/small-v1.bin` and `small-v2.bin`
+//! ## Version 3
+//!
+//! Version 2's layout, with one more [`ActionMode`] variant:
+//! [`ActionMode::ResidualDwell`] (variant 2), a residual whose third output
+//! sets the planner's dwell rather than correcting its power. Version 3 is
+//! written for that mode only, so every blob of modes 0 and 1 is still
+//! written as before, byte for byte; a kernel that reads only up to version
+//! 2 refuses a version-3 blob by its version instead of misreading its mode.
+//!
+//! The committed blobs `core/tests/golden/small-v1.bin`, `small-v2.bin` and
+//! `small-v3.bin`
 //! pin the encodings byte for byte: a change of format fails
 //! `golden_blobs_are_byte_exact`, and must come with a new
 //! [`FORMAT_VERSION`].
@@ -41,7 +51,9 @@ use crate::ACTION_DIM;
 /// The blob's first four bytes.
 pub const MAGIC: [u8; 4] = *b"ACPW";
 /// The newest format version this kernel reads and writes.
-pub const FORMAT_VERSION: u16 = 2;
+pub const FORMAT_VERSION: u16 = 3;
+/// The version that holds [`ActionMode::Residual`].
+pub const RESIDUAL_VERSION: u16 = 2;
 /// The oldest format version this kernel reads (and writes for an
 /// [`ActionMode::Absolute`] policy).
 pub const OLDEST_VERSION: u16 = 1;
@@ -82,6 +94,16 @@ pub enum ActionMode {
         /// The correction's scale, in `(0, 2]`.
         rho: f32,
     },
+    /// A residual with a learned dwell (format version 3): the move is
+    /// corrected as under [`ActionMode::Residual`], `a_{1,2} = clip(b_{1,2}
+    /// + rho u_{1,2}, -1, 1)`, the power is the planner's, `a_3 = b_3`, and
+    /// `u_3` sets the planner's leave fraction for the next slot to
+    /// `4^{u_3}` times its own ([`crate::residual`]). Reads what a residual
+    /// reads (`obs_dim` = the scenario's observation + 3).
+    ResidualDwell {
+        /// The move correction's scale, in `(0, 2]`.
+        rho: f32,
+    },
 }
 
 impl ActionMode {
@@ -89,7 +111,16 @@ impl ActionMode {
     pub fn rho(self) -> Option<f32> {
         match self {
             ActionMode::Absolute => None,
-            ActionMode::Residual { rho } => Some(rho),
+            ActionMode::Residual { rho } | ActionMode::ResidualDwell { rho } => Some(rho),
+        }
+    }
+
+    /// The oldest format version that holds this mode.
+    pub const fn version(self) -> u16 {
+        match self {
+            ActionMode::Absolute => OLDEST_VERSION,
+            ActionMode::Residual { .. } => RESIDUAL_VERSION,
+            ActionMode::ResidualDwell { .. } => 3,
         }
     }
 
@@ -98,7 +129,7 @@ impl ActionMode {
     pub const fn extra_inputs(self) -> usize {
         match self {
             ActionMode::Absolute => 0,
-            ActionMode::Residual { .. } => crate::ACTION_DIM,
+            ActionMode::Residual { .. } | ActionMode::ResidualDwell { .. } => crate::ACTION_DIM,
         }
     }
 }
@@ -108,9 +139,8 @@ impl ActionMode {
 pub struct Header {
     /// [`MAGIC`].
     pub magic: [u8; 4],
-    /// The format version: set by the encoder ([`OLDEST_VERSION`] for an
-    /// absolute policy, [`FORMAT_VERSION`] for a residual), read back by
-    /// the decoder.
+    /// The format version: set by the encoder (the oldest that holds the
+    /// action mode, [`ActionMode::version`]), read back by the decoder.
     pub version: u16,
     /// The observation layout the policy was trained on.
     pub observation: ObservationMode,
@@ -128,7 +158,7 @@ pub struct Header {
     pub pfam_lambda: f32,
     /// CRC-32 of the parameter bytes.
     pub checksum: u32,
-    /// How the output is flown (version 2; `Absolute` in version 1).
+    /// How the output is flown (version 2 on; `Absolute` in version 1).
     pub action: ActionMode,
 }
 
@@ -229,6 +259,13 @@ impl core::fmt::Display for FitError {
                 f,
                 "policy (a residual of rho {rho} on the planner) takes {:?} observations of {} \
                  values and the planner's 3-value action",
+                self.policy_mode,
+                self.policy_dim.saturating_sub(crate::ACTION_DIM)
+            )?,
+            ActionMode::ResidualDwell { rho } => write!(
+                f,
+                "policy (a residual of rho {rho} on the planner, with a learned dwell) takes {:?} \
+                 observations of {} values and the planner's 3-value action",
                 self.policy_mode,
                 self.policy_dim.saturating_sub(crate::ACTION_DIM)
             )?,
@@ -385,10 +422,15 @@ pub(crate) fn check_shape(h: &Header, magic: [u8; 4]) -> Result<(), WeightError>
     if !(OLDEST_VERSION..=FORMAT_VERSION).contains(&h.version) {
         return Err(WeightError::UnsupportedVersion { found: h.version });
     }
-    if let ActionMode::Residual { rho } = h.action {
-        if h.version < 2 {
-            return Err(WeightError::Shape("a residual needs format version 2"));
-        }
+    if h.version < h.action.version() {
+        return Err(WeightError::Shape(match h.action {
+            ActionMode::ResidualDwell { .. } => {
+                "a residual with a learned dwell needs format version 3"
+            }
+            _ => "a residual needs format version 2",
+        }));
+    }
+    if let Some(rho) = h.action.rho() {
         if !(rho.is_finite() && rho > 0.0 && rho <= 2.0) {
             return Err(WeightError::Shape("residual rho must be in (0, 2]"));
         }
@@ -455,10 +497,7 @@ pub(crate) fn encode_as(
 ) -> Result<usize, WeightError> {
     let mut header = header.clone();
     header.checksum = crc32(params_le);
-    header.version = match header.action {
-        ActionMode::Absolute => OLDEST_VERSION,
-        ActionMode::Residual { .. } => FORMAT_VERSION,
-    };
+    header.version = header.action.version();
     check_shape(&header, magic)?;
     if params_le.len() != expected {
         return Err(WeightError::ParamLength {
@@ -570,8 +609,20 @@ pub(crate) mod tests {
     pub(crate) fn small_residual() -> (Header, std::vec::Vec<u8>) {
         let (h, p) = small();
         let h = Header {
-            version: FORMAT_VERSION,
+            version: RESIDUAL_VERSION,
             action: ActionMode::Residual { rho: 0.25 },
+            ..h
+        };
+        (h, p)
+    }
+
+    /// [`small`] as a residual with a learned dwell, `rho` 0.25 (format
+    /// version 3).
+    pub(crate) fn small_dwell() -> (Header, std::vec::Vec<u8>) {
+        let (h, p) = small();
+        let h = Header {
+            version: 3,
+            action: ActionMode::ResidualDwell { rho: 0.25 },
             ..h
         };
         (h, p)
@@ -588,6 +639,8 @@ pub(crate) mod tests {
     const GOLDEN_V1: &[u8] = include_bytes!("../tests/golden/small-v1.bin");
     /// The committed version-2 encoding of [`small_residual`].
     const GOLDEN_V2: &[u8] = include_bytes!("../tests/golden/small-v2.bin");
+    /// The committed version-3 encoding of [`small_dwell`].
+    const GOLDEN_V3: &[u8] = include_bytes!("../tests/golden/small-v3.bin");
 
     #[test]
     fn golden_blobs_are_byte_exact() {
@@ -595,6 +648,7 @@ pub(crate) mod tests {
             // only for a deliberate new format (with a new FORMAT_VERSION)
             std::fs::write("tests/golden/small-v1.bin", blob()).unwrap();
             std::fs::write("tests/golden/small-v2.bin", encoded(small_residual())).unwrap();
+            std::fs::write("tests/golden/small-v3.bin", encoded(small_dwell())).unwrap();
             return;
         }
         // the encoder writes exactly the committed bytes ...
@@ -650,6 +704,26 @@ pub(crate) mod tests {
         assert_eq!(decoded.header.version, 2);
         assert_eq!(decoded.params, &p[..]);
         assert_eq!((GOLDEN_V2.len() - p.len()) % 4, 0);
+
+        // version 3: version 2's bytes but for the version and the action
+        // mode's variant (ResidualDwell = 2)
+        assert_eq!(encoded(small_dwell()), GOLDEN_V3, "the v3 encoding changed");
+        assert_eq!(GOLDEN_V3.len(), GOLDEN_V2.len());
+        assert_eq!(GOLDEN_V3[4], 3);
+        assert_eq!(GOLDEN_V3[k], 2);
+        for (i, (a, b)) in GOLDEN_V3.iter().zip(GOLDEN_V2).enumerate() {
+            if i != 4 && i != k {
+                assert_eq!(a, b, "byte {i}");
+            }
+        }
+        let (decoded, rest) = Blob::read(GOLDEN_V3).unwrap();
+        assert!(rest.is_empty());
+        assert_eq!(
+            decoded.header.action,
+            ActionMode::ResidualDwell { rho: 0.25 }
+        );
+        assert_eq!(decoded.header.version, 3);
+        assert_eq!(decoded.params, &p[..]);
     }
 
     #[test]
@@ -660,8 +734,11 @@ pub(crate) mod tests {
             let b = encoded((Header { version: v, ..h }, p.clone()));
             assert_eq!(b, GOLDEN_V1);
             let (h, _) = small_residual();
-            let b = encoded((Header { version: v, ..h }, p));
+            let b = encoded((Header { version: v, ..h }, p.clone()));
             assert_eq!(b, GOLDEN_V2);
+            let (h, _) = small_dwell();
+            let b = encoded((Header { version: v, ..h }, p));
+            assert_eq!(b, GOLDEN_V3);
         }
     }
 
@@ -690,6 +767,37 @@ pub(crate) mod tests {
         assert_eq!(
             check_shape(&Header { version: 1, ..h }, MAGIC),
             Err(WeightError::Shape("a residual needs format version 2"))
+        );
+        // a learned dwell needs version 3, and its rho is checked as a
+        // residual's
+        let (h, p) = small_dwell();
+        assert_eq!(
+            check_shape(
+                &Header {
+                    version: 2,
+                    ..h.clone()
+                },
+                MAGIC
+            ),
+            Err(WeightError::Shape(
+                "a residual with a learned dwell needs format version 3"
+            ))
+        );
+        let h = Header {
+            action: ActionMode::ResidualDwell { rho: 3.0 },
+            ..h
+        };
+        assert_eq!(
+            encode(&h, &p, &mut out),
+            Err(WeightError::Shape("residual rho must be in (0, 2]"))
+        );
+        // a kernel of version 2 would refuse GOLDEN_V3 by its version: so
+        // does this one for a version past its own
+        let mut b = GOLDEN_V3.to_vec();
+        b[4] = 4;
+        assert_eq!(
+            decode_as(&b, MAGIC, |s| 4 * param_count(s)).map(|_| ()),
+            Err(WeightError::UnsupportedVersion { found: 4 })
         );
     }
 

@@ -432,16 +432,19 @@ mod tests {
             let a = p.act(&env);
             env.step(a).unwrap();
         }
-        let zero = blob_as(n, ObservationMode::Operator, 0.0, rho);
-        let mut c = Controller::new(sc.clone(), &zero, 1, 1).unwrap();
-        assert_eq!(c.pilot().residual().map(|r| r.rho()), Some(0.3));
-        let m = c.run_episode(6, &mut Zero).unwrap();
-        assert_eq!(&m, env.metrics());
-        assert_eq!(c.stats().refused, 0);
-        let some = blob_as(n, ObservationMode::Operator, 0.05, rho);
-        let mut c = Controller::new(sc.clone(), &some, 1, 1).unwrap();
-        let m = c.run_episode(6, &mut Zero).unwrap();
-        assert_ne!(m.total_data_bits, env.metrics().total_data_bits);
+        // both residual modes: zero flies the planner, non-zero differs
+        for mode in [rho, ActionMode::ResidualDwell { rho: 0.3 }] {
+            let zero = blob_as(n, ObservationMode::Operator, 0.0, mode);
+            let mut c = Controller::new(sc.clone(), &zero, 1, 1).unwrap();
+            assert_eq!(c.pilot().residual().map(|r| r.mode()), Some(mode));
+            let m = c.run_episode(6, &mut Zero).unwrap();
+            assert_eq!(&m, env.metrics());
+            assert_eq!(c.stats().refused, 0);
+            let some = blob_as(n, ObservationMode::Operator, 0.05, mode);
+            let mut c = Controller::new(sc.clone(), &some, 1, 1).unwrap();
+            let m = c.run_episode(6, &mut Zero).unwrap();
+            assert_ne!(m.total_data_bits, env.metrics().total_data_bits);
+        }
         // a residual's width flown as a plain policy is refused by name
         let plain = blob_as(n, ObservationMode::Operator, 0.0, ActionMode::Absolute);
         assert!(matches!(

@@ -85,6 +85,14 @@ pub struct EsConfig {
     /// fitness is `f1_cumulative - border_cost * border_slots`. Default 0
     /// (the score is the cumulative f1 alone).
     pub border_cost: f64,
+    /// The correction's third output sets the planner's dwell instead of
+    /// its power ([`ActionMode::ResidualDwell`]). Default false.
+    pub dwell: bool,
+    /// Weight of the total data in the fitness, >= 0: the fitness is
+    /// `f1_cumulative + data_weight * total_data - border_cost *
+    /// border_slots` (both bits), and above 0 a validated centre must also
+    /// collect at least the planner's data to qualify. Default 0.
+    pub data_weight: f64,
 }
 
 impl Default for EsConfig {
@@ -101,11 +109,23 @@ impl Default for EsConfig {
             validate_every: 10,
             validation_episodes: 50,
             border_cost: 0.0,
+            dwell: false,
+            data_weight: 0.0,
         }
     }
 }
 
 impl EsConfig {
+    /// How the run's blobs are flown: a residual of `rho`, with a learned
+    /// dwell under `dwell`.
+    pub fn action_mode(&self) -> ActionMode {
+        let rho = self.rho as f32;
+        match self.dwell {
+            false => ActionMode::Residual { rho },
+            true => ActionMode::ResidualDwell { rho },
+        }
+    }
+
     /// Checks every field; the error names it and its range.
     pub fn validate(&self) -> Result<(), EsError> {
         let bad =
@@ -136,6 +156,9 @@ impl EsConfig {
         }
         if !(self.border_cost >= 0.0 && self.border_cost.is_finite()) {
             return bad("border_cost", "finite and >= 0");
+        }
+        if !(self.data_weight >= 0.0 && self.data_weight.is_finite()) {
+            return bad("data_weight", "finite and >= 0");
         }
         Ok(())
     }
@@ -176,7 +199,7 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> EsError {
 }
 
 /// Checkpoint format version.
-const ES_CHECKPOINT_VERSION: u32 = 2;
+const ES_CHECKPOINT_VERSION: u32 = 3;
 
 /// Everything a run needs to go on, bit for bit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -200,7 +223,7 @@ pub struct EsState {
     validation_rows: Vec<String>,
     /// The planner's mean cumulative f1 and final Jain on the validation
     /// episodes (computed at the first validation).
-    planner_validation: Option<(f64, f64)>,
+    planner_validation: Option<(f64, f64, f64)>,
     /// The best qualifying centre: its iteration count, validation f1 and
     /// parameters.
     best: Option<(usize, f64, Vec<f32>)>,
@@ -215,6 +238,17 @@ pub struct Validation {
     pub jain: f64,
     /// Border slots, all episodes together.
     pub border_slots: u64,
+    /// Mean total data, bit.
+    pub data: f64,
+}
+
+impl Validation {
+    /// The fitness of these measures: mean cumulative f1, plus
+    /// `data_weight` times the mean data, less `border_cost` per border
+    /// slot and episode (`episodes` of them).
+    pub fn fitness(&self, episodes: usize, border_cost: f64, data_weight: f64) -> f64 {
+        self.f1 + data_weight * self.data - border_cost * self.border_slots as f64 / episodes as f64
+    }
 }
 
 /// `validation.csv`'s header.
@@ -223,18 +257,20 @@ pub const VALIDATION_HEADER: &str =
 
 /// The measures of `p` on `seeds`.
 pub fn validate(env: &mut Env, p: &mut dyn Policy, seeds: &[u64]) -> Validation {
-    let (mut f1, mut jain, mut border) = (0.0, 0.0, 0);
+    let (mut f1, mut jain, mut border, mut data) = (0.0, 0.0, 0, 0.0);
     for &s in seeds {
         let m = play_episode(env, p, s).expect("kernel and planner actions are finite");
         f1 += f64::from(m.f1_cumulative);
         jain += f64::from(m.final_jain);
         border += u64::from(m.border_slots);
+        data += f64::from(m.total_data_bits);
     }
     let n = seeds.len() as f64;
     Validation {
         f1: f1 / n,
         jain: jain / n,
         border_slots: border,
+        data: data / n,
     }
 }
 
@@ -270,23 +306,27 @@ fn normal(r: &mut Rng) -> f32 {
     (-2.0 * u1.ln()).sqrt() * (2.0 * std::f32::consts::PI * u2).cos()
 }
 
-/// Mean over `seeds` of `p`'s cumulative `f1` less `border_cost` per
-/// border slot (no upper bound scored).
-pub fn score(env: &mut Env, p: &mut dyn Policy, seeds: &[u64], border_cost: f64) -> f64 {
-    let v = validate(env, p, seeds);
-    v.f1 - border_cost * v.border_slots as f64 / seeds.len() as f64
+/// [`Validation::fitness`] of `p` over `seeds` (no upper bound scored).
+pub fn score(
+    env: &mut Env,
+    p: &mut dyn Policy,
+    seeds: &[u64],
+    border_cost: f64,
+    data_weight: f64,
+) -> f64 {
+    validate(env, p, seeds).fitness(seeds.len(), border_cost, data_weight)
 }
 
 /// The correction with parameters `params` as a kernel blob.
-fn blob(sc: &Scenario, net: &Mlp<f32>, params: &[f32], rho: f32) -> Result<Vec<u8>, ExportError> {
+fn blob(
+    sc: &Scenario,
+    net: &Mlp<f32>,
+    params: &[f32],
+    mode: ActionMode,
+) -> Result<Vec<u8>, ExportError> {
     let mut m = net.clone();
     m.params.copy_from_slice(params);
-    actor_blob(
-        &m,
-        sc.observation,
-        Head::Deterministic,
-        ActionMode::Residual { rho },
-    )
+    actor_blob(&m, sc.observation, Head::Deterministic, mode)
 }
 
 /// The correction with parameters `params`, flown through the kernel on
@@ -295,14 +335,14 @@ fn score_params(
     sc: &Scenario,
     net: &Mlp<f32>,
     params: &[f32],
-    rho: f32,
+    mode: ActionMode,
     seeds: &[u64],
-    border_cost: f64,
+    (border_cost, data_weight): (f64, f64),
 ) -> Result<f64, EsError> {
-    let b = blob(sc, net, params, rho)?;
+    let b = blob(sc, net, params, mode)?;
     let mut p = KernelPolicy::new(&b, sc)?;
     let mut env = Env::new(sc.clone())?;
-    Ok(score(&mut env, &mut p, seeds, border_cost))
+    Ok(score(&mut env, &mut p, seeds, border_cost, data_weight))
 }
 
 /// The ascent direction's estimate, before its `1 / (P sigma)`:
@@ -405,26 +445,25 @@ impl EsRun {
     }
 
     /// The centre as a weight blob (a residual blob: its header records
-    /// `rho`).
+    /// the mode and `rho`).
     pub fn policy_blob(&self) -> Result<Vec<u8>, EsError> {
-        let rho = self.st.config.rho as f32;
         Ok(blob(
             &self.st.scenario,
             &self.st.net,
             &self.st.net.params,
-            rho,
+            self.st.config.action_mode(),
         )?)
     }
 
     /// The best validated centre as a weight blob, once one qualified:
     /// its iteration count and the blob.
     pub fn best_blob(&self) -> Result<Option<(usize, Vec<u8>)>, EsError> {
-        let rho = self.st.config.rho as f32;
+        let mode = self.st.config.action_mode();
         match &self.st.best {
             None => Ok(None),
             Some((it, _, params)) => Ok(Some((
                 *it,
-                blob(&self.st.scenario, &self.st.net, params, rho)?,
+                blob(&self.st.scenario, &self.st.net, params, mode)?,
             ))),
         }
     }
@@ -458,20 +497,23 @@ impl EsRun {
             .map(|j| VALIDATION_SEED + j)
             .collect();
         let mut env = Env::new(sc.clone())?;
-        let (pf1, pjain) = match self.st.planner_validation {
+        let (pf1, pjain, pdata) = match self.st.planner_validation {
             Some(p) => p,
             None => {
                 let v = validate(&mut env, &mut Planner::default(), &seeds);
-                (v.f1, v.jain)
+                (v.f1, v.jain, v.data)
             }
         };
-        self.st.planner_validation = Some((pf1, pjain));
+        self.st.planner_validation = Some((pf1, pjain, pdata));
         let b = self.policy_blob()?;
         let v = validate(&mut env, &mut KernelPolicy::new(&b, &sc)?, &seeds);
-        let qualifies = v.jain >= pjain && v.border_slots == 0;
-        let better = self.st.best.as_ref().is_none_or(|(_, f1, _)| v.f1 > *f1);
+        let w = cfg.data_weight;
+        let qualifies = v.jain >= pjain && v.border_slots == 0 && (w == 0.0 || v.data >= pdata);
+        // ranked by f1 plus the data's weight (f1 alone by default)
+        let rank = v.f1 + w * v.data;
+        let better = self.st.best.as_ref().is_none_or(|(_, r, _)| rank > *r);
         if qualifies && better {
-            self.st.best = Some((done, v.f1, self.st.net.params.clone()));
+            self.st.best = Some((done, rank, self.st.net.params.clone()));
         }
         self.st.validation_rows.push(format!(
             "{done},{},{},{},{pf1},{pjain},{},{}",
@@ -490,8 +532,8 @@ impl EsRun {
         let cfg = self.st.config.clone();
         let sc = self.st.scenario.clone();
         let it = self.st.iteration;
-        let (rho, sigma, lr) = (cfg.rho as f32, cfg.sigma as f32, cfg.lr as f32);
-        let cost = cfg.border_cost;
+        let (mode, sigma, lr) = (cfg.action_mode(), cfg.sigma as f32, cfg.lr as f32);
+        let cost = (cfg.border_cost, cfg.data_weight);
         let k = cfg.episodes as u64;
         let pairs = cfg.population / 2;
         let n = self.st.net.params.len();
@@ -521,7 +563,7 @@ impl EsRun {
                     let (sc, seeds) = (&sc, &seeds);
                     s.spawn(move || {
                         for (c, out) in cs.iter().zip(ss.iter_mut()) {
-                            *out = score_params(sc, net, c, rho, seeds, cost)?;
+                            *out = score_params(sc, net, c, mode, seeds, cost)?;
                         }
                         Ok(())
                     })
@@ -547,9 +589,9 @@ impl EsRun {
             let vh = st.m2[i] / (1.0 - b2.powi(t));
             st.net.params[i] -= lr * mh / (vh.sqrt() + 1e-8);
         }
-        let centre = score_params(&sc, &st.net, &st.net.params, rho, &seeds, cost)?;
+        let centre = score_params(&sc, &st.net, &st.net.params, mode, &seeds, cost)?;
         let mut env = Env::new(sc.clone())?;
-        let planner = score(&mut env, &mut Planner::default(), &seeds, cost);
+        let planner = score(&mut env, &mut Planner::default(), &seeds, cost.0, cost.1);
         let lo = scores.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         st.rows.push(format!(
@@ -689,8 +731,8 @@ mod tests {
         let (_, sc) = tiny();
         let mut env = Env::new(sc).unwrap();
         let seeds = [3u64, 4];
-        let plain = score(&mut env, &mut East, &seeds, 0.0);
-        let costly = score(&mut env, &mut East, &seeds, 250.0);
+        let plain = score(&mut env, &mut East, &seeds, 0.0, 0.0);
+        let costly = score(&mut env, &mut East, &seeds, 250.0, 0.0);
         let border: f64 = seeds
             .iter()
             .map(|&s| f64::from(play_episode(&mut env, &mut East, s).unwrap().border_slots))
@@ -698,6 +740,29 @@ mod tests {
             / 2.0;
         assert!(border > 10.0, "{border}");
         assert!((plain - costly - 250.0 * border).abs() < 1e-6);
+        // the data's weight adds the mean data, bit for bit
+        let data: f64 = seeds
+            .iter()
+            .map(|&s| {
+                f64::from(
+                    play_episode(&mut env, &mut East, s)
+                        .unwrap()
+                        .total_data_bits,
+                )
+            })
+            .sum::<f64>()
+            / 2.0;
+        assert!(data > 0.0);
+        let weighted = score(&mut env, &mut East, &seeds, 250.0, 1.5);
+        assert!((weighted - costly - 1.5 * data).abs() < 1e-6);
+        let v = Validation {
+            f1: 10.0,
+            jain: 0.5,
+            border_slots: 4,
+            data: 100.0,
+        };
+        // 10 + 2 x 100 - 3 x 4 / 2
+        assert_eq!(v.fitness(2, 3.0, 2.0), 204.0);
     }
 
     #[test]
@@ -706,10 +771,16 @@ mod tests {
         let (cfg, sc) = tiny();
         let run = EsRun::new(cfg.clone(), sc.clone(), &tmp("start")).unwrap();
         let seeds = [7u64, 8, 9];
-        let es = score_params(&sc, &run.st.net, &run.st.net.params, 0.3, &seeds, 0.0).unwrap();
         let mut env = Env::new(sc.clone()).unwrap();
-        let planner = score(&mut env, &mut Planner::default(), &seeds, 0.0);
-        assert_eq!(es, planner);
+        let planner = score(&mut env, &mut Planner::default(), &seeds, 0.0, 1.0);
+        for mode in [
+            ActionMode::Residual { rho: 0.3 },
+            ActionMode::ResidualDwell { rho: 0.3 },
+        ] {
+            let params = &run.st.net.params;
+            let es = score_params(&sc, &run.st.net, params, mode, &seeds, (0.0, 1.0)).unwrap();
+            assert_eq!(es, planner, "{mode:?}");
+        }
     }
 
     #[test]
@@ -750,6 +821,22 @@ mod tests {
         let blob = std::fs::read(full.join("policy.bin")).unwrap();
         let k = KernelPolicy::new(&blob, &sc).unwrap();
         assert_eq!(k.rho(), Some(0.3));
+        // a run with a learned dwell writes its mode in the header
+        let dwell = EsConfig {
+            dwell: true,
+            iterations: 1,
+            ..cfg
+        };
+        assert_eq!(dwell.action_mode(), ActionMode::ResidualDwell { rho: 0.3 });
+        let mut d = EsRun::new(dwell, sc.clone(), &tmp("dwell")).unwrap();
+        d.iteration().unwrap();
+        let blob = d.policy_blob().unwrap();
+        let h = aerocharge_core::weights::Blob::read(&blob)
+            .unwrap()
+            .0
+            .header;
+        assert_eq!(h.action, ActionMode::ResidualDwell { rho: 0.3 });
+        assert_eq!(h.version, 3);
     }
 
     #[test]
@@ -783,6 +870,13 @@ mod tests {
     fn settings_are_refused_by_name() {
         let (cfg, sc) = tiny();
         for (c, field) in [
+            (
+                EsConfig {
+                    data_weight: -0.5,
+                    ..cfg.clone()
+                },
+                "data_weight",
+            ),
             (
                 EsConfig {
                     border_cost: -1.0,

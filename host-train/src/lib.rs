@@ -31,6 +31,7 @@ pub mod es;
 pub mod evaluate;
 pub mod experiment;
 pub mod export;
+pub mod layouts;
 pub mod nn;
 pub mod planner;
 pub mod plot;

@@ -30,7 +30,7 @@ impl Policy for ZeroResidual {
 
     fn act(&mut self, env: &Env) -> [f32; 3] {
         self.0.plan(env);
-        self.0.action([0.0; 3])
+        self.0.action(env, [0.0; 3])
     }
 }
 
@@ -53,11 +53,13 @@ mod tests {
             let planner = crate::evaluate::run_episode(&mut env, &mut Planner::default(), 3)
                 .unwrap()
                 .total_data_bits;
-            let mut zero = ZeroResidual(Residual::new(0.3, &s));
-            let residual = crate::evaluate::run_episode(&mut env, &mut zero, 3)
-                .unwrap()
-                .total_data_bits;
-            assert_eq!(planner, residual, "{motion:?}");
+            for r in [Residual::new(0.3, &s), Residual::with_dwell(0.3, &s)] {
+                let mut zero = ZeroResidual(r);
+                let residual = crate::evaluate::run_episode(&mut env, &mut zero, 3)
+                    .unwrap()
+                    .total_data_bits;
+                assert_eq!(planner, residual, "{motion:?}");
+            }
         }
     }
 
@@ -72,7 +74,8 @@ mod tests {
         r.reset(&env);
         while !env.is_done() {
             r.plan(&env);
-            env.step(r.action([1.0, 1.0, 0.0])).unwrap();
+            let a = r.action(&env, [1.0, 1.0, 0.0]);
+            env.step(a).unwrap();
         }
         assert_eq!(env.metrics().unserved_bls, 0, "{:?}", env.delivered());
     }

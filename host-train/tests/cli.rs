@@ -187,6 +187,71 @@ fn evaluate_writes_json_and_rejects_unknown_policy() {
 }
 
 #[test]
+fn evaluate_across_layouts_pairs_the_first_policy_with_the_others() {
+    let sc = tmp("layouts.toml", "slots = 30\n");
+    let json = tmp("layouts.json", "");
+    let out = aerocharge(&[
+        "evaluate",
+        "--scenario",
+        sc.to_str().unwrap(),
+        "--layouts",
+        "3",
+        "--layout-seed",
+        "77",
+        "--episodes",
+        "2",
+        "--policy",
+        "tour",
+        "hover",
+        "--out",
+        json.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        table.contains("tour vs hover on 3 layouts (placement seeds 77..), 2 episodes each"),
+        "{table}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let layouts = v["evaluations"][0]["layouts"].as_array().unwrap();
+    assert_eq!(layouts.len(), 3);
+    assert_eq!(layouts[2]["placement_seed"], 79);
+    let paired = v["paired_with_first"][0].as_array().unwrap();
+    let data = paired
+        .iter()
+        .find(|r| r["metric"] == "total_data_bits")
+        .unwrap();
+    assert_eq!(
+        data["better"].as_u64().unwrap() + data["worse"].as_u64().unwrap(),
+        3
+    );
+    // a scenario that lists its BLSs cannot be flown on other layouts
+    let fixed = tmp("fixed.toml", "n_sensors = 1\nsensors = [[10.0, 10.0]]\n");
+    fails_with(
+        &aerocharge(&[
+            "evaluate",
+            "--scenario",
+            fixed.to_str().unwrap(),
+            "--layouts",
+            "2",
+            "--policy",
+            "tour",
+        ]),
+        "remove `sensors`",
+    );
+    usage_error(
+        &aerocharge(&["evaluate", "--policy", "tour", "--layout-seed", "5"]),
+        "--layouts",
+        &[],
+    );
+}
+
+#[test]
 fn train_then_evaluate_through_the_kernel() {
     let sc = tmp("small.toml", "slots = 20\nn_sensors = 4\n");
     let dir = std::env::temp_dir().join(format!("aerocharge-cli-run-{}", std::process::id()));

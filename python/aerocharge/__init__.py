@@ -342,7 +342,10 @@ class Policy:
     the planner's action ``b`` (``obs_dim`` = the env's + 3) and ``act``
     returns ``clip(b + rho u, -1, 1)``. ``evaluate`` flies it with the
     planner, as the CLI, the firmware loop and the MAVLink bridge do, and
-    ``Pilot(policy, env)`` flies it step by step in an ``Env``.
+    ``Pilot(policy, env)`` flies it step by step in an ``Env``. A residual
+    with a learned dwell (``dwell`` is True) keeps the planner's power
+    (``act`` returns ``b``'s third value) and sets the planner's dwell with
+    its third output: only ``Pilot`` and ``evaluate`` fly that part.
     """
 
     def __init__(self, blob: bytes, name: str = "<blob>"):
@@ -389,6 +392,11 @@ class Policy:
     def rho(self) -> Optional[float]:
         """A residual blob's correction scale, else None."""
         return self._core.rho
+
+    @property
+    def dwell(self) -> bool:
+        """True for a residual whose third output sets the planner's dwell."""
+        return self._core.dwell
 
     @property
     def quantized(self) -> bool:

@@ -704,17 +704,19 @@ impl Policy {
     /// scratch, nothing decoded or allocated per call. The kernel refuses
     /// a wrong length or a non-finite value. For a residual blob the input
     /// ends with the planner's action `b` and the action is
-    /// `clip(b + rho u, -1, 1)`, as `aerocharge_core::residual` flies it.
+    /// `clip(b + rho u, -1, 1)` (with the planner's power under a learned
+    /// dwell, whose dwell only a `Pilot` can set), as
+    /// `aerocharge_core::residual::flown` flies it.
     fn act_row(&mut self, obs: &[f32]) -> Result<[f32; 3], KernelError> {
         let Policy { net, scratch, .. } = self;
         let k = net.borrow_dependent();
         let u = k.act(obs, scratch)?;
-        Ok(match k.header().action.rho() {
-            None => u,
-            Some(rho) => {
-                let b = &obs[obs.len() - 3..];
-                aerocharge_core::residual::correct([b[0], b[1], b[2]], rho, u)
+        let mode = k.header().action;
+        Ok(match obs.len().checked_sub(3).map(|at| &obs[at..]) {
+            Some(&[b0, b1, b2]) => {
+                aerocharge_core::residual::flown(mode, [b0, b1, b2], u).unwrap_or(u)
             }
+            _ => u,
         })
     }
 }
@@ -755,6 +757,16 @@ impl Policy {
     #[getter]
     fn rho(&self) -> Option<f32> {
         self.net.borrow_dependent().header().action.rho()
+    }
+
+    /// True for a residual whose third output sets the planner's dwell
+    /// (`ActionMode::ResidualDwell`).
+    #[getter]
+    fn dwell(&self) -> bool {
+        matches!(
+            self.net.borrow_dependent().header().action,
+            aerocharge_core::weights::ActionMode::ResidualDwell { .. }
+        )
     }
 
     /// Input length the blob reads (the observation, plus the planner's

@@ -52,6 +52,15 @@ pub struct EsArgs {
     /// Run directory.
     #[arg(long, required_unless_present = "resume")]
     out: Option<PathBuf>,
+    /// The correction's third output sets the planner's dwell (its leave
+    /// fraction times 4^u, 1/4 to 4) instead of correcting its power: a
+    /// format-version-3 blob (docs/learning.md, "Learned dwell")
+    #[arg(long)]
+    dwell: bool,
+    /// Weight of the total data in the fitness (f1 + w data - border cost);
+    /// above 0 a validated centre must also collect the planner's data [0]
+    #[arg(long)]
+    data_weight: Option<f64>,
     /// Continue the run in DIR from its checkpoint.
     #[arg(long, conflicts_with = "out")]
     resume: Option<PathBuf>,
@@ -75,6 +84,8 @@ pub fn es(a: EsArgs) -> Result<()> {
                 validate_every: a.validate_every.unwrap_or(d.validate_every),
                 validation_episodes: a.validation_episodes.unwrap_or(d.validation_episodes),
                 border_cost: a.border_cost.unwrap_or(d.border_cost),
+                dwell: a.dwell,
+                data_weight: a.data_weight.unwrap_or(d.data_weight),
             };
             (EsRun::new(cfg, load_scenario(&a.scenario)?, &dir)?, dir)
         }

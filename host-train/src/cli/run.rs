@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use aerocharge_train::{evaluate, export, scenario_file, trace, train};
+use aerocharge_train::{evaluate, export, layouts, scenario_file, trace, train};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
@@ -83,6 +83,15 @@ pub struct EvaluateArgs {
     /// Also write the first episode's per-slot CSV (the columns of `trace`).
     #[arg(long)]
     trace: Option<PathBuf>,
+    /// Fly this many layouts instead of the scenario's one: BLSs drawn from
+    /// placement seeds --layout-seed.., --episodes episodes on each; the
+    /// first policy is paired with each other one layout by layout.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    layouts: Option<u64>,
+    /// Placement seed of the first layout under --layouts (1 000 000..: the
+    /// project's any-layout evaluation range, apart from tuning and training).
+    #[arg(long, default_value_t = layouts::EVAL_LAYOUT_SEED, requires = "layouts")]
+    layout_seed: u64,
 }
 
 /// Evaluates one policy, or compares several on the same seeds.
@@ -92,6 +101,12 @@ pub fn evaluate(a: EvaluateArgs) -> Result<()> {
         bail!("--trace takes one --policy");
     }
     let episodes = a.episodes as usize;
+    if let Some(layouts) = a.layouts {
+        if a.trace.is_some() {
+            bail!("--trace flies one episode: not with --layouts");
+        }
+        return evaluate_layouts(&s, &a, layouts as usize, episodes);
+    }
     let mut all = Vec::new();
     for n in &a.policy {
         let blob = policy_blob(n)?;
@@ -121,6 +136,53 @@ pub fn evaluate(a: EvaluateArgs) -> Result<()> {
         (Some(path), [e]) => write_json(&path, e),
         (Some(path), _) => write_json(&path, &all),
         (None, _) => Ok(()),
+    }
+}
+
+/// `evaluate --layouts`: every policy across the same layouts, then the
+/// first paired with each other one.
+fn evaluate_layouts(
+    s: &aerocharge_core::Scenario,
+    a: &EvaluateArgs,
+    layouts: usize,
+    episodes: usize,
+) -> Result<()> {
+    let mut all = Vec::new();
+    for n in &a.policy {
+        let blob = policy_blob(n)?;
+        let mut p = load_policy(n, blob.as_deref(), s)?;
+        let bar = progress(layouts as u64, "layouts");
+        let plan = layouts::LayoutPlan {
+            layouts,
+            layout_seed: a.layout_seed,
+            episodes,
+            seed: a.seed,
+        };
+        all.push(layouts::evaluate_layouts(s, n, p.as_mut(), plan, || {
+            bar.inc(1)
+        })?);
+        bar.finish_and_clear();
+    }
+    let mut text = String::new();
+    let mut pairs = Vec::new();
+    for (i, e) in all.iter().enumerate() {
+        match all.first().filter(|_| i > 0) {
+            Some(first) => {
+                let rows = layouts::paired(first, e).context("same layouts and seeds")?;
+                text += &layouts::paired_table(first, e, &rows);
+                pairs.push(rows);
+            }
+            None if all.len() == 1 => text += &e.table(),
+            None => {}
+        }
+    }
+    emit(&text)?;
+    match &a.out {
+        Some(path) => write_json(
+            path,
+            &serde_json::json!({ "evaluations": all, "paired_with_first": pairs }),
+        ),
+        None => Ok(()),
     }
 }
 

@@ -313,7 +313,8 @@ impl Trainer {
             };
             acc.saturated += a[..2].iter().filter(|x| x.abs() > SATURATED).count() as u32;
             // `a` is what the actor learns (a correction under `residual`)
-            let flown = self.residual.as_ref().map_or(a, |r| r.action(a));
+            let env = &self.env;
+            let flown = self.residual.as_mut().map_or(a, |r| r.action(env, a));
             let out = self
                 .env
                 .step(flown)
