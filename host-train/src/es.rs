@@ -6,7 +6,9 @@
 //! critic; `docs/learning.md`, "Residual on the planner".
 //!
 //! The correction ([`crate::residual`]) is a small MLP `od + 3 -> H -> 3`
-//! (ReLU, then `tanh`: the kernel's deterministic head) whose output layer
+//! (`od + 3 + 4 -> H -> 3` under a learned dwell, which also reads the
+//! planner's context; ReLU, then `tanh`: the kernel's deterministic head)
+//! whose output layer
 //! starts at 0, so iteration 0 flies the planner exactly. Iteration `i`:
 //!
 //! 1. draws `P / 2` noise vectors `eps_j ~ N(0, I)` and scores the `P`
@@ -379,7 +381,9 @@ impl EsRun {
         Env::new(scenario.clone())?;
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         let mut r = rng::seeded(config.seed);
-        let od = scenario.observation_len() + 3;
+        // the observation, the planner's action (and its context under a
+        // learned dwell)
+        let od = scenario.observation_len() + config.action_mode().extra_inputs();
         let mut net = Mlp::<f32>::new(&[od, config.hidden, 3], &[false], 0.0, &mut r);
         // the output layer (weights, then biases) starts at 0: the planner
         let out_start = (od + 1) * config.hidden;
@@ -769,16 +773,17 @@ mod tests {
     fn the_start_flies_the_planner_exactly() {
         // output layer 0: the correction is tanh(0) = 0 everywhere
         let (cfg, sc) = tiny();
-        let run = EsRun::new(cfg.clone(), sc.clone(), &tmp("start")).unwrap();
         let seeds = [7u64, 8, 9];
         let mut env = Env::new(sc.clone()).unwrap();
         let planner = score(&mut env, &mut Planner::default(), &seeds, 0.0, 1.0);
-        for mode in [
-            ActionMode::Residual { rho: 0.3 },
-            ActionMode::ResidualDwell { rho: 0.3 },
-        ] {
-            let params = &run.st.net.params;
-            let es = score_params(&sc, &run.st.net, params, mode, &seeds, (0.0, 1.0)).unwrap();
+        for dwell in [false, true] {
+            let cfg = EsConfig {
+                dwell,
+                ..cfg.clone()
+            };
+            let run = EsRun::new(cfg.clone(), sc.clone(), &tmp("start")).unwrap();
+            let (net, mode) = (&run.st.net, cfg.action_mode());
+            let es = score_params(&sc, net, &net.params, mode, &seeds, (0.0, 1.0)).unwrap();
             assert_eq!(es, planner, "{mode:?}");
         }
     }

@@ -1,6 +1,6 @@
-//! The residual corrections of docs/learning.md ("Residual on the planner")
-//! give the numbers docs/results/residual/evaluate-{ideal,copter}.txt
-//! reports, and beat the planner on the same 100 evaluation episodes.
+//! The residual corrections of docs/learning.md ("Residual on the planner",
+//! "Learned dwell") give the numbers their committed tables report, and
+//! beat the planner where those say they do.
 
 use std::path::PathBuf;
 
@@ -110,4 +110,75 @@ fn the_shipped_default_meets_every_part_3_target_under_copter_motion() {
         assert!(f2(&ours) <= 1.05 * f2(b), "f2 against {}", b.policy);
     }
     assert_eq!(stat(&ours, Metric::BorderSlots).mean, 0.0);
+}
+
+#[test]
+fn the_shipped_any_layout_policy_gives_its_layout_table_and_what_it_does_and_does_not_meet() {
+    // policies/any-layout.bin (the learned-dwell residual) on the first 100
+    // evaluation layouts, 10 episodes each, against the planner, layout by
+    // layout: the numbers of policies/any-layout-layouts.txt, and the part
+    // of issue 20's part 4 that table shows met (docs/learning.md, "Learned
+    // dwell": the rest is not)
+    use aerocharge_train::layouts::{evaluate_layouts, paired, LayoutPlan, EVAL_LAYOUT_SEED};
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let sc = aerocharge_train::scenario_file::load(Some(
+        &root.join("policies/any-layout-scenario.toml"),
+    ))
+    .unwrap();
+    let blob = std::fs::read(root.join("policies/any-layout.bin")).unwrap();
+    let header = aerocharge_core::weights::Blob::read(&blob)
+        .unwrap()
+        .0
+        .header;
+    assert_eq!(
+        header.action,
+        aerocharge_core::weights::ActionMode::ResidualDwell { rho: 0.3 }
+    );
+    let plan = LayoutPlan {
+        layouts: 100,
+        layout_seed: EVAL_LAYOUT_SEED,
+        episodes: 10,
+        seed: 0,
+    };
+    let mut p = KernelPolicy::new(&blob, &sc).unwrap();
+    let ours = evaluate_layouts(&sc, "any-layout", &mut p, plan, || {}).unwrap();
+    assert_eq!(p.refused, 0);
+    let planner = evaluate_layouts(&sc, "planner", &mut Planner::default(), plan, || {}).unwrap();
+    let rows = paired(&ours, &planner).unwrap();
+    let text = std::fs::read_to_string(root.join("policies/any-layout-layouts.txt")).unwrap();
+    let row = |m: Metric| rows.iter().find(|r| r.metric == m).unwrap();
+    for m in [
+        Metric::F1Cumulative,
+        Metric::TotalDataBits,
+        Metric::FinalJain,
+        Metric::F2,
+    ] {
+        // the first block's row: metric, ours +- ci, planner's +- ci, diff +- ci, better, worse
+        let cols: Vec<&str> = text
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(m.name()))
+            .unwrap()
+            .split_whitespace()
+            .collect();
+        let want: f64 = cols[7].parse().unwrap();
+        let got = row(m).diff.mean;
+        assert!(
+            (got - want).abs() <= 1e-6 * want.abs() + 1e-3,
+            "{}: {got} against the committed {want}",
+            m.name()
+        );
+        assert_eq!(row(m).better.to_string(), cols[10], "{}", m.name());
+    }
+    // met: cumulative f1 above the planner's, the paired interval above 0;
+    // final Jain no lower; less energy; never on the border
+    let f1 = row(Metric::F1Cumulative);
+    assert!(f1.diff.mean - f1.diff.ci95 > 0.0);
+    assert!(row(Metric::FinalJain).diff.mean >= 0.0);
+    assert!(row(Metric::F2).diff.mean < 0.0);
+    let border = ours
+        .summary
+        .iter()
+        .find(|s| s.metric == Metric::BorderSlots)
+        .unwrap();
+    assert_eq!(border.summary.max, 0.0);
 }

@@ -169,8 +169,10 @@ def test_evaluate_refuses_bad_arguments():
         ("docs/results/operator-bc", "scenario-log-utility-copter.toml", "evaluate-copter-log-utility.txt", 0),
         # the shipped operator policies, as policies/README.md gives them
         ("policies", "default.toml", "default-evaluate.txt", 0),
-        # on 100 unseen layouts
+        # on 100 unseen layouts: the learned-dwell residual, and the SAC + BC
+        # policy it replaced
         ("policies", "any-layout-scenario.toml", "any-layout-evaluate.txt", 5_000_000_000),
+        ("docs/results/operator-any-layout", "any-layout-sac-bc-scenario.toml", "any-layout-sac-bc-evaluate.txt", 5_000_000_000),
     ],
 )
 def test_the_behaviour_cloned_operator_policies_give_the_documented_numbers(root, d, scenario, table, seed):
@@ -282,3 +284,40 @@ def test_a_pilot_refuses_misuse_by_name(root):
         aerocharge.Pilot(p, "not an env")
     with pytest.raises(ValueError, match="allowed an aerocharge.Policy"):
         aerocharge.Pilot(blob, env)
+
+
+DWELL = ("policies/any-layout.bin", "policies/any-layout.toml")
+
+
+def test_a_learned_dwell_keeps_the_planners_power_and_a_pilot_flies_it_as_evaluate(cli, root, tmp_path, monkeypatch):
+    # weight format 3: a residual whose third output sets the planner's
+    # dwell; `act` corrects the move only, `Pilot` and `evaluate` also fly
+    # the dwell, exactly as the CLI does
+    monkeypatch.chdir(root)
+    blob, scenario = DWELL
+    p = aerocharge.Policy.load(blob, scenario)
+    assert p.dwell and p.rho == pytest.approx(0.3)
+    assert not aerocharge.Policy.load("policies/default.bin").dwell
+    r = np.random.default_rng(1)
+    obs = r.uniform(0, 1, (16, p.obs_dim)).astype(np.float32)
+    obs[:, -3:] = r.uniform(-1, 1, (16, 3))
+    got = p.act(obs)
+    b = obs[:, -3:]
+    np.testing.assert_array_equal(got[:, 2], b[:, 2])
+    assert np.all(np.abs(got[:, :2] - b[:, :2]) <= 0.3 + 1e-6)
+    assert np.abs(got[:, :2] - b[:, :2]).max() > 1e-3
+    want = _cli_eval(cli, root, blob, 5, scenario, tmp_path)
+    assert aerocharge.evaluate(p, episodes=5, scenario=scenario) == want
+    env = aerocharge.Env(scenario)
+    pilot = aerocharge.Pilot(p, env)
+    for seed in range(2):
+        env.reset(seed=seed)
+        pilot.reset()
+        truncated = False
+        while not truncated:
+            _, _, _, truncated, info = env.step(pilot.act())
+        ep = info["episode"]
+        w = want["episodes"][seed]
+        for k in ("f1_cumulative", "total_data_bits", "final_jain", "border_slots"):
+            assert np.float32(ep[k]) == np.float32(w[k]), (seed, k)
+    assert pilot.refused == 0
