@@ -87,7 +87,7 @@ impl Default for PlannerConfig {
     }
 }
 
-/// The planner; see the module docs. 136 bytes, no heap: `reset` plans the
+/// The planner; see the module docs. 136 bytes on a 64-bit host, no heap: `reset` plans the
 /// route into a fixed array of [`N_MAX`] indices.
 #[derive(Clone, Debug, Default)]
 pub struct Planner {
@@ -515,5 +515,11 @@ mod tests {
         // the optimum here is the convex hull order
         let opt = brute_force(&points);
         assert!((cycle_length(&points, &order) - opt).abs() < 1e-2);
+    }
+
+    #[test]
+    #[cfg(target_pointer_width = "64")]
+    fn the_planner_is_as_small_as_its_docs_say() {
+        assert_eq!(core::mem::size_of::<Planner>(), 136);
     }
 }

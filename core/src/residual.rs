@@ -200,7 +200,9 @@ pub fn fence(env: &Env, b: [f32; ACTION_DIM], a: [f32; ACTION_DIM]) -> [f32; ACT
     for k in 0..2 {
         let lo = ((FENCE_MARGIN_M - p[k]) * inv_step).min(b[k]);
         let hi = ((size[k] - FENCE_MARGIN_M - p[k]) * inv_step).max(b[k]);
-        out[k] = a[k].clamp(lo, hi);
+        // max then min, not clamp: never a panic, even on an area narrower
+        // than the two margins (where hi < lo, and hi wins)
+        out[k] = a[k].max(lo).min(hi);
     }
     out
 }

@@ -54,6 +54,8 @@ pub const MAGIC: [u8; 4] = *b"ACPW";
 pub const FORMAT_VERSION: u16 = 3;
 /// The version that holds [`ActionMode::Residual`].
 pub const RESIDUAL_VERSION: u16 = 2;
+/// The version that holds [`ActionMode::ResidualDwell`].
+pub const DWELL_VERSION: u16 = 3;
 /// The oldest format version this kernel reads (and writes for an
 /// [`ActionMode::Absolute`] policy).
 pub const OLDEST_VERSION: u16 = 1;
@@ -120,7 +122,7 @@ impl ActionMode {
         match self {
             ActionMode::Absolute => OLDEST_VERSION,
             ActionMode::Residual { .. } => RESIDUAL_VERSION,
-            ActionMode::ResidualDwell { .. } => 3,
+            ActionMode::ResidualDwell { .. } => DWELL_VERSION,
         }
     }
 
@@ -621,7 +623,7 @@ pub(crate) mod tests {
     pub(crate) fn small_dwell() -> (Header, std::vec::Vec<u8>) {
         let (h, p) = small();
         let h = Header {
-            version: 3,
+            version: DWELL_VERSION,
             action: ActionMode::ResidualDwell { rho: 0.25 },
             ..h
         };

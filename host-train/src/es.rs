@@ -6,10 +6,10 @@
 //! critic; `docs/learning.md`, "Residual on the planner".
 //!
 //! The correction ([`crate::residual`]) is a small MLP `od + 3 -> H -> 3`
-//! (`od + 3 + 4 -> H -> 3` under a learned dwell, which also reads the
-//! planner's context; ReLU, then `tanh`: the kernel's deterministic head)
-//! whose output layer
-//! starts at 0, so iteration 0 flies the planner exactly. Iteration `i`:
+//! (ReLU, then `tanh`: the kernel's deterministic head) whose output layer
+//! starts at 0, so iteration 0 flies the planner exactly; under `dwell` its
+//! third output sets the planner's dwell ([`ActionMode::ResidualDwell`]).
+//! Iteration `i`:
 //!
 //! 1. draws `P / 2` noise vectors `eps_j ~ N(0, I)` and scores the `P`
 //!    antithetic candidates `theta +- sigma eps_j` on the same `K` training
@@ -26,11 +26,13 @@
 //! Every `validate_every` iterations the centre is also flown on
 //! `validation_episodes` episodes of their own (seeds [`VALIDATION_SEED`]..,
 //! apart from the training and the evaluation seeds) beside the planner:
-//! the centre with the highest cumulative `f1` among those whose mean final
-//! Jain is at least the planner's and that never touched the border there
-//! is kept as `policy-best.bin` (model selection on the operator's
-//! constraints, never on the evaluation seeds; it changes nothing of the
-//! run itself).
+//! the centre with the highest cumulative `f1` (plus `data_weight` times
+//! the data) among those whose mean final Jain is at least the planner's,
+//! that never touched the border there and, with a `data_weight`, that
+//! collected at least the planner's data is kept as `policy-best.bin`
+//! (model selection on the operator's constraints, never on the evaluation
+//! seeds; it changes nothing of the run itself). The scores of step 1 are
+//! the same fitness, less `border_cost` per border slot.
 //!
 //! The candidates are scored on all cores; the result does not depend on
 //! their number. `DIR/` holds `config.toml`, `es.csv`, `validation.csv`,
@@ -226,8 +228,8 @@ pub struct EsState {
     /// The planner's mean cumulative f1 and final Jain on the validation
     /// episodes (computed at the first validation).
     planner_validation: Option<(f64, f64, f64)>,
-    /// The best qualifying centre: its iteration count, validation f1 and
-    /// parameters.
+    /// The best qualifying centre: its iteration count, validation rank
+    /// (f1 plus `data_weight` times the data) and parameters.
     best: Option<(usize, f64, Vec<f32>)>,
 }
 
@@ -381,8 +383,8 @@ impl EsRun {
         Env::new(scenario.clone())?;
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         let mut r = rng::seeded(config.seed);
-        // the observation, the planner's action (and its context under a
-        // learned dwell)
+        // the observation and what the action mode appends (the planner's
+        // action)
         let od = scenario.observation_len() + config.action_mode().extra_inputs();
         let mut net = Mlp::<f32>::new(&[od, config.hidden, 3], &[false], 0.0, &mut r);
         // the output layer (weights, then biases) starts at 0: the planner

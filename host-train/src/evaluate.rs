@@ -108,33 +108,37 @@ impl Evaluation {
 
     /// A plain-text table: metric, mean, 95 % CI half-width, std, min, max.
     pub fn table(&self) -> String {
-        let mut out = format!(
-            "policy {} over {} episodes (seeds {}..{})\n{:<20} {:>14} {:>12} {:>12} {:>14} {:>14}\n",
+        let title = format!(
+            "policy {} over {} episodes (seeds {}..{})",
             self.policy,
             self.episodes.len(),
             self.seed,
             self.seed + self.episodes.len() as u64,
-            "metric",
-            "mean",
-            "+-95% CI",
-            "std",
-            "min",
-            "max"
         );
-        for m in &self.summary {
-            let s = &m.summary;
-            out += &format!(
-                "{:<20} {:>14.4} {:>12.4} {:>12.4} {:>14.4} {:>14.4}\n",
-                m.metric.name(),
-                s.mean,
-                s.ci95,
-                s.std,
-                s.min,
-                s.max
-            );
-        }
-        out
+        summary_table(&title, &self.summary)
     }
+}
+
+/// `title`, then one line per summary: metric, mean, 95 % CI half-width,
+/// std, min, max.
+pub fn summary_table(title: &str, summary: &[MetricSummary]) -> String {
+    let mut out = format!(
+        "{title}\n{:<20} {:>14} {:>12} {:>12} {:>14} {:>14}\n",
+        "metric", "mean", "+-95% CI", "std", "min", "max"
+    );
+    for m in summary {
+        let s = &m.summary;
+        out += &format!(
+            "{:<20} {:>14.4} {:>12.4} {:>12.4} {:>14.4} {:>14.4}\n",
+            m.metric.name(),
+            s.mean,
+            s.ci95,
+            s.std,
+            s.min,
+            s.max
+        );
+    }
+    out
 }
 
 /// Several evaluations on the same seeds as one table: metric, then each

@@ -78,34 +78,16 @@ impl LayoutEvaluation {
     /// A plain-text table of the layout means: metric, mean, 95 % CI
     /// half-width, std, min, max over layouts.
     pub fn table(&self) -> String {
-        let mut out = format!(
+        let title = format!(
             "policy {} on {} layouts (placement seeds {}..), {} episodes each (seeds {}..): \
-             layout means\n{:<20} {:>14} {:>12} {:>12} {:>14} {:>14}\n",
+             layout means",
             self.policy,
             self.layouts.len(),
             self.layout_seed,
             self.episodes_per_layout,
             self.seed,
-            "metric",
-            "mean",
-            "+-95% CI",
-            "std",
-            "min",
-            "max"
         );
-        for m in &self.summary {
-            let s = &m.summary;
-            out += &format!(
-                "{:<20} {:>14.4} {:>12.4} {:>12.4} {:>14.4} {:>14.4}\n",
-                m.metric.name(),
-                s.mean,
-                s.ci95,
-                s.std,
-                s.min,
-                s.max
-            );
-        }
-        out
+        crate::evaluate::summary_table(&title, &self.summary)
     }
 }
 

@@ -243,6 +243,16 @@ def test_act_on_a_residual_input_is_the_clipped_correction(root):
         np.testing.assert_array_equal(p.act(obs[i]), got[i])
 
 
+def _fly(env, pilot, seed):
+    """One episode of `pilot` in `env` from `seed`: the episode's measures."""
+    env.reset(seed=seed)
+    pilot.reset()
+    truncated = False
+    while not truncated:
+        _, _, _, truncated, info = env.step(pilot.act())
+    return info["episode"]
+
+
 def test_a_pilot_flies_the_residual_step_by_step_as_evaluate_does(root):
     blob, scenario = RESIDUAL
     p = aerocharge.Policy.load(root / blob)
@@ -251,12 +261,7 @@ def test_a_pilot_flies_the_residual_step_by_step_as_evaluate_does(root):
     assert pilot.rho == pytest.approx(0.3)
     want = aerocharge.evaluate(p, episodes=3, scenario=root / scenario)["episodes"]
     for seed in range(3):
-        env.reset(seed=seed)
-        pilot.reset()
-        truncated = False
-        while not truncated:
-            _, _, _, truncated, info = env.step(pilot.act())
-        ep = info["episode"]
+        ep = _fly(env, pilot, seed)
         w = want[seed]["metrics"] if "metrics" in want[seed] else want[seed]
         for k in ("f1_cumulative", "total_data_bits", "final_jain", "border_slots"):
             assert np.float32(ep[k]) == np.float32(w[k]), (seed, k)
@@ -311,12 +316,7 @@ def test_a_learned_dwell_keeps_the_planners_power_and_a_pilot_flies_it_as_evalua
     env = aerocharge.Env(scenario)
     pilot = aerocharge.Pilot(p, env)
     for seed in range(2):
-        env.reset(seed=seed)
-        pilot.reset()
-        truncated = False
-        while not truncated:
-            _, _, _, truncated, info = env.step(pilot.act())
-        ep = info["episode"]
+        ep = _fly(env, pilot, seed)
         w = want["episodes"][seed]
         for k in ("f1_cumulative", "total_data_bits", "final_jain", "border_slots"):
             assert np.float32(ep[k]) == np.float32(w[k]), (seed, k)
