@@ -505,6 +505,17 @@ mod tests {
         env.step(a).unwrap();
         assert!(!env.last_slot().border_hit);
         assert!(env.position()[0] > 0.0);
+        // an area narrower than the two margins: no panic; no room for a
+        // correction, the planner's own move (here: hold) is what flies
+        let narrow = Scenario {
+            area_width_m: 0.015,
+            uav_start_m: [0.007, 200.0],
+            ..Scenario::default()
+        };
+        let mut env = Env::new(narrow).unwrap();
+        env.reset(0);
+        let a = fence(&env, [0.0, 0.0, 1.0], [1.0, 0.0, 1.0]);
+        assert_eq!(a[0], 0.0);
     }
 
     #[test]
