@@ -269,7 +269,9 @@ impl<'a> Pilot<'a> {
     /// `obs` (at least [`Pilot::input_len`] values), `infer` runs the kernel
     /// on it (the caller picks the math and may time it), and the output is
     /// flown as the header says. Never panics: a refused observation, a
-    /// kernel error or a non-finite output flies the fallback, and says so.
+    /// kernel error or a non-finite output flies the fallback, and says so
+    /// (under a learned dwell the planner then keeps the leave scale the
+    /// last flown output set).
     pub fn decide(
         &mut self,
         env: &Env,
