@@ -184,6 +184,9 @@ def test_the_behaviour_cloned_operator_policies_give_the_documented_numbers(root
     d = root / d
     scenario = d / scenario
     lines = (d / table).read_text().splitlines()
+    # `evaluate` now titles its table ("100 episodes, seeds S..: A vs B");
+    # the tables committed before it start at the header
+    lines = lines[next(i for i, line in enumerate(lines) if line.startswith("metric ")) :]
     names = lines[0].split()[1:]
     want = {}
     for line in lines[1:]:
