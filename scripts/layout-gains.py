@@ -61,14 +61,16 @@ def main():
     a, b = ev[0], ev[1]
     print(f"{a['policy']} against {b['policy']}: {len(a['layouts'])} layouts, "
           f"{a['episodes_per_layout']} episodes each")
+    # every key in force, as `aerocharge scenario` prints them: the same for
+    # every layout
+    text = aerocharge.Env(scenario).scenario
+    keys = dict(line.split(" = ", 1) for line in text.splitlines() if " = " in line)
+    start = np.array(json.loads(keys["uav_start_m"]))
+    d_max = float(keys["d_max_m"])
     rows = []
     for la, lb in zip(a["layouts"], b["layouts"]):
         env = aerocharge.Env(scenario, redraw_sensors=False, placement_seed=la["placement_seed"])
         env.reset(seed=0)
-        # every key in force, as `aerocharge scenario` prints them
-        keys = dict(line.split(" = ", 1) for line in env.scenario.splitlines() if " = " in line)
-        start = np.array(json.loads(keys["uav_start_m"]))
-        d_max = float(keys["d_max_m"])
         xy = np.array(env._core.sensors())
         row = {
             "df1": mean_of(la, "f1_cumulative") - mean_of(lb, "f1_cumulative"),
