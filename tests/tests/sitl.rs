@@ -809,15 +809,15 @@ fn the_copter_flight_agrees_with_evaluate_under_copter_motion() {
         "the bridge's own score: {}",
         aerocharge_train::evaluate::measures_line(&own)
     );
-    // 0.02-0.8 % apart here (the bridge closes each slot at its own clock
-    // with the last 20 Hz sample carried forward; the vehicle at the exact
-    // instant); 0.01-0.3 % on the shipped policy's flights. A CI rehearsal
-    // (2026-12-21, a loaded host) once gave 4.5 %: the vehicle scored 4.6 %
-    // below `evaluate`, the bridge's own score 0.3 % below it, on a
-    // zig-zag whose f1 is small. The bound is the 5 % that the flight
-    // itself is held to against `evaluate` below.
+    // 0.1-1.4 % apart here, idle or loaded (the bridge closes each slot at
+    // its own clock with the last 20 Hz sample carried forward; the vehicle
+    // at the exact instant). A CI rehearsal (2026-12-21) once gave 4.5 %,
+    // the vehicle 4.6 % off `evaluate`: host stalls were counted per clock
+    // then, and a thread held off the CPU froze its side's clock alone
+    // (docs/mavlink.md, "Time"). Both sides now count stalls on the
+    // process's one time base.
     assert!(
-        (own.f1 - flown).abs() <= 0.05 * flown,
+        (own.f1 - flown).abs() <= 0.025 * flown,
         "the bridge's f1 {} vs the vehicle's {flown} (late slots {}, host stalls froze {:.3} s)",
         own.f1,
         r.late_slots,
