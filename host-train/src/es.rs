@@ -97,6 +97,14 @@ pub struct EsConfig {
     /// border_slots` (both bits), and above 0 a validated centre must also
     /// collect at least the planner's data to qualify. Default 0.
     pub data_weight: f64,
+    /// Above 0, a candidate's score is a soft share of its episodes won
+    /// against the planner: the mean over the iteration's episodes of
+    /// `tanh((F_e - F_e^planner) / win_scale)`, `F_e` the episode's fitness
+    /// above (bits). It weighs the episodes where the candidate is close to
+    /// or behind the planner and saturates the large wins; a large scale
+    /// ranks as the mean does. Validation is unchanged. Default 0 (the
+    /// mean fitness).
+    pub win_scale: f64,
 }
 
 impl Default for EsConfig {
@@ -115,6 +123,7 @@ impl Default for EsConfig {
             border_cost: 0.0,
             dwell: false,
             data_weight: 0.0,
+            win_scale: 0.0,
         }
     }
 }
@@ -164,6 +173,9 @@ impl EsConfig {
         if !(self.data_weight >= 0.0 && self.data_weight.is_finite()) {
             return bad("data_weight", "finite and >= 0");
         }
+        if !(self.win_scale >= 0.0 && self.win_scale.is_finite()) {
+            return bad("win_scale", "finite and >= 0");
+        }
         Ok(())
     }
 }
@@ -203,7 +215,7 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> EsError {
 }
 
 /// Checkpoint format version.
-const ES_CHECKPOINT_VERSION: u32 = 3;
+const ES_CHECKPOINT_VERSION: u32 = 4;
 
 /// Everything a run needs to go on, bit for bit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -288,7 +300,8 @@ pub struct IterationLog {
     pub centre: f64,
     /// The planner's on the same episodes.
     pub planner: f64,
-    /// The lowest and highest candidate scores.
+    /// The lowest and highest candidate scores (mean fitness, or the soft
+    /// share won under [`EsConfig::win_scale`]).
     pub candidates: (f64, f64),
 }
 
@@ -321,6 +334,41 @@ pub fn score(
     validate(env, p, seeds).fitness(seeds.len(), border_cost, data_weight)
 }
 
+/// The fitness of `p` on each of `seeds` ([`Validation::fitness`] of one
+/// episode).
+pub fn episode_scores(
+    env: &mut Env,
+    p: &mut dyn Policy,
+    seeds: &[u64],
+    border_cost: f64,
+    data_weight: f64,
+) -> Vec<f64> {
+    seeds
+        .iter()
+        .map(|&s| score(env, p, &[s], border_cost, data_weight))
+        .collect()
+}
+
+/// The soft share of episodes won of [`EsConfig::win_scale`]: the mean of
+/// `tanh((mine_e - theirs_e) / scale)`.
+pub fn soft_wins(mine: &[f64], theirs: &[f64], scale: f64) -> f64 {
+    assert_eq!(mine.len(), theirs.len(), "one score per episode each");
+    let sum: f64 = mine
+        .iter()
+        .zip(theirs)
+        .map(|(a, b)| ((a - b) / scale).tanh())
+        .sum();
+    sum / mine.len().max(1) as f64
+}
+
+/// How a candidate is scored: its mean fitness, or its soft share of
+/// episodes won against the planner's per-episode fitness.
+#[derive(Clone, Copy)]
+enum Scoring<'a> {
+    Mean,
+    Wins { planner: &'a [f64], scale: f64 },
+}
+
 /// The correction with parameters `params` as a kernel blob.
 fn blob(
     sc: &Scenario,
@@ -342,11 +390,18 @@ fn score_params(
     mode: ActionMode,
     seeds: &[u64],
     (border_cost, data_weight): (f64, f64),
+    scoring: Scoring,
 ) -> Result<f64, EsError> {
     let b = blob(sc, net, params, mode)?;
     let mut p = KernelPolicy::new(&b, sc)?;
     let mut env = Env::new(sc.clone())?;
-    Ok(score(&mut env, &mut p, seeds, border_cost, data_weight))
+    Ok(match scoring {
+        Scoring::Mean => score(&mut env, &mut p, seeds, border_cost, data_weight),
+        Scoring::Wins { planner, scale } => {
+            let mine = episode_scores(&mut env, &mut p, seeds, border_cost, data_weight);
+            soft_wins(&mine, planner, scale)
+        }
+    })
 }
 
 /// The ascent direction's estimate, before its `1 / (P sigma)`:
@@ -548,6 +603,20 @@ impl EsRun {
             .map(|_| (0..n).map(|_| normal(&mut self.st.rng)).collect())
             .collect();
         let theta = self.st.net.params.clone();
+        // under win_scale, the planner's per-episode fitness, once
+        let planner_episodes = if cfg.win_scale > 0.0 {
+            let mut env = Env::new(sc.clone())?;
+            episode_scores(&mut env, &mut Planner::default(), &seeds, cost.0, cost.1)
+        } else {
+            Vec::new()
+        };
+        let scoring = match cfg.win_scale > 0.0 {
+            false => Scoring::Mean,
+            true => Scoring::Wins {
+                planner: &planner_episodes,
+                scale: cfg.win_scale,
+            },
+        };
         let cands: Vec<Vec<f32>> = eps
             .iter()
             .flat_map(|e| {
@@ -569,7 +638,7 @@ impl EsRun {
                     let (sc, seeds) = (&sc, &seeds);
                     s.spawn(move || {
                         for (c, out) in cs.iter().zip(ss.iter_mut()) {
-                            *out = score_params(sc, net, c, mode, seeds, cost)?;
+                            *out = score_params(sc, net, c, mode, seeds, cost, scoring)?;
                         }
                         Ok(())
                     })
@@ -595,7 +664,16 @@ impl EsRun {
             let vh = st.m2[i] / (1.0 - b2.powi(t));
             st.net.params[i] -= lr * mh / (vh.sqrt() + 1e-8);
         }
-        let centre = score_params(&sc, &st.net, &st.net.params, mode, &seeds, cost)?;
+        // the log keeps the mean fitness, whatever the candidates' scoring
+        let centre = score_params(
+            &sc,
+            &st.net,
+            &st.net.params,
+            mode,
+            &seeds,
+            cost,
+            Scoring::Mean,
+        )?;
         let mut env = Env::new(sc.clone())?;
         let planner = score(&mut env, &mut Planner::default(), &seeds, cost.0, cost.1);
         let lo = scores.iter().copied().fold(f64::INFINITY, f64::min);
@@ -785,7 +863,16 @@ mod tests {
             };
             let run = EsRun::new(cfg.clone(), sc.clone(), &tmp("start")).unwrap();
             let (net, mode) = (&run.st.net, cfg.action_mode());
-            let es = score_params(&sc, net, &net.params, mode, &seeds, (0.0, 1.0)).unwrap();
+            let es = score_params(
+                &sc,
+                net,
+                &net.params,
+                mode,
+                &seeds,
+                (0.0, 1.0),
+                Scoring::Mean,
+            )
+            .unwrap();
             assert_eq!(es, planner, "{mode:?}");
         }
     }
@@ -844,6 +931,66 @@ mod tests {
             .header;
         assert_eq!(h.action, ActionMode::ResidualDwell { rho: 0.3 });
         assert_eq!(h.version, 3);
+    }
+
+    #[test]
+    fn soft_wins_by_hand() {
+        // one win by 2 scales and one tie: (tanh 2 + 0) / 2
+        let w = soft_wins(&[12.0, 5.0], &[10.0, 5.0], 1.0);
+        assert!((w - 0.482_013_790_037_908).abs() < 1e-12, "{w}");
+        // a win and a loss of the same size cancel
+        assert_eq!(soft_wins(&[3.0, 1.0], &[1.0, 3.0], 2.0), 0.0);
+        // saturated: the share won less the share lost
+        let w = soft_wins(&[1e6, 1e6, -1e6], &[0.0; 3], 1.0);
+        assert!((w - 1.0 / 3.0).abs() < 1e-12, "{w}");
+    }
+
+    #[test]
+    fn win_scale_ranks_as_the_mean_when_large_and_acts_when_small() {
+        let (cfg, sc) = tiny();
+        let sc = Scenario {
+            motion: aerocharge_core::MotionMode::Copter,
+            ..sc
+        };
+        let run = |win_scale: f64, name: &str| {
+            let c = EsConfig {
+                dwell: true,
+                win_scale,
+                ..cfg.clone()
+            };
+            let mut r = EsRun::new(c, sc.clone(), &tmp(name)).unwrap();
+            let logs: Vec<IterationLog> = (0..3).map(|_| r.iteration().unwrap()).collect();
+            (r.st.net.params.clone(), logs)
+        };
+        let (mean, mean_logs) = run(0.0, "wins-off");
+        let (large, large_logs) = run(1e12, "wins-large");
+        let (small, _) = run(1.0, "wins-small");
+        assert_eq!(
+            mean, large,
+            "a scale of 1e12 bit orders candidates as the mean does"
+        );
+        // the centre's and the planner's columns keep the mean fitness under
+        // either scoring (the candidates' range is in the scoring's units)
+        let columns =
+            |l: &[IterationLog]| l.iter().map(|l| (l.centre, l.planner)).collect::<Vec<_>>();
+        assert_eq!(columns(&mean_logs), columns(&large_logs));
+        assert!(large_logs.iter().all(|l| l.candidates.1.abs() < 1e-6));
+        assert_ne!(
+            mean, small,
+            "a scale of 1 bit counts wins and ranks otherwise"
+        );
+        assert!(EsConfig {
+            win_scale: -1.0,
+            ..cfg.clone()
+        }
+        .validate()
+        .is_err());
+        assert!(EsConfig {
+            win_scale: f64::NAN,
+            ..cfg
+        }
+        .validate()
+        .is_err());
     }
 
     #[test]

@@ -61,6 +61,11 @@ pub struct EsArgs {
     /// above 0 a validated centre must also collect the planner's data [0]
     #[arg(long)]
     data_weight: Option<f64>,
+    /// Above 0, score a candidate by its soft share of episodes won against
+    /// the planner, mean tanh((F - F_planner) / S), instead of its mean
+    /// fitness [0]
+    #[arg(long, conflicts_with = "resume")]
+    win_scale: Option<f64>,
     /// Continue the run in DIR from its checkpoint.
     #[arg(long, conflicts_with = "out")]
     resume: Option<PathBuf>,
@@ -86,6 +91,7 @@ pub fn es(a: EsArgs) -> Result<()> {
                 border_cost: a.border_cost.unwrap_or(d.border_cost),
                 dwell: a.dwell,
                 data_weight: a.data_weight.unwrap_or(d.data_weight),
+                win_scale: a.win_scale.unwrap_or(d.win_scale),
             };
             (EsRun::new(cfg, load_scenario(&a.scenario)?, &dir)?, dir)
         }
