@@ -129,6 +129,17 @@ impl Residual {
         self.base
     }
 
+    /// The action of a slot whose output was refused: the planner's own,
+    /// `b_t`, and under a learned dwell the planner's own dwell from the
+    /// next slot on (the leave scale back to 1), so that a refused slot
+    /// flies the planner whatever the last flown output asked for.
+    pub fn fall_back(&mut self) -> [f32; ACTION_DIM] {
+        if self.dwell {
+            self.planner.set_leave_scale(1.0);
+        }
+        self.base
+    }
+
     /// The network's input: `env`'s observation, then `b_t`; its length.
     pub fn observe(&self, env: &Env, out: &mut [f32]) -> Result<usize, EnvError> {
         let n = env.observe(out)?;
@@ -269,9 +280,9 @@ impl<'a> Pilot<'a> {
     /// `obs` (at least [`Pilot::input_len`] values), `infer` runs the kernel
     /// on it (the caller picks the math and may time it), and the output is
     /// flown as the header says. Never panics: a refused observation, a
-    /// kernel error or a non-finite output flies the fallback, and says so
-    /// (under a learned dwell the planner then keeps the leave scale the
-    /// last flown output set).
+    /// kernel error or a non-finite output flies the fallback, and says so:
+    /// the safe action, or a residual's planner ([`Residual::fall_back`]:
+    /// under a learned dwell with its own dwell again).
     pub fn decide(
         &mut self,
         env: &Env,
@@ -313,7 +324,7 @@ impl<'a> Pilot<'a> {
                 refused: None,
             },
             (Err(e), residual) => Decision {
-                action: residual.as_ref().map_or(SAFE_ACTION, |r| r.base()),
+                action: residual.as_mut().map_or(SAFE_ACTION, |r| r.fall_back()),
                 refused: Some(e),
             },
         }
@@ -331,6 +342,12 @@ mod tests {
     /// A 2-layer blob reading `obs_dim` values whose every parameter is
     /// `w` (so its output is `tanh` of a constant sum: 0 for `w = 0`).
     fn blob(obs_dim: u16, w: f32, action: ActionMode) -> Vec<u8> {
+        let n = crate::weights::param_count(&[obs_dim, 4, 6]);
+        blob_of(obs_dim, &vec![w; n], action)
+    }
+
+    /// An `obs_dim`-4-6 Gaussian blob of these parameters.
+    fn blob_of(obs_dim: u16, params: &[f32], action: ActionMode) -> Vec<u8> {
         let mut sizes = heapless::Vec::new();
         for s in [obs_dim, 4, 6] {
             sizes.push(s).unwrap();
@@ -348,8 +365,8 @@ mod tests {
             checksum: 0,
             action,
         };
-        let n = crate::weights::param_count(&h.sizes);
-        let params: Vec<u8> = (0..n).flat_map(|_| w.to_le_bytes()).collect();
+        let n = params.len();
+        let params: Vec<u8> = params.iter().flat_map(|w| w.to_le_bytes()).collect();
         let mut out = vec![0u8; 8 * n + 256];
         let len = encode(&h, &params, &mut out).unwrap();
         out.truncate(len);
@@ -439,6 +456,38 @@ mod tests {
         let d = pilot.decide(&env, &mut obs, |_, _| Ok([f32::NAN, 0.0, 0.0]));
         assert_eq!(d.refused, Some(KernelError::NonFiniteOutput));
         assert_eq!(d.action, SAFE_ACTION);
+    }
+
+    #[test]
+    fn a_refused_slot_gives_the_planner_its_own_dwell_back() {
+        // a dwell blob whose output asks for 4x the leave fraction (u3 = 1,
+        // from the bias), then one refused slot
+        let s = scenario(MotionMode::Copter);
+        let n = s.observation_len() as u16;
+        let mut env = Env::new(s.clone()).unwrap();
+        let inputs = usize::from(n + 3);
+        let mut params = vec![0.0f32; crate::weights::param_count(&[n + 3, 4, 6])];
+        // the third mean's bias (after the first layer, the last layer's
+        // 6 x 4 weights and two biases): u3 = tanh(20) = 1 to f32
+        params[(inputs + 1) * 4 + 24 + 2] = 20.0;
+        let b = blob_of(n + 3, &params, ActionMode::ResidualDwell { rho: 0.3 });
+        let mut pilot = Pilot::new(Kernel::from_bytes(&b).unwrap(), &s).unwrap();
+        env.reset(5);
+        pilot.reset(&env);
+        let own = pilot.residual().unwrap().planner().leave_fraction();
+        let mut obs = [0.0f32; OBS_MAX + 3];
+        let mut scratch = crate::kernel::KernelScratch::new();
+        let d = pilot.decide(&env, &mut obs, |k, o| k.act(o, &mut scratch));
+        assert_eq!(d.refused, None);
+        let leave = |p: &Pilot| p.residual().unwrap().planner().leave_fraction();
+        assert!(
+            (leave(&pilot) - 4.0 * own).abs() < 1e-5 * own,
+            "{} vs {own}",
+            leave(&pilot)
+        );
+        let d = pilot.decide(&env, &mut obs, |_, _| Ok([0.0, f32::INFINITY, 0.0]));
+        assert_eq!(d.refused, Some(KernelError::NonFiniteOutput));
+        assert_eq!(leave(&pilot), own);
     }
 
     #[test]
