@@ -32,7 +32,12 @@
 //! collected at least the planner's data is kept as `policy-best.bin`
 //! (model selection on the operator's constraints, never on the evaluation
 //! seeds; it changes nothing of the run itself). The scores of step 1 are
-//! the same fitness, less `border_cost` per border slot.
+//! the same fitness, less `border_cost` per border slot; under `win_scale
+//! S > 0` a candidate's score is instead its soft share of the `K`
+//! episodes won against the planner, `1/K sum_e tanh((F_e - F_e^pl) / S)`
+//! (the planner flown once per iteration on the same episodes): an
+//! objective nearer "better than the planner on most layouts" than the
+//! mean is.
 //!
 //! The candidates are scored on all cores; the result does not depend on
 //! their number. `DIR/` holds `config.toml`, `es.csv`, `validation.csv`,
