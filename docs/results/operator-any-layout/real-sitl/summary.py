@@ -1,0 +1,42 @@
+import json, math, os, sys
+import os.path
+R = os.path.dirname(os.path.abspath(__file__))
+ev = json.load(open(f'{R}/evaluate.json'))
+pred = {os.path.basename(x['policy']).replace('.bin', ''): {e['seed']: e for e in x['episodes']} for x in ev}
+keys = ['f1_cumulative', 'total_data_bits', 'final_jain', 'worst_share', 'f2', 'border_slots', 'f1_per_slot']
+flown = {}
+for name in ['any-layout', 'planner']:
+    flown[name] = {}
+    for s in range(7, 15):
+        p = f'{R}/{name}-{s}.json'
+        if os.path.exists(p):
+            d = json.load(open(p))
+            flown[name][s] = d['flown'] | {'refused': d['refused_actions'], 'late': d['late_slots'], 'outcome': d['outcome']}
+def mean(xs): return sum(xs) / len(xs)
+def ci(xs):
+    m = mean(xs); n = len(xs)
+    if n < 2: return 0.0
+    sd = math.sqrt(sum((x - m) ** 2 for x in xs) / (n - 1))
+    return 2.365 * sd / math.sqrt(n) if n == 8 else 1.96 * sd / math.sqrt(n)
+seeds = sorted(set(flown['any-layout']) & set(flown['planner']))
+print('seeds flown by both:', seeds)
+for name in ['any-layout', 'planner']:
+    f = flown[name]
+    row = [f'{name:10s}']
+    for k in keys:
+        xs = [f[s][k] for s in seeds]
+        row.append(f'{k} {mean(xs):.4g}')
+    pr = [pred[name][s]['f1_cumulative'] for s in seeds]
+    fl = [f[s]['f1_cumulative'] for s in seeds]
+    row.append(f'vs evaluate {100*(mean(fl)/mean(pr)-1):+.1f} % (evaluate {mean(pr):.0f})')
+    row.append('refused %d late %d' % (sum(f[s]['refused'] for s in seeds), sum(f[s]['late'] for s in seeds)))
+    print(' | '.join(row))
+for k in ['f1_cumulative', 'total_data_bits', 'final_jain', 'worst_share', 'f2', 'border_slots']:
+    d = [flown['any-layout'][s][k] - flown['planner'][s][k] for s in seeds]
+    better = sum(x > 0 for x in d) if k not in ('f2', 'border_slots') else sum(x < 0 for x in d)
+    print(f'paired {k}: {mean(d):+.4g} +- {ci(d):.3g}, any-layout better on {better} of {len(d)}; per seed', ' '.join(f'{x:+.4g}' for x in d))
+for s in seeds:
+    a, p = flown['any-layout'][s], flown['planner'][s]
+    print(s, 'any-layout f1 %.0f (eval %.0f) data %.0f jain %.3f border %d | planner f1 %.0f (eval %.0f) data %.0f jain %.3f border %d' % (
+        a['f1_cumulative'], pred['any-layout'][s]['f1_cumulative'], a['total_data_bits'], a['final_jain'], a['border_slots'],
+        p['f1_cumulative'], pred['planner'][s]['f1_cumulative'], p['total_data_bits'], p['final_jain'], p['border_slots']))
