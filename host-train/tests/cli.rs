@@ -1041,6 +1041,10 @@ fn es_and_residual_flights_refuse_bad_input_and_fly_their_blob() {
         &aerocharge(&["es", "--population", "5", "--out", dir.to_str().unwrap()]),
         "es field `population`: allowed an even number >= 2",
     );
+    fails_with(
+        &aerocharge(&["es", "--win-scale=-1", "--out", dir.to_str().unwrap()]),
+        "es field `win_scale`: allowed finite and >= 0",
+    );
     let small = tmp(
         "es.toml",
         "slots = 20\nn_sensors = 4\nobservation = \"operator\"\n",
