@@ -205,8 +205,10 @@ impl Planner {
     }
 
     /// Multiplies the leave fraction of the coming decisions by `scale`,
-    /// clamped to `[1/4, 4]` (a non-finite `scale` is taken as 1): a larger
-    /// one dwells longer above each BLS, a smaller one moves on sooner.
+    /// clamped to `[1/4, 4]` (a non-finite `scale` is taken as 1). The UAV
+    /// stays while the backlog is at least that many slots' delivery, so a
+    /// larger one moves on sooner and a smaller one dwells longer (tested:
+    /// `a_larger_leave_fraction_moves_on_sooner`).
     /// [`Planner::reset`] sets it back to 1.
     pub fn set_leave_scale(&mut self, scale: f32) {
         self.leave_scale = if scale.is_finite() {
@@ -515,6 +517,37 @@ mod tests {
         // the optimum here is the convex hull order
         let opt = brute_force(&points);
         assert!((cycle_length(&points, &order) - opt).abs() < 1e-2);
+    }
+
+    /// Slots in which the planner holds its target (`[0, 0]` moves) over
+    /// one copter episode of the default scenario, the leave fraction
+    /// scaled by `scale` every slot.
+    fn holds(scale: f32) -> usize {
+        let sc = crate::scenario::Scenario {
+            motion: MotionMode::Copter,
+            ..crate::scenario::Scenario::default()
+        };
+        let slots = sc.slots;
+        let mut env = Env::new(sc).unwrap();
+        env.reset(3);
+        let mut p = Planner::new(PlannerConfig::default());
+        p.reset(&env);
+        let mut held = 0;
+        for _ in 0..slots {
+            p.set_leave_scale(scale);
+            let a = p.act(&env);
+            held += usize::from(a[0] == 0.0 && a[1] == 0.0);
+            env.step(a).unwrap();
+        }
+        held
+    }
+
+    #[test]
+    fn a_larger_leave_fraction_moves_on_sooner() {
+        // it stays while the backlog is at least `leave` slots' delivery:
+        // the larger the fraction, the fewer slots it holds
+        let (short, plain, long) = (holds(2.0), holds(1.0), holds(0.5));
+        assert!(short < plain && plain < long, "{short} {plain} {long}");
     }
 
     #[test]
