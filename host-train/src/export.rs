@@ -135,6 +135,19 @@ impl<'a> KernelPolicy<'a> {
         self.pilot.residual().map(|r| r.rho())
     }
 
+    /// The planner's leave fraction in force under a residual blob (after a
+    /// learned dwell's output set it, [`aerocharge_core::residual`]): what
+    /// the next slot's dwell decision uses.
+    pub fn leave_fraction(&self) -> Option<f32> {
+        self.pilot.residual().map(|r| r.planner().leave_fraction())
+    }
+
+    /// The planner's own action of the last slot under a residual blob,
+    /// before the correction.
+    pub fn planner_action(&self) -> Option<[f32; 3]> {
+        self.pilot.residual().map(|r| r.base())
+    }
+
     /// The same kernel with the transcendental functions of `math`.
     pub fn with_math(self, math: MathChoice) -> Self {
         KernelPolicy { math, ..self }
