@@ -34,6 +34,12 @@ pub enum ExportError {
     /// A comparison's evaluation failed.
     #[error(transparent)]
     Eval(#[from] crate::evaluate::EvalError),
+    /// [`soften_dwell`] needs a learned-dwell blob.
+    #[error("not a learned-dwell blob (weight format 3): its action mode is {0:?}")]
+    NotDwell(ActionMode),
+    /// [`soften_dwell`]'s factor is not in `[0, 1]`.
+    #[error("alpha {0}: the dwell's factor must be a number in [0, 1]")]
+    Alpha(f32),
 }
 
 /// Encodes `actor` (its parameters already in the kernel's layout) as a
@@ -244,6 +250,52 @@ pub fn quantize_blob(f32_blob: &[u8]) -> Result<Vec<u8>, ExportError> {
     let n = qpolicy::encode_q8(&header, &out, &mut buf)?;
     buf.truncate(n);
     Ok(buf)
+}
+
+/// A learned-dwell blob ([`ActionMode::ResidualDwell`], float) with its
+/// dwell output softened: the last layer's `u_3` row, weights and bias,
+/// times `alpha`, so that the flown `u_3 = tanh(alpha y_3)` and the leave
+/// scale `4^{u_3}` strays less from the planner's own. The move outputs are
+/// untouched, and so is every other byte but the checksum. `alpha = 1`
+/// gives the blob back byte for byte; `alpha = 0` flies its move
+/// correction over the planner's own dwell. `policies/any-layout.bin` is
+/// the scaled 64-hidden run's blob at `alpha = 0.5` (docs/learning.md,
+/// "Softening the learned dwell").
+pub fn soften_dwell(blob: &[u8], alpha: f32) -> Result<Vec<u8>, ExportError> {
+    if !(0.0..=1.0).contains(&alpha) {
+        return Err(ExportError::Alpha(alpha));
+    }
+    PolicyNet::from_bytes(blob)?;
+    let (parsed, _) = weights::Blob::read(blob)?;
+    let h = parsed.header.clone();
+    if !matches!(h.action, ActionMode::ResidualDwell { .. }) {
+        return Err(ExportError::NotDwell(h.action));
+    }
+    let mut params: Vec<f32> = parsed
+        .params
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    let (ni, no) = match h.sizes[..] {
+        [.., ni, no] => (usize::from(ni), usize::from(no)),
+        _ => return Err(ExportError::Shape("fewer than two layer sizes")),
+    };
+    if no < 3 || params.len() < (ni + 1) * no {
+        return Err(ExportError::Shape(
+            "the last layer has fewer than 3 outputs",
+        ));
+    }
+    // the last layer: `no` rows of `ni` weights, then `no` biases
+    let off = params.len() - (ni + 1) * no;
+    params[off + 2 * ni..off + 3 * ni]
+        .iter_mut()
+        .for_each(|w| *w *= alpha);
+    params[off + ni * no + 2] *= alpha;
+    let le: Vec<u8> = params.iter().flat_map(|p| p.to_le_bytes()).collect();
+    let mut out = vec![0u8; blob.len() + 64];
+    let n = weights::encode(&h, &le, &mut out)?;
+    out.truncate(n);
+    Ok(out)
 }
 
 /// How far one kernel's actions are from a reference kernel's: over

@@ -114,7 +114,7 @@ fn the_shipped_default_meets_every_part_3_target_under_copter_motion() {
 
 #[test]
 fn the_shipped_any_layout_policy_gives_its_layout_table_and_what_it_does_and_does_not_meet() {
-    // policies/any-layout.bin (the learned-dwell residual) on the first 100
+    // policies/any-layout.bin (the learned-dwell residual, softened) on the first 100
     // evaluation layouts, 10 episodes each, against the planner, layout by
     // layout: the numbers of policies/any-layout-layouts.txt, and the part
     // of issue 20's part 4 that table shows met (docs/learning.md, "Learned
@@ -181,4 +181,81 @@ fn the_shipped_any_layout_policy_gives_its_layout_table_and_what_it_does_and_doe
         .find(|s| s.metric == Metric::BorderSlots)
         .unwrap();
     assert_eq!(border.summary.max, 0.0);
+}
+
+#[test]
+fn softening_a_learned_dwell_scales_its_dwell_output_and_nothing_else() {
+    // export::soften_dwell: u3 = tanh(alpha y3), u1 and u2 untouched, on
+    // the scaled 64-hidden run's blob; and what it refuses, by name
+    use aerocharge_train::export::{quantize_blob, soften_dwell, ExportError};
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let sc = aerocharge_train::scenario_file::load(Some(
+        &root.join("policies/any-layout-scenario.toml"),
+    ))
+    .unwrap();
+    let blob =
+        std::fs::read(root.join("docs/results/operator-any-layout/h64-scaled/policy-best.bin"))
+            .unwrap();
+    assert_eq!(
+        soften_dwell(&blob, 1.0).unwrap(),
+        blob,
+        "alpha 1: the same bytes"
+    );
+    let (zero, half) = (
+        soften_dwell(&blob, 0.0).unwrap(),
+        soften_dwell(&blob, 0.5).unwrap(),
+    );
+    assert_eq!(zero.len(), blob.len());
+    let mut kernels = [&blob, &zero, &half].map(|b| KernelPolicy::new(b, &sc).unwrap());
+    let mut r = aerocharge_core::rng::seeded(7);
+    let n = sc.observation_len() + 3;
+    let mut moved = 0;
+    for _ in 0..500 {
+        let obs: Vec<f32> = (0..n)
+            .map(|_| 2.0 * aerocharge_core::rng::uniform(&mut r) - 1.0)
+            .collect();
+        let [u, u0, uh] = kernels.each_mut().map(|k| k.act_obs(&obs).unwrap());
+        assert_eq!(u[..2], u0[..2], "the move, bit for bit");
+        assert_eq!(u[..2], uh[..2], "the move, bit for bit");
+        assert_eq!(u0[2], 0.0, "alpha 0: the planner's own dwell");
+        if u[2].abs() < 0.999 {
+            let want = (0.5 * u[2].atanh()).tanh();
+            assert!((uh[2] - want).abs() < 2e-5, "{} against {want}", uh[2]);
+            moved += usize::from(u[2].abs() > 0.05);
+        }
+    }
+    assert!(moved > 100, "the inputs reach the dwell output: {moved}");
+    for alpha in [-0.1, 1.5, f32::NAN] {
+        assert!(matches!(
+            soften_dwell(&blob, alpha),
+            Err(ExportError::Alpha(_))
+        ));
+    }
+    let default = std::fs::read(root.join("policies/default.bin")).unwrap();
+    let err = soften_dwell(&default, 0.5).unwrap_err();
+    assert!(matches!(err, ExportError::NotDwell(_)), "{err}");
+    assert!(err.to_string().contains("learned-dwell"), "{err}");
+    assert!(
+        soften_dwell(&blob[..blob.len() / 2], 0.5).is_err(),
+        "truncated"
+    );
+    assert!(
+        soften_dwell(&quantize_blob(&blob).unwrap(), 0.5).is_err(),
+        "int8"
+    );
+}
+
+#[test]
+fn the_shipped_any_layout_policy_is_the_scaled_64_hidden_run_softened_by_half() {
+    // docs/learning.md, "Softening the learned dwell": the blob chosen by
+    // the rule of docs/results/operator-any-layout/softened/rule.txt
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let run =
+        std::fs::read(root.join("docs/results/operator-any-layout/h64-scaled/policy-best.bin"))
+            .unwrap();
+    let shipped = std::fs::read(root.join("policies/any-layout.bin")).unwrap();
+    assert_eq!(
+        aerocharge_train::export::soften_dwell(&run, 0.5).unwrap(),
+        shipped
+    );
 }
