@@ -8,6 +8,9 @@
 #     ARDUPILOT=~/ardupilot ./fly.sh ../../../../policies/any-layout.bin any-layout $s OUT
 #     ARDUPILOT=~/ardupilot ./fly.sh planner.bin planner $s OUT; done
 #   python3 summary.py   # reads NAME-SEED.json here and evaluate.json
+# The softened blob (policies/any-layout.bin since the evening of
+# 2026-12-21) was flown as NAME softened, against the same planner flights:
+#   python3 summary.py softened evaluate-softened.json
 set -u
 BLOB=$(realpath "$1") NAME=$2 SEED=$3 OUT=$(realpath "$4")
 AP=${ARDUPILOT:?set ARDUPILOT to the ArduPilot checkout}
