@@ -259,3 +259,52 @@ fn the_shipped_any_layout_policy_is_the_scaled_64_hidden_run_softened_by_half() 
         shipped
     );
 }
+
+#[test]
+fn a_dwell_softened_to_zero_keeps_the_planners_own_dwell_every_slot() {
+    // soften_dwell(blob, 0) is the ablation "the move alone"
+    // (docs/learning.md, "What the learned dwell chose"): along whole
+    // episodes the leave fraction in force stays the planner's own, while
+    // the blob itself moves it; the planner's own action is exposed before
+    // the correction
+    use aerocharge_core::planner::PlannerConfig;
+    use aerocharge_train::export::soften_dwell;
+    use aerocharge_train::policy::Policy;
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let sc = aerocharge_train::scenario_file::load(Some(
+        &root.join("policies/any-layout-scenario.toml"),
+    ))
+    .unwrap();
+    let own = PlannerConfig::default().copter_leave_fraction;
+    let blob = std::fs::read(root.join("policies/any-layout.bin")).unwrap();
+    let zero = soften_dwell(&blob, 0.0).unwrap();
+    let mut env = aerocharge_core::Env::new(sc.clone()).unwrap();
+    for (bytes, keeps) in [(&zero, true), (&blob, false)] {
+        let mut p = KernelPolicy::new(bytes, &sc).unwrap();
+        let (mut same, mut slots, mut corrected) = (0, 0, 0);
+        for seed in 0..2 {
+            env.reset(seed);
+            p.reset(&env, seed);
+            while !env.is_done() {
+                let a = p.act(&env);
+                let b = p.planner_action().unwrap();
+                corrected += usize::from(a[..2] != b[..2]);
+                same += usize::from(p.leave_fraction() == Some(own));
+                slots += 1;
+                env.step(a).unwrap();
+            }
+        }
+        assert!(
+            corrected > slots / 2,
+            "the move is corrected: {corrected} of {slots}"
+        );
+        if keeps {
+            assert_eq!(same, slots, "alpha 0 keeps the planner's dwell");
+        } else {
+            assert!(
+                same < slots / 10,
+                "the blob sets its own: {same} of {slots}"
+            );
+        }
+    }
+}
