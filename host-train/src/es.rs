@@ -354,6 +354,30 @@ pub fn episode_scores(
         .collect()
 }
 
+/// The measures of `p` on each of `seeds` alone, in order.
+fn validate_each(env: &mut Env, p: &mut dyn Policy, seeds: &[u64]) -> Vec<Validation> {
+    seeds.iter().map(|&s| validate(env, p, &[s])).collect()
+}
+
+/// The mean of per-episode measures: [`validate`] on their seeds, to the
+/// bit (the same sums in the same order, over the same count).
+fn mean_of(each: &[Validation]) -> Validation {
+    let (mut f1, mut jain, mut border, mut data) = (0.0, 0.0, 0, 0.0);
+    for v in each {
+        f1 += v.f1;
+        jain += v.jain;
+        border += v.border_slots;
+        data += v.data;
+    }
+    let n = each.len() as f64;
+    Validation {
+        f1: f1 / n,
+        jain: jain / n,
+        border_slots: border,
+        data: data / n,
+    }
+}
+
 /// The soft share of episodes won of [`EsConfig::win_scale`]: the mean of
 /// `tanh((mine_e - theirs_e) / scale)`.
 pub fn soft_wins(mine: &[f64], theirs: &[f64], scale: f64) -> f64 {
@@ -608,13 +632,16 @@ impl EsRun {
             .map(|_| (0..n).map(|_| normal(&mut self.st.rng)).collect())
             .collect();
         let theta = self.st.net.params.clone();
-        // under win_scale, the planner's per-episode fitness, once
-        let planner_episodes = if cfg.win_scale > 0.0 {
+        // the planner, flown once: its per-episode fitness for win_scale,
+        // and its mean for the log
+        let planner_each = {
             let mut env = Env::new(sc.clone())?;
-            episode_scores(&mut env, &mut Planner::default(), &seeds, cost.0, cost.1)
-        } else {
-            Vec::new()
+            validate_each(&mut env, &mut Planner::default(), &seeds)
         };
+        let planner_episodes: Vec<f64> = planner_each
+            .iter()
+            .map(|v| v.fitness(1, cost.0, cost.1))
+            .collect();
         let scoring = match cfg.win_scale > 0.0 {
             false => Scoring::Mean,
             true => Scoring::Wins {
@@ -679,8 +706,7 @@ impl EsRun {
             cost,
             Scoring::Mean,
         )?;
-        let mut env = Env::new(sc.clone())?;
-        let planner = score(&mut env, &mut Planner::default(), &seeds, cost.0, cost.1);
+        let planner = mean_of(&planner_each).fitness(seeds.len(), cost.0, cost.1);
         let lo = scores.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         st.rows.push(format!(
