@@ -40,6 +40,17 @@ pub enum ExportError {
     /// [`soften_dwell`]'s factor is not in `[0, 1]`.
     #[error("alpha {0}: the dwell's factor must be a number in [0, 1]")]
     Alpha(f32),
+    /// [`ensemble`] was given no blob.
+    #[error("an ensemble needs at least one member")]
+    NoMembers,
+    /// An [`ensemble`] member cannot join the others.
+    #[error("ensemble member {member}: {what}")]
+    Member {
+        /// Its index in the list, from 0.
+        member: usize,
+        /// What is wrong with it.
+        what: &'static str,
+    },
 }
 
 /// Encodes `actor` (its parameters already in the kernel's layout) as a
@@ -298,6 +309,102 @@ pub fn soften_dwell(blob: &[u8], alpha: f32) -> Result<Vec<u8>, ExportError> {
     Ok(out)
 }
 
+/// One blob flying the mean of several: members with one hidden layer
+/// each (no SimAM), the same observation, head and action mode, become the
+/// network whose hidden layer is theirs side by side and whose output
+/// before `tanh` is the mean of theirs, `y = 1/K sum_k (W_k h_k + b_k)`
+/// (the hidden activation acts unit by unit, so each `h_k` is the member's
+/// own). Exact up to the rounding of `W_k / K`; one member gives its blob
+/// back byte for byte. The width is the sum of the members' and must fit
+/// the kernel's [`weights::MAX_WIDTH`] (docs/learning.md, "An ensemble of
+/// runs").
+pub fn ensemble(members: &[&[u8]]) -> Result<Vec<u8>, ExportError> {
+    let first = members.first().ok_or(ExportError::NoMembers)?;
+    let bad = |member, what| ExportError::Member { member, what };
+    let mut parsed = Vec::with_capacity(members.len());
+    for (i, b) in members.iter().enumerate() {
+        PolicyNet::from_bytes(b)?;
+        let (blob, _) = weights::Blob::read(b)?;
+        let h = &blob.header;
+        if h.sizes.len() != 3 {
+            return Err(bad(i, "not one hidden layer"));
+        }
+        if h.pfam_mask != 0 {
+            return Err(bad(i, "SimAM after its hidden layer mixes its units"));
+        }
+        parsed.push(blob);
+    }
+    let h0 = parsed[0].header.clone();
+    for (i, b) in parsed.iter().enumerate() {
+        let h = &b.header;
+        if h.observation != h0.observation || h.obs_dim != h0.obs_dim {
+            return Err(bad(i, "another observation than member 0's"));
+        }
+        if h.head != h0.head || h.action_dim != h0.action_dim || h.sizes[2] != h0.sizes[2] {
+            return Err(bad(i, "another output than member 0's"));
+        }
+        if h.action != h0.action {
+            return Err(bad(i, "another action mode than member 0's"));
+        }
+    }
+    if members.len() == 1 {
+        return Ok(first.to_vec());
+    }
+    let (ni, no) = (usize::from(h0.sizes[0]), usize::from(h0.sizes[2]));
+    let hidden: Vec<usize> = parsed
+        .iter()
+        .map(|b| usize::from(b.header.sizes[1]))
+        .collect();
+    // the first member whose width takes the sum past the kernel's
+    let mut width = 0;
+    for (i, h) in hidden.iter().enumerate() {
+        width += h;
+        if width > weights::MAX_WIDTH {
+            return Err(bad(i, "the summed width passes the kernel's MAX_WIDTH"));
+        }
+    }
+    let floats: Vec<Vec<f32>> = parsed
+        .iter()
+        .map(|b| {
+            b.params
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect()
+        })
+        .collect();
+    // per layer: `no` rows of `ni` weights, then `no` biases
+    let mut out: Vec<f32> = Vec::with_capacity((ni + 1) * width + (width + 1) * no);
+    for (p, &h) in floats.iter().zip(&hidden) {
+        out.extend_from_slice(&p[..ni * h]);
+    }
+    for (p, &h) in floats.iter().zip(&hidden) {
+        out.extend_from_slice(&p[ni * h..(ni + 1) * h]);
+    }
+    let k = members.len() as f32;
+    for o in 0..no {
+        for (p, &h) in floats.iter().zip(&hidden) {
+            let last = &p[(ni + 1) * h..];
+            out.extend(last[o * h..(o + 1) * h].iter().map(|w| w / k));
+        }
+    }
+    for o in 0..no {
+        let sum: f32 = floats
+            .iter()
+            .zip(&hidden)
+            .map(|(p, &h)| p[(ni + 1) * h + h * no + o])
+            .sum();
+        out.push(sum / k);
+    }
+    let mut header = h0;
+    header.sizes[1] =
+        u16::try_from(width).map_err(|_| ExportError::Shape("layer wider than u16"))?;
+    let le: Vec<u8> = out.iter().flat_map(|p| p.to_le_bytes()).collect();
+    let mut buf = vec![0u8; le.len() + 256];
+    let n = weights::encode(&header, &le, &mut buf)?;
+    buf.truncate(n);
+    Ok(buf)
+}
+
 /// How far one kernel's actions are from a reference kernel's: over
 /// uniform observations, along the reference policy's own trajectories, and
 /// in `f1` over the same episodes.
@@ -422,7 +529,8 @@ pub fn math_report(
 mod tests {
     use super::*;
     use crate::algo::sac::{Sac, SacConfig};
-    use aerocharge_core::rng;
+    use crate::nn::mlp::MlpCache;
+    use aerocharge_core::rng::{self, Rng};
 
     #[test]
     fn quantized_actions_track_the_float_ones() {
@@ -488,5 +596,136 @@ mod tests {
             .with_math(MathChoice::Horner);
         let obs: Vec<f32> = (0..42).map(|_| rng::uniform(&mut r)).collect();
         assert_eq!(build.act_obs(&obs).unwrap(), horner.act_obs(&obs).unwrap());
+    }
+
+    #[test]
+    fn an_ensemble_flies_the_mean_of_its_members_before_tanh() {
+        // three one-hidden-layer members of widths 8, 5 and 3: the
+        // ensemble is 45-16-3 and its output is tanh of the mean of theirs
+        let mut r = rng::seeded(11);
+        let mode = ActionMode::ResidualDwell { rho: 0.3 };
+        let sc = Scenario::default();
+        let od = sc.observation_len() + 3;
+        let nets: Vec<Mlp<f32>> = [8, 5, 3]
+            .iter()
+            .map(|&h| Mlp::<f32>::new(&[od, h, 3], &[false], 0.0, &mut r))
+            .collect();
+        let blob = |m: &Mlp<f32>| {
+            actor_blob(m, ObservationMode::Paper, Head::Deterministic, mode).unwrap()
+        };
+        let blobs: Vec<Vec<u8>> = nets.iter().map(blob).collect();
+        let refs: Vec<&[u8]> = blobs.iter().map(Vec::as_slice).collect();
+        let e = ensemble(&refs).unwrap();
+        let h = weights::Blob::read(&e).unwrap().0.header;
+        assert_eq!(&h.sizes[..], &[od as u16, 16, 3]);
+        assert_eq!(h.action, mode);
+        let mut k = KernelPolicy::new(&e, &sc).unwrap();
+        let mut caches: Vec<MlpCache<f32>> = vec![MlpCache::default(); 3];
+        let mut worst = 0.0f32;
+        for _ in 0..300 {
+            let obs: Vec<f32> = (0..od).map(|_| 2.0 * rng::uniform(&mut r) - 1.0).collect();
+            let mut mean = [0.0f32; 3];
+            for (m, c) in nets.iter().zip(&mut caches) {
+                for (s, y) in mean.iter_mut().zip(m.forward(&obs, 1, c)) {
+                    *s += y / 3.0;
+                }
+            }
+            let u = k.act_obs(&obs).unwrap();
+            for j in 0..3 {
+                worst = worst.max((u[j] - mean[j].tanh()).abs());
+            }
+        }
+        assert!(worst < 1e-5, "largest error {worst}");
+        // one member: its own bytes
+        assert_eq!(ensemble(&refs[..1]).unwrap(), blobs[0]);
+        // a permutation of the members flies the same actions
+        let p = ensemble(&[refs[2], refs[0], refs[1]]).unwrap();
+        let mut kp = KernelPolicy::new(&p, &sc).unwrap();
+        let obs: Vec<f32> = (0..od).map(|_| rng::uniform(&mut r)).collect();
+        let (a, b) = (k.act_obs(&obs).unwrap(), kp.act_obs(&obs).unwrap());
+        for j in 0..3 {
+            assert!((a[j] - b[j]).abs() < 1e-5, "{a:?} {b:?}");
+        }
+    }
+
+    #[test]
+    fn an_ensemble_refuses_members_that_cannot_join_by_name() {
+        let mut r = rng::seeded(12);
+        let dwell = ActionMode::ResidualDwell { rho: 0.3 };
+        let od = Scenario::default().observation_len() + 3;
+        let net =
+            |sizes: &[usize], pfam: &[bool], r: &mut Rng| Mlp::<f32>::new(sizes, pfam, 1e-4, r);
+        let make =
+            |m: &Mlp<f32>, obs, action| actor_blob(m, obs, Head::Deterministic, action).unwrap();
+        let a = make(
+            &net(&[od, 4, 3], &[false], &mut r),
+            ObservationMode::Paper,
+            dwell,
+        );
+        let member = |e: Result<Vec<u8>, ExportError>| match e {
+            Err(ExportError::Member { member, what }) => (member, what),
+            other => panic!("{other:?}"),
+        };
+        assert!(matches!(ensemble(&[]), Err(ExportError::NoMembers)));
+        let rho = make(
+            &net(&[od, 4, 3], &[false], &mut r),
+            ObservationMode::Paper,
+            ActionMode::ResidualDwell { rho: 0.2 },
+        );
+        assert_eq!(
+            member(ensemble(&[&a, &rho])),
+            (1, "another action mode than member 0's")
+        );
+        let plain = make(
+            &net(&[od, 4, 3], &[false], &mut r),
+            ObservationMode::Paper,
+            ActionMode::Residual { rho: 0.3 },
+        );
+        assert_eq!(member(ensemble(&[&a, &plain])).0, 1);
+        let other_obs = make(
+            &net(&[od + 1, 4, 3], &[false], &mut r),
+            ObservationMode::Paper,
+            dwell,
+        );
+        assert_eq!(
+            member(ensemble(&[&a, &other_obs])),
+            (1, "another observation than member 0's")
+        );
+        let deep = make(
+            &net(&[od, 4, 4, 3], &[false, false], &mut r),
+            ObservationMode::Paper,
+            dwell,
+        );
+        assert_eq!(member(ensemble(&[&a, &deep])), (1, "not one hidden layer"));
+        let simam = make(
+            &net(&[od, 4, 3], &[true], &mut r),
+            ObservationMode::Paper,
+            dwell,
+        );
+        let (i, what) = member(ensemble(&[&simam, &a]));
+        assert_eq!(i, 0);
+        assert!(what.contains("SimAM"), "{what}");
+        let wide = make(
+            &net(&[od, 200, 3], &[false], &mut r),
+            ObservationMode::Paper,
+            dwell,
+        );
+        let (i, what) = member(ensemble(&[&a, &wide, &a, &wide]));
+        assert_eq!(i, 3);
+        assert!(what.contains("MAX_WIDTH"), "{what}");
+        // a corrupt or truncated member is refused as a bad blob, whatever its place
+        let mut corrupt = a.clone();
+        let last = corrupt.len() - 1;
+        corrupt[last] ^= 0x40;
+        assert!(matches!(
+            ensemble(&[&a, &corrupt]),
+            Err(ExportError::Weights(_))
+        ));
+        assert!(matches!(
+            ensemble(&[&a, &a[..a.len() / 2]]),
+            Err(ExportError::Weights(_))
+        ));
+        let q8 = quantize_blob(&a).unwrap();
+        assert!(ensemble(&[&a, &q8]).is_err(), "int8");
     }
 }

@@ -114,7 +114,7 @@ fn the_shipped_default_meets_every_part_3_target_under_copter_motion() {
 
 #[test]
 fn the_shipped_any_layout_policy_gives_its_layout_table_and_what_it_does_and_does_not_meet() {
-    // policies/any-layout.bin (the learned-dwell residual, softened) on the first 100
+    // policies/any-layout.bin (an ensemble of three learned-dwell runs) on the first 100
     // evaluation layouts, 10 episodes each, against the planner, layout by
     // layout: the numbers of policies/any-layout-layouts.txt, and the part
     // of issue 20's part 4 that table shows met (docs/learning.md, "Learned
@@ -169,10 +169,14 @@ fn the_shipped_any_layout_policy_gives_its_layout_table_and_what_it_does_and_doe
         );
         assert_eq!(row(m).better.to_string(), cols[10], "{}", m.name());
     }
-    // met: cumulative f1 above the planner's, the paired interval above 0;
-    // final Jain no lower; less energy; never on the border
+    // met: cumulative f1 and total data above the planner's, the paired
+    // intervals above 0; better on at least 80 of the 100 layouts; final
+    // Jain no lower; less energy; never on the border
     let f1 = row(Metric::F1Cumulative);
     assert!(f1.diff.mean - f1.diff.ci95 > 0.0);
+    let data = row(Metric::TotalDataBits);
+    assert!(data.diff.mean - data.diff.ci95 > 0.0);
+    assert!(f1.better >= 80, "better on {} of 100", f1.better);
     assert!(row(Metric::FinalJain).diff.mean >= 0.0);
     assert!(row(Metric::F2).diff.mean < 0.0);
     let border = ours
@@ -246,18 +250,41 @@ fn softening_a_learned_dwell_scales_its_dwell_output_and_nothing_else() {
 }
 
 #[test]
-fn the_shipped_any_layout_policy_is_the_scaled_64_hidden_run_softened_by_half() {
+fn the_softened_blob_is_the_scaled_64_hidden_run_softened_by_half() {
     // docs/learning.md, "Softening the learned dwell": the blob chosen by
-    // the rule of docs/results/operator-any-layout/softened/rule.txt
+    // the rule of docs/results/operator-any-layout/softened/rule.txt, the
+    // shipped any-layout.bin until the ensemble replaced it
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
-    let run =
-        std::fs::read(root.join("docs/results/operator-any-layout/h64-scaled/policy-best.bin"))
-            .unwrap();
-    let shipped = std::fs::read(root.join("policies/any-layout.bin")).unwrap();
+    let d = root.join("docs/results/operator-any-layout");
+    let run = std::fs::read(d.join("h64-scaled/policy-best.bin")).unwrap();
+    let softened = std::fs::read(d.join("softened/any-layout-softened.bin")).unwrap();
     assert_eq!(
         aerocharge_train::export::soften_dwell(&run, 0.5).unwrap(),
-        shipped
+        softened
     );
+}
+
+#[test]
+fn the_shipped_any_layout_policy_is_the_ensemble_of_three_runs() {
+    // docs/learning.md, "An ensemble of runs": the blob chosen by the rule
+    // of docs/results/operator-any-layout/ensemble/rule.txt is the mean of
+    // the scaled 64-hidden run, its seed-230 replicate and its
+    // `--data-weight 2` twin, a 90-192-3 network, byte for byte
+    use aerocharge_train::export::ensemble;
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let d = root.join("docs/results/operator-any-layout");
+    let members: Vec<Vec<u8>> = ["h64-scaled", "h64-s230", "h64-w2"]
+        .iter()
+        .map(|r| std::fs::read(d.join(r).join("policy-best.bin")).unwrap())
+        .collect();
+    let refs: Vec<&[u8]> = members.iter().map(Vec::as_slice).collect();
+    let shipped = std::fs::read(root.join("policies/any-layout.bin")).unwrap();
+    assert_eq!(ensemble(&refs).unwrap(), shipped);
+    let header = aerocharge_core::weights::Blob::read(&shipped)
+        .unwrap()
+        .0
+        .header;
+    assert_eq!(&header.sizes[..], &[90, 192, 3]);
 }
 
 #[test]

@@ -169,9 +169,12 @@ def test_evaluate_refuses_bad_arguments():
         ("docs/results/operator-bc", "scenario-log-utility-copter.toml", "evaluate-copter-log-utility.txt", 0),
         # the shipped operator policies, as policies/README.md gives them
         ("policies", "default.toml", "default-evaluate.txt", 0),
-        # on 100 unseen layouts: the softened learned-dwell residual, the
-        # unsoftened one and the SAC + BC policy before them
+        # on 100 unseen layouts: the ensemble of three learned-dwell runs,
+        # the softened one and the unsoftened one before it, and the SAC +
+        # BC policy before them
         ("policies", "any-layout-scenario.toml", "any-layout-evaluate.txt", 5_000_000_000),
+        # the softened learned dwell shipped before the ensemble (2026-12-21)
+        ("docs/results/operator-any-layout/softened", "any-layout-softened-scenario.toml", "any-layout-softened-evaluate.txt", 5_000_000_000),
         # the learned dwell shipped before it was softened (2026-12-21)
         ("docs/results/operator-any-layout/dwell-k96", "any-layout-k96-scenario.toml", "any-layout-k96-evaluate.txt", 5_000_000_000),
         ("docs/results/operator-any-layout", "any-layout-sac-bc-scenario.toml", "any-layout-sac-bc-evaluate.txt", 5_000_000_000),
