@@ -51,6 +51,14 @@ pub enum ExportError {
         /// What is wrong with it.
         what: &'static str,
     },
+    /// An [`ensemble`] member is not a good float blob.
+    #[error("ensemble member {member}: {source}")]
+    MemberBlob {
+        /// Its index in the list, from 0.
+        member: usize,
+        /// Why it was refused.
+        source: WeightError,
+    },
 }
 
 /// Encodes `actor` (its parameters already in the kernel's layout) as a
@@ -323,8 +331,9 @@ pub fn ensemble(members: &[&[u8]]) -> Result<Vec<u8>, ExportError> {
     let bad = |member, what| ExportError::Member { member, what };
     let mut parsed = Vec::with_capacity(members.len());
     for (i, b) in members.iter().enumerate() {
-        PolicyNet::from_bytes(b)?;
-        let (blob, _) = weights::Blob::read(b)?;
+        let refused = |source| ExportError::MemberBlob { member: i, source };
+        PolicyNet::from_bytes(b).map_err(refused)?;
+        let (blob, _) = weights::Blob::read(b).map_err(refused)?;
         let h = &blob.header;
         if h.sizes.len() != 3 {
             return Err(bad(i, "not one hidden layer"));
@@ -713,19 +722,23 @@ mod tests {
         let (i, what) = member(ensemble(&[&a, &wide, &a, &wide]));
         assert_eq!(i, 3);
         assert!(what.contains("MAX_WIDTH"), "{what}");
-        // a corrupt or truncated member is refused as a bad blob, whatever its place
+        // a corrupt, truncated or int8 member is refused as a bad blob, by its place
         let mut corrupt = a.clone();
         let last = corrupt.len() - 1;
         corrupt[last] ^= 0x40;
-        assert!(matches!(
-            ensemble(&[&a, &corrupt]),
-            Err(ExportError::Weights(_))
-        ));
-        assert!(matches!(
-            ensemble(&[&a, &a[..a.len() / 2]]),
-            Err(ExportError::Weights(_))
-        ));
+        let refused = |e: Result<Vec<u8>, ExportError>| match e {
+            Err(e @ ExportError::MemberBlob { member, .. }) => (member, e.to_string()),
+            other => panic!("{other:?}"),
+        };
+        let (i, msg) = refused(ensemble(&[&a, &corrupt]));
+        assert_eq!(i, 1);
+        assert!(msg.starts_with("ensemble member 1: "), "{msg}");
+        assert_eq!(
+            refused(ensemble(&[&a[..a.len() / 2], &a])).0,
+            0,
+            "truncated"
+        );
         let q8 = quantize_blob(&a).unwrap();
-        assert!(ensemble(&[&a, &q8]).is_err(), "int8");
+        assert_eq!(refused(ensemble(&[&a, &a, &q8])).0, 2, "int8");
     }
 }
