@@ -11,6 +11,9 @@
 # The softened blob (policies/any-layout.bin since the evening of
 # 2026-12-21) was flown as NAME softened, against the same planner flights:
 #   python3 summary.py softened evaluate-softened.json
+# The ensemble (policies/any-layout.bin since late on 2026-12-21) was flown
+# as NAME ensemble, and the planner again as NAME planner2, the same evening:
+#   python3 summary.py ensemble evaluate-ensemble.json [planner2]
 set -u
 BLOB=$(realpath "$1") NAME=$2 SEED=$3 OUT=$(realpath "$4")
 AP=${ARDUPILOT:?set ARDUPILOT to the ArduPilot checkout}
