@@ -16,7 +16,10 @@
 //! of the int8 blob's episode; then the shipped policy's (shipped.bin,
 //! `policies/default.bin`, a residual on the planner) scenario
 //! (`policies/default.toml`) as u32 length + postcard bytes, u64 seed, u32
-//! slots and the 7 metrics of its episode.
+//! slots and the 7 metrics of its episode; then the same for the shipped
+//! any-layout policy (any_layout.bin, `policies/any-layout.bin`, a residual
+//! with a learned dwell, 90-192-3) on `policies/any-layout-scenario.toml`
+//! (a layout drawn from the episode seed).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -34,6 +37,8 @@ const SEED: u64 = 7;
 const N_OBS: usize = 64;
 /// The seed of the shipped policy's episode.
 const SHIPPED_SEED: u64 = 3;
+/// The seed of the any-layout policy's episode (and so of its layout).
+const ANY_LAYOUT_SEED: u64 = 5;
 
 struct Zero;
 impl Clock for Zero {
@@ -112,6 +117,24 @@ fn golden(dir: &Path) {
     assert_eq!(c.stats().refused, 0);
     g.extend_from_slice(&SHIPPED_SEED.to_le_bytes());
     g.extend_from_slice(&ssc.slots.to_le_bytes());
+    for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
+        g.extend_from_slice(&m.get(metric).to_le_bytes());
+    }
+    // the shipped any-layout policy (learned dwell) on its scenario
+    let any = std::fs::read(root().join("policies/any-layout.bin")).unwrap();
+    std::fs::write(dir.join("any_layout.bin"), &any).unwrap();
+    let asc = aerocharge_train::scenario_file::load(Some(
+        &root().join("policies/any-layout-scenario.toml"),
+    ))
+    .unwrap();
+    let bytes = postcard::to_slice(&asc, &mut buf).unwrap();
+    g.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
+    g.extend_from_slice(bytes);
+    let mut c = Controller::<Horner>::new_in(asc.clone(), &any, 1, 1).unwrap();
+    let m = c.run_episode(ANY_LAYOUT_SEED, &mut Zero).unwrap();
+    assert_eq!(c.stats().refused, 0);
+    g.extend_from_slice(&ANY_LAYOUT_SEED.to_le_bytes());
+    g.extend_from_slice(&asc.slots.to_le_bytes());
     for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
         g.extend_from_slice(&m.get(metric).to_le_bytes());
     }

@@ -10,6 +10,10 @@
 //!     planner: the planner's 2-opt / Or-opt route and dwell rules run here
 //!     too) on its own scenario, decoded from the golden data, against the
 //!     host's episode.
+//! (d) The shipped any-layout policy (`policies/any-layout.bin`, a
+//!     residual with a learned dwell, the ensemble of three runs: a 90-192-3
+//!     network) on its scenario, a layout drawn from the episode seed,
+//!     against the host's episode.
 //! Then the cost: instructions per inference per layer, from SysTick
 //! under `-icount shift=0` (1 instruction = 1 ns; SysTick at 25 MHz, so one
 //! tick = 40 instructions).
@@ -47,6 +51,10 @@ static POLICY_Q8: &[u8] = &POLICY_Q8_ALIGNED.0;
 static SHIPPED_ALIGNED: &Aligned<[u8]> =
     &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/shipped.bin")));
 static SHIPPED: &[u8] = &SHIPPED_ALIGNED.0;
+/// The shipped any-layout policy, 4-aligned.
+static ANY_LAYOUT_ALIGNED: &Aligned<[u8]> =
+    &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/any_layout.bin")));
+static ANY_LAYOUT: &[u8] = &ANY_LAYOUT_ALIGNED.0;
 /// Golden data from the host (see `tests/tests/qemu.rs` for the layout).
 static GOLDEN: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/golden.bin"));
 
@@ -511,6 +519,53 @@ fn main() -> ! {
     );
     episode(
         &mut t, "shipped", SHIPPED, scenario, seed, slots, &want, &mut clock,
+    );
+
+    // (d) the any-layout policy on its scenario, the same way
+    let scenario = r
+        .u32()
+        .and_then(|n| r.take(n as usize))
+        .and_then(|b| postcard::from_bytes::<Scenario>(b).ok());
+    let Some(scenario) = scenario else {
+        t.check("golden scenario of the any-layout policy", false);
+        finish(&t)
+    };
+    let (Some(seed), Some(slots)) = (r.u64(), r.u32()) else {
+        t.check("golden episode of the any-layout policy", false);
+        finish(&t)
+    };
+    for w in want.iter_mut() {
+        *w = r.f32().unwrap_or(f32::NAN);
+    }
+    match PolicyNet::from_bytes(ANY_LAYOUT) {
+        Ok(net) => {
+            let sizes = &net.header().sizes;
+            hprintln!(
+                "any-layout: {} weight bytes, layers {:?}, action {:?}",
+                ANY_LAYOUT.len(),
+                sizes.as_slice(),
+                net.header().action
+            );
+            let dim = sizes[0] as usize;
+            let mut scratch = Scratch::new();
+            // the cost of one inference: it does not depend on the input
+            let x = [0.5f32; OBS_MAX + 3];
+            report_cost("any-layout", sizes, &mut clock, |clock, marks| {
+                let _ =
+                    net.forward_in::<Horner>(&x[..dim], &mut scratch, |l| marks[l] = clock.now());
+            });
+        }
+        Err(_) => t.check("any-layout weights decode", false),
+    }
+    episode(
+        &mut t,
+        "any-layout",
+        ANY_LAYOUT,
+        scenario,
+        seed,
+        slots,
+        &want,
+        &mut clock,
     );
     finish(&t)
 }
