@@ -103,42 +103,47 @@ fn golden(dir: &Path) {
     for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
         g.extend_from_slice(&m.get(metric).to_le_bytes());
     }
-    // the shipped policy on its own scenario, as the image flies it
-    let shipped = std::fs::read(root().join("policies/default.bin")).unwrap();
-    std::fs::write(dir.join("shipped.bin"), &shipped).unwrap();
-    let ssc =
-        aerocharge_train::scenario_file::load(Some(&root().join("policies/default.toml"))).unwrap();
-    let mut buf = [0u8; 4096];
-    let bytes = postcard::to_slice(&ssc, &mut buf).unwrap();
-    g.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
-    g.extend_from_slice(bytes);
-    let mut c = Controller::<Horner>::new_in(ssc.clone(), &shipped, 1, 1).unwrap();
-    let m = c.run_episode(SHIPPED_SEED, &mut Zero).unwrap();
-    assert_eq!(c.stats().refused, 0);
-    g.extend_from_slice(&SHIPPED_SEED.to_le_bytes());
-    g.extend_from_slice(&ssc.slots.to_le_bytes());
-    for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
-        g.extend_from_slice(&m.get(metric).to_le_bytes());
-    }
-    // the shipped any-layout policy (learned dwell) on its scenario
-    let any = std::fs::read(root().join("policies/any-layout.bin")).unwrap();
-    std::fs::write(dir.join("any_layout.bin"), &any).unwrap();
-    let asc = aerocharge_train::scenario_file::load(Some(
-        &root().join("policies/any-layout-scenario.toml"),
-    ))
-    .unwrap();
-    let bytes = postcard::to_slice(&asc, &mut buf).unwrap();
-    g.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
-    g.extend_from_slice(bytes);
-    let mut c = Controller::<Horner>::new_in(asc.clone(), &any, 1, 1).unwrap();
-    let m = c.run_episode(ANY_LAYOUT_SEED, &mut Zero).unwrap();
-    assert_eq!(c.stats().refused, 0);
-    g.extend_from_slice(&ANY_LAYOUT_SEED.to_le_bytes());
-    g.extend_from_slice(&asc.slots.to_le_bytes());
-    for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
-        g.extend_from_slice(&m.get(metric).to_le_bytes());
-    }
+    // the shipped policies on their own scenarios, as the image flies them
+    shipped_episode(
+        &mut g,
+        dir,
+        "default.bin",
+        "default.toml",
+        "shipped.bin",
+        SHIPPED_SEED,
+    );
+    shipped_episode(
+        &mut g,
+        dir,
+        "any-layout.bin",
+        "any-layout-scenario.toml",
+        "any_layout.bin",
+        ANY_LAYOUT_SEED,
+    );
     std::fs::write(dir.join("golden.bin"), &g).unwrap();
+}
+
+/// Copies `policies/BLOB` into `dir` as `file` and appends to the golden
+/// data its scenario (`policies/SCENARIO`, u32 length + postcard bytes),
+/// `seed`, the slots and the 7 metrics of the host's episode in the
+/// firmware loop.
+fn shipped_episode(g: &mut Vec<u8>, dir: &Path, blob: &str, scenario: &str, file: &str, seed: u64) {
+    let bytes = std::fs::read(root().join("policies").join(blob)).unwrap();
+    std::fs::write(dir.join(file), &bytes).unwrap();
+    let sc = aerocharge_train::scenario_file::load(Some(&root().join("policies").join(scenario)))
+        .unwrap();
+    let mut buf = [0u8; 4096];
+    let encoded = postcard::to_slice(&sc, &mut buf).unwrap();
+    g.extend_from_slice(&(encoded.len() as u32).to_le_bytes());
+    g.extend_from_slice(encoded);
+    let mut c = Controller::<Horner>::new_in(sc.clone(), &bytes, 1, 1).unwrap();
+    let m = c.run_episode(seed, &mut Zero).unwrap();
+    assert_eq!(c.stats().refused, 0);
+    g.extend_from_slice(&seed.to_le_bytes());
+    g.extend_from_slice(&sc.slots.to_le_bytes());
+    for metric in aerocharge_core::Metric::FIRMWARE_GOLDEN {
+        g.extend_from_slice(&m.get(metric).to_le_bytes());
+    }
 }
 
 /// Flash (text + rodata + data) and static RAM (data + bss) of an ELF32,

@@ -268,6 +268,19 @@ fn episode(
     t.check("no step overran its budget", s.overruns == 0);
 }
 
+/// One shipped policy's golden episode: its scenario (u32 length +
+/// postcard bytes), seed, slots and the host's metrics into `want`; `None`
+/// when the data is short or the scenario does not decode.
+fn shipped_golden(r: &mut Reader, want: &mut [f32]) -> Option<(Scenario, u64, u32)> {
+    let n = r.u32()?;
+    let scenario = postcard::from_bytes::<Scenario>(r.take(n as usize)?).ok()?;
+    let (seed, slots) = (r.u64()?, r.u32()?);
+    for w in want.iter_mut() {
+        *w = r.f32()?;
+    }
+    Some((scenario, seed, slots))
+}
+
 /// xorshift32: the test's own deterministic inputs, no dependency.
 struct XorShift(u32);
 
@@ -494,21 +507,10 @@ fn main() -> ! {
     }
 
     // (c) the shipped policy on its scenario (postcard-encoded)
-    let scenario = r
-        .u32()
-        .and_then(|n| r.take(n as usize))
-        .and_then(|b| postcard::from_bytes::<Scenario>(b).ok());
-    let Some(scenario) = scenario else {
-        t.check("golden scenario of the shipped policy", false);
-        finish(&t)
-    };
-    let (Some(seed), Some(slots)) = (r.u64(), r.u32()) else {
+    let Some((scenario, seed, slots)) = shipped_golden(&mut r, &mut want) else {
         t.check("golden episode of the shipped policy", false);
         finish(&t)
     };
-    for w in want.iter_mut() {
-        *w = r.f32().unwrap_or(f32::NAN);
-    }
     let residual = aerocharge_core::kernel::Kernel::from_bytes(SHIPPED)
         .ok()
         .and_then(|k| k.header().action.rho());
@@ -522,21 +524,10 @@ fn main() -> ! {
     );
 
     // (d) the any-layout policy on its scenario, the same way
-    let scenario = r
-        .u32()
-        .and_then(|n| r.take(n as usize))
-        .and_then(|b| postcard::from_bytes::<Scenario>(b).ok());
-    let Some(scenario) = scenario else {
-        t.check("golden scenario of the any-layout policy", false);
-        finish(&t)
-    };
-    let (Some(seed), Some(slots)) = (r.u64(), r.u32()) else {
+    let Some((scenario, seed, slots)) = shipped_golden(&mut r, &mut want) else {
         t.check("golden episode of the any-layout policy", false);
         finish(&t)
     };
-    for w in want.iter_mut() {
-        *w = r.f32().unwrap_or(f32::NAN);
-    }
     match PolicyNet::from_bytes(ANY_LAYOUT) {
         Ok(net) => {
             let sizes = &net.header().sizes;
