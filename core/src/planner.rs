@@ -73,6 +73,17 @@ pub struct PlannerConfig {
     pub reach_m: f32,
 }
 
+impl PlannerConfig {
+    /// The leave fraction for `motion`: [`Self::leave_fraction`] or
+    /// [`Self::copter_leave_fraction`].
+    pub const fn leave_fraction_for(&self, motion: MotionMode) -> f32 {
+        match motion {
+            MotionMode::Ideal => self.leave_fraction,
+            MotionMode::Copter => self.copter_leave_fraction,
+        }
+    }
+}
+
 impl Default for PlannerConfig {
     fn default() -> Self {
         PlannerConfig {
@@ -174,10 +185,7 @@ impl Planner {
         };
         let v_star = env.propulsion().min_energy_per_metre_speed(v_max);
         self.speed_mps = (self.cfg.speed_factor * v_star).min(v_max);
-        self.leave = match sc.motion {
-            MotionMode::Ideal => self.cfg.leave_fraction,
-            MotionMode::Copter => self.cfg.copter_leave_fraction,
-        };
+        self.leave = self.cfg.leave_fraction_for(sc.motion);
         self.leave_scale = 1.0;
         self.arrivals_per_slot = match sc.traffic {
             TrafficMode::Bernoulli => sc.p_request * sc.request_mean_bits,

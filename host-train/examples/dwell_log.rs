@@ -15,7 +15,6 @@
 use anyhow::{bail, Context, Result};
 
 use aerocharge_core::planner::PlannerConfig;
-use aerocharge_core::scenario::MotionMode;
 use aerocharge_core::Env;
 use aerocharge_train::export::KernelPolicy;
 use aerocharge_train::layouts::layout_scenario;
@@ -87,11 +86,7 @@ fn main() -> Result<()> {
     );
     for l in 0..layouts {
         let lsc = layout_scenario(&sc, seed + l);
-        let cfg = PlannerConfig::default();
-        let planner_leave = match lsc.motion {
-            MotionMode::Ideal => cfg.leave_fraction,
-            MotionMode::Copter => cfg.copter_leave_fraction,
-        };
+        let planner_leave = PlannerConfig::default().leave_fraction_for(lsc.motion);
         let mut env = Env::new(lsc.clone())?;
         let mut pol = KernelPolicy::new(&bytes, &lsc)?;
         if pol.leave_fraction().is_none() {
