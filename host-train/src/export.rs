@@ -100,9 +100,28 @@ pub fn actor_blob(
         checksum: 0,
         action,
     };
-    let params: Vec<u8> = actor.params.iter().flat_map(|p| p.to_le_bytes()).collect();
-    let mut out = vec![0u8; params.len() + 256];
-    let n = weights::encode(&header, &params, &mut out)?;
+    encode_floats(&header, &actor.params)
+}
+
+/// A float blob as its header and its parameters, after the kernel's own
+/// checks (shape, length, checksum, finiteness; an int8 blob is refused).
+fn float_blob(bytes: &[u8]) -> Result<(Header, Vec<f32>), WeightError> {
+    PolicyNet::from_bytes(bytes)?;
+    let (blob, _) = weights::Blob::read(bytes)?;
+    let params = blob
+        .params
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    Ok((blob.header, params))
+}
+
+/// Encodes `params` (the kernel's layout) under `header`, its checksum
+/// computed by [`weights::encode`].
+fn encode_floats(header: &Header, params: &[f32]) -> Result<Vec<u8>, ExportError> {
+    let le: Vec<u8> = params.iter().flat_map(|p| p.to_le_bytes()).collect();
+    let mut out = vec![0u8; le.len() + 256];
+    let n = weights::encode(header, &le, &mut out)?;
     out.truncate(n);
     Ok(out)
 }
@@ -218,16 +237,10 @@ impl Policy for KernelPolicy<'_> {
 /// ([`aerocharge_core::qpolicy`]): per output row, `s_w = max |w| / 127` and
 /// `w_q = round(w / s_w)`; biases stay `f32`.
 pub fn quantize_blob(f32_blob: &[u8]) -> Result<Vec<u8>, ExportError> {
-    PolicyNet::from_bytes(f32_blob)?;
-    let (blob, _) = weights::Blob::read(f32_blob)?;
-    let params: Vec<f32> = blob
-        .params
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect();
+    let (header, params) = float_blob(f32_blob)?;
     let mut out = Vec::new();
     let mut off = 0;
-    for w in blob.header.sizes.windows(2) {
+    for w in header.sizes.windows(2) {
         let (ni, no) = (w[0] as usize, w[1] as usize);
         let (weights, bias) = (
             &params[off..off + ni * no],
@@ -263,7 +276,7 @@ pub fn quantize_blob(f32_blob: &[u8]) -> Result<Vec<u8>, ExportError> {
     }
     let header = Header {
         magic: qpolicy::Q8_MAGIC,
-        ..blob.header
+        ..header
     };
     let mut buf = vec![0u8; out.len() + 256];
     let n = qpolicy::encode_q8(&header, &out, &mut buf)?;
@@ -284,17 +297,10 @@ pub fn soften_dwell(blob: &[u8], alpha: f32) -> Result<Vec<u8>, ExportError> {
     if !(0.0..=1.0).contains(&alpha) {
         return Err(ExportError::Alpha(alpha));
     }
-    PolicyNet::from_bytes(blob)?;
-    let (parsed, _) = weights::Blob::read(blob)?;
-    let h = parsed.header.clone();
+    let (h, mut params) = float_blob(blob)?;
     if !matches!(h.action, ActionMode::ResidualDwell { .. }) {
         return Err(ExportError::NotDwell(h.action));
     }
-    let mut params: Vec<f32> = parsed
-        .params
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect();
     let (ni, no) = match h.sizes[..] {
         [.., ni, no] => (usize::from(ni), usize::from(no)),
         _ => return Err(ExportError::Shape("fewer than two layer sizes")),
@@ -310,11 +316,7 @@ pub fn soften_dwell(blob: &[u8], alpha: f32) -> Result<Vec<u8>, ExportError> {
         .iter_mut()
         .for_each(|w| *w *= alpha);
     params[off + ni * no + 2] *= alpha;
-    let le: Vec<u8> = params.iter().flat_map(|p| p.to_le_bytes()).collect();
-    let mut out = vec![0u8; blob.len() + 64];
-    let n = weights::encode(&h, &le, &mut out)?;
-    out.truncate(n);
-    Ok(out)
+    encode_floats(&h, &params)
 }
 
 /// One blob flying the mean of several: members with one hidden layer
@@ -331,21 +333,18 @@ pub fn ensemble(members: &[&[u8]]) -> Result<Vec<u8>, ExportError> {
     let bad = |member, what| ExportError::Member { member, what };
     let mut parsed = Vec::with_capacity(members.len());
     for (i, b) in members.iter().enumerate() {
-        let refused = |source| ExportError::MemberBlob { member: i, source };
-        PolicyNet::from_bytes(b).map_err(refused)?;
-        let (blob, _) = weights::Blob::read(b).map_err(refused)?;
-        let h = &blob.header;
+        let (h, params) =
+            float_blob(b).map_err(|source| ExportError::MemberBlob { member: i, source })?;
         if h.sizes.len() != 3 {
             return Err(bad(i, "not one hidden layer"));
         }
         if h.pfam_mask != 0 {
             return Err(bad(i, "SimAM after its hidden layer mixes its units"));
         }
-        parsed.push(blob);
+        parsed.push((h, params));
     }
-    let h0 = parsed[0].header.clone();
-    for (i, b) in parsed.iter().enumerate() {
-        let h = &b.header;
+    let h0 = parsed[0].0.clone();
+    for (i, (h, _)) in parsed.iter().enumerate() {
         if h.observation != h0.observation || h.obs_dim != h0.obs_dim {
             return Err(bad(i, "another observation than member 0's"));
         }
@@ -362,7 +361,7 @@ pub fn ensemble(members: &[&[u8]]) -> Result<Vec<u8>, ExportError> {
     let (ni, no) = (usize::from(h0.sizes[0]), usize::from(h0.sizes[2]));
     let hidden: Vec<usize> = parsed
         .iter()
-        .map(|b| usize::from(b.header.sizes[1]))
+        .map(|(h, _)| usize::from(h.sizes[1]))
         .collect();
     // the first member whose width takes the sum past the kernel's
     let mut width = 0;
@@ -372,15 +371,7 @@ pub fn ensemble(members: &[&[u8]]) -> Result<Vec<u8>, ExportError> {
             return Err(bad(i, "the summed width passes the kernel's MAX_WIDTH"));
         }
     }
-    let floats: Vec<Vec<f32>> = parsed
-        .iter()
-        .map(|b| {
-            b.params
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect()
-        })
-        .collect();
+    let floats: Vec<&[f32]> = parsed.iter().map(|(_, p)| p.as_slice()).collect();
     // per layer: `no` rows of `ni` weights, then `no` biases
     let mut out: Vec<f32> = Vec::with_capacity((ni + 1) * width + (width + 1) * no);
     for (p, &h) in floats.iter().zip(&hidden) {
@@ -407,11 +398,7 @@ pub fn ensemble(members: &[&[u8]]) -> Result<Vec<u8>, ExportError> {
     let mut header = h0;
     header.sizes[1] =
         u16::try_from(width).map_err(|_| ExportError::Shape("layer wider than u16"))?;
-    let le: Vec<u8> = out.iter().flat_map(|p| p.to_le_bytes()).collect();
-    let mut buf = vec![0u8; le.len() + 256];
-    let n = weights::encode(&header, &le, &mut buf)?;
-    buf.truncate(n);
-    Ok(buf)
+    encode_floats(&header, &out)
 }
 
 /// How far one kernel's actions are from a reference kernel's: over
