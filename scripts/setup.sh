@@ -40,3 +40,10 @@ fi
 if ! .venv/bin/python -c "import gymnasium, numpy, pytest, maturin" >/dev/null 2>&1; then
     .venv/bin/pip install -q maturin==1.16.0 numpy==2.2.6 gymnasium==1.2.2 pytest==8.4.2
 fi
+
+# TensorBoard, whose own reader (its event accumulator) the suite reads the
+# runs' event files with (tests/py/test_tensorboard.py), and which shows
+# them: `.venv/bin/tensorboard --logdir runs/`.
+if ! .venv/bin/python -c "import tensorboard" >/dev/null 2>&1; then
+    .venv/bin/pip install -q tensorboard==2.22.0
+fi

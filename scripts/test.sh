@@ -63,10 +63,11 @@ else
 fi
 # The Python package (python/) from the tree, with the extension built above
 # beside it (what `maturin develop` installs; `pip install ./python` builds a
-# wheel instead), then its pytest suite against the CLI built above.
+# wheel instead), then its pytest suite against the CLI built above, and the
+# CLI's own pytest files (tests/py: TensorBoard's reader on the event files).
 cp target/debug/lib_core.so python/aerocharge/_core.abi3.so
 PYTHONPATH="$PWD/python" AEROCHARGE_BIN="$PWD/target/debug/aerocharge" \
-    .venv/bin/python -m pytest -q python/tests
+    .venv/bin/python -m pytest -q python/tests tests/py
 if [ -n "$cross_pid" ]; then
     cross_rc=0
     wait "$cross_pid" || cross_rc=$?

@@ -42,7 +42,11 @@
 //! The candidates are scored on all cores; the result does not depend on
 //! their number. `DIR/` holds `config.toml`, `es.csv`, `validation.csv`,
 //! `policy.bin` (the centre after the last iteration), `policy-best.bin`
-//! (once a validated centre qualifies) and `checkpoint.bin` (`--resume`).
+//! (once a validated centre qualifies), `checkpoint.bin` (`--resume`) and
+//! `tb/`, TensorBoard's event files ([`crate::tensorboard`]): `es.csv`'s
+//! columns as `es/<column>` with the candidates' spread
+//! (`es/candidate_std`) and the Adam step's length (`es/step_norm`), and
+//! `validation.csv`'s as `validation/<column>`, at step = iteration.
 
 use std::path::{Path, PathBuf};
 
@@ -56,6 +60,7 @@ use crate::export::{actor_blob, ExportError, KernelPolicy};
 use crate::nn::mlp::Mlp;
 use crate::planner::Planner;
 use crate::policy::Policy;
+use crate::tensorboard::{self, EventWriter, TbError, TB_DIR};
 
 /// First training episode seed: apart from 0..99 and `EVAL_SEED..`.
 pub const TRAIN_SEED: u64 = 20_000_000;
@@ -319,6 +324,54 @@ pub struct EsRun {
     /// The checkpointable state.
     pub st: EsState,
     dir: PathBuf,
+    /// `tb/`: `es.csv`'s and `validation.csv`'s rows as TensorBoard scalars.
+    tb: EventWriter,
+}
+
+fn tb_err(e: TbError) -> EsError {
+    io_err(&e.path, e.message)
+}
+
+/// The run's event files from its state: the iterations the state holds
+/// are kept (a run of an older build, with none, gets its rows so far).
+fn open_events(dir: &Path, st: &EsState) -> Result<EventWriter, EsError> {
+    let tb_dir = dir.join(TB_DIR);
+    let backfill = tensorboard::event_files(&tb_dir)
+        .map_err(tb_err)?
+        .is_empty();
+    let mut tb = EventWriter::resume(&tb_dir, st.iteration as i64).map_err(tb_err)?;
+    if backfill {
+        for r in &st.rows {
+            es_event(&mut tb, r, &[])?;
+        }
+        for r in &st.validation_rows {
+            validation_event(&mut tb, r)?;
+        }
+    }
+    Ok(tb)
+}
+
+/// An `es.csv` row as scalars `es/<column>` at its iteration.
+fn es_event(tb: &mut EventWriter, row: &str, extra: &[(&str, f64)]) -> Result<(), EsError> {
+    let step = row
+        .split(',')
+        .next()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    tb.csv_row("es", step, ES_HEADER, row, "iteration", extra)
+        .map_err(tb_err)
+}
+
+/// A `validation.csv` row as scalars `validation/<column>` at the 0-based
+/// iteration after which it ran.
+fn validation_event(tb: &mut EventWriter, row: &str) -> Result<(), EsError> {
+    let done: i64 = row
+        .split(',')
+        .next()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
+    tb.csv_row("validation", done - 1, VALIDATION_HEADER, row, "", &[])
+        .map_err(tb_err)
 }
 
 /// Standard normal by Box-Muller (two uniforms per draw).
@@ -500,6 +553,7 @@ impl EsRun {
                 best: None,
             },
             dir: dir.to_owned(),
+            tb: EventWriter::resume(&dir.join(TB_DIR), 0).map_err(tb_err)?,
         };
         run.write_csv()?;
         Ok(run)
@@ -521,9 +575,11 @@ impl EsRun {
         let mut st: EsState = postcard::from_bytes(&bytes).map_err(|e| io_err(&path, e))?;
         st.config.iterations = iterations.unwrap_or(st.config.iterations);
         st.config.validate()?;
+        let tb = open_events(dir, &st)?;
         let run = EsRun {
             st,
             dir: dir.to_owned(),
+            tb,
         };
         run.write_csv()?;
         Ok(run)
@@ -688,13 +744,16 @@ impl EsRun {
         let t = (it + 1) as i32;
         let (b1, b2) = (0.9f32, 0.999f32);
         let st = &mut self.st;
+        let mut step2 = 0.0f64;
         for i in 0..n {
             let gi = -g[i] * scale;
             st.m1[i] = b1 * st.m1[i] + (1.0 - b1) * gi;
             st.m2[i] = b2 * st.m2[i] + (1.0 - b2) * gi * gi;
             let mh = st.m1[i] / (1.0 - b1.powi(t));
             let vh = st.m2[i] / (1.0 - b2.powi(t));
-            st.net.params[i] -= lr * mh / (vh.sqrt() + 1e-8);
+            let d = lr * mh / (vh.sqrt() + 1e-8);
+            step2 += f64::from(d) * f64::from(d);
+            st.net.params[i] -= d;
         }
         // the log keeps the mean fitness, whatever the candidates' scoring
         let centre = score_params(
@@ -713,11 +772,24 @@ impl EsRun {
             "{it},{centre},{planner},{},{lo},{hi}",
             centre / planner - 1.0
         ));
+        // beside the row: the candidates' spread (their scores' standard
+        // deviation) and the length of the Adam step taken
+        let mean = scores.iter().sum::<f64>() / scores.len() as f64;
+        let var = scores.iter().map(|x| (x - mean).powi(2)).sum::<f64>()
+            / (scores.len().max(2) - 1) as f64;
+        es_event(
+            &mut self.tb,
+            st.rows.last().expect("just pushed"),
+            &[("candidate_std", var.sqrt()), ("step_norm", step2.sqrt())],
+        )?;
         st.iteration += 1;
         let every = st.config.validate_every;
         if every > 0 && st.iteration % every == 0 {
             let done = st.iteration;
             self.validate_centre(done)?;
+            if let Some(r) = self.st.validation_rows.last() {
+                validation_event(&mut self.tb, r)?;
+            }
             if let Some((_, b)) = self.best_blob()? {
                 write_atomic(&self.dir.join("policy-best.bin"), &b)?;
             }

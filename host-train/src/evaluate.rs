@@ -278,6 +278,41 @@ pub fn evaluate(
     })
 }
 
+/// The folder name of a policy's events under [`write_tensorboard`]: its
+/// name with every character but letters, digits, `-`, `_` and `.` as `_`
+/// (`runs/a/policy.bin` is `runs_a_policy.bin`).
+pub fn tb_run_name(policy: &str) -> String {
+    policy
+        .chars()
+        .map(|c| match c {
+            'a'..='z' | 'A'..='Z' | '0'..='9' | '-' | '_' | '.' => c,
+            _ => '_',
+        })
+        .collect()
+}
+
+/// Writes each evaluation as TensorBoard events in `dir/<policy>/`
+/// ([`tb_run_name`]): at step = episode seed, every measure of
+/// [`Metric::EVALUATED`] as `evaluate/<name>`, so that TensorBoard overlays
+/// the policies episode by episode. A folder of the same name is replaced.
+pub fn write_tensorboard(
+    dir: &std::path::Path,
+    all: &[Evaluation],
+) -> Result<(), crate::tensorboard::TbError> {
+    for e in all {
+        let d = dir.join(tb_run_name(&e.policy));
+        let mut w = crate::tensorboard::EventWriter::resume(&d, 0)?;
+        for r in &e.episodes {
+            let scalars = Metric::EVALUATED
+                .iter()
+                .map(|m| (format!("evaluate/{}", m.name()), r.get(*m) as f32))
+                .collect();
+            w.scalars(r.seed as i64, scalars)?;
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

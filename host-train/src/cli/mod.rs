@@ -52,6 +52,9 @@ enum Command {
     Sitl(fly::SitlArgs),
     /// Diagnose a SAC run: its critic against Monte-Carlo returns of the same states.
     Diagnose(run::DiagnoseArgs),
+    /// What the scenario's f1 itself rewards: the best fixed hover point and
+    /// the best loops over two and three points, by search over the layout.
+    Optimum(run::OptimumArgs),
     /// The paper's experiments: the grid of runs, its figures (Figs. 3-7) and tables.
     Experiment {
         #[command(subcommand)]
@@ -82,6 +85,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bridge(a) => fly::bridge(a),
         Command::Sitl(a) => fly::sitl(a),
         Command::Diagnose(a) => run::diagnose(a),
+        Command::Optimum(a) => run::optimum(a),
         Command::Experiment { what } => experiment::run(what),
         Command::Plot { what } => experiment::run_plot(what),
         Command::Bench { what } => bench::run(what),

@@ -77,7 +77,8 @@ pub struct EvaluateArgs {
     /// First episode seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Write the summary and every episode as JSON.
+    /// Write the summary and every episode as JSON, and beside it (E.tb/) every
+    /// episode as TensorBoard events, one run per policy.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Also write the first episode's per-slot CSV (the columns of `trace`).
@@ -131,6 +132,10 @@ pub fn evaluate(a: EvaluateArgs) -> Result<()> {
     match all.as_slice() {
         [e] => emit(&e.table())?,
         _ => emit(&evaluate::compare(&all))?,
+    }
+    if let Some(path) = &a.out {
+        // beside E.json: E.tb/<policy>/, one TensorBoard run per policy
+        evaluate::write_tensorboard(&path.with_extension("tb"), &all)?;
     }
     match (a.out, all.as_slice()) {
         (Some(path), [e]) => write_json(&path, e),
@@ -338,6 +343,89 @@ pub fn diagnose(a: DiagnoseArgs) -> Result<()> {
     emit(&rep.table())?;
     match a.out {
         Some(path) => write_json(&path, &rep),
+        None => Ok(()),
+    }
+}
+
+/// `optimum`.
+#[derive(Args)]
+pub struct OptimumArgs {
+    /// Scenario TOML (its layout is searched).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Grid spacing of the hover points screened, m.
+    #[arg(long, default_value_t = 20.0)]
+    grid: f32,
+    /// Best hover points kept as the loops' candidates.
+    #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u64).range(2..=40))]
+    keep: u64,
+    /// Dwells of a loop at each point, slots.
+    #[arg(long, value_delimiter = ',', default_value = "5,10,20,40")]
+    dwells: Vec<u32>,
+    /// Screening episodes per candidate.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    screen_episodes: u64,
+    /// Final episodes of the winners (evaluation seeds 0..).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    episodes: u64,
+    /// Write the result (every winner's full evaluation) as JSON.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// The best fixed hover point and the best loops of two and three points
+/// on the paper's per-slot `f1` (the scenario's `f1` reading).
+pub fn optimum(a: OptimumArgs) -> Result<()> {
+    let s = load_scenario(&a.scenario)?;
+    if !(a.grid.is_finite() && a.grid >= 1.0) {
+        bail!("--grid {}: must be at least 1 m", a.grid);
+    }
+    if a.dwells.is_empty() || a.dwells.contains(&0) {
+        bail!("--dwells: give slots of at least 1, e.g. 5,10,20,40");
+    }
+    let cfg = aerocharge_train::optimum::SearchConfig {
+        grid_m: a.grid,
+        keep: a.keep as usize,
+        dwells: a.dwells,
+        screen_episodes: a.screen_episodes as usize,
+        final_episodes: a.episodes as usize,
+        metric: aerocharge_core::Metric::F1,
+    };
+    let nx = (s.area_width_m / cfg.grid_m).floor() as u64 + 1;
+    let ny = (s.area_height_m / cfg.grid_m).floor() as u64 + 1;
+    let k = cfg.keep as u64;
+    let loops = (k * (k - 1) / 2 + k * (k - 1) * (k - 2) / 6) * cfg.dwells.len() as u64;
+    let bar = progress(nx * ny + loops, "policies screened");
+    let r = aerocharge_train::optimum::search(&s, &cfg, || bar.inc(1))?;
+    bar.finish_and_clear();
+    emitln(&format!(
+        "{} hover points and {} loops screened on {} episodes each; winners on {} episodes from seed 0 (mean, 95 % CI):",
+        r.hover_points, r.loops, cfg.screen_episodes, cfg.final_episodes
+    ))?;
+    for f in &r.found {
+        let m = |metric| {
+            f.evaluation.get(metric).map_or("-".to_owned(), |s| {
+                format!("{:.0} +- {:.0}", s.mean, s.ci95)
+            })
+        };
+        let pts: Vec<String> = f
+            .points
+            .iter()
+            .map(|p| format!("({:.0}, {:.0})", p[0], p[1]))
+            .collect();
+        emitln(&format!(
+            "{:<10} {} dwell {:>3}: f1 {} | f1 per-slot {} | f1 cumulative {} | data {}",
+            f.kind,
+            pts.join(" "),
+            f.dwell,
+            m(aerocharge_core::Metric::F1),
+            m(aerocharge_core::Metric::F1PerSlot),
+            m(aerocharge_core::Metric::F1Cumulative),
+            m(aerocharge_core::Metric::TotalDataBits),
+        ))?;
+    }
+    match a.out {
+        Some(path) => write_json(&path, &r),
         None => Ok(()),
     }
 }

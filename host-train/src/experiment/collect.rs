@@ -177,6 +177,28 @@ pub const GAIN_METRICS: [(Metric, &str); 4] = [
     (Metric::TotalDataBits, "total data"),
 ];
 
+/// The measures of the ablation's comparisons: the paper's per-slot `f1`,
+/// then the operator's cumulative `f1` and total data.
+pub const ABLATION_METRICS: [(Metric, &str); 3] = [
+    (Metric::F1PerSlot, "f1 per-slot"),
+    (Metric::F1Cumulative, "f1 cumulative"),
+    (Metric::TotalDataBits, "total data"),
+];
+
+/// One addition of Fig. 6 against SAC or SAC-PPV in one measure: `gain`
+/// reads `variant` where [`gain`] reads SAC-PPV and `against` where it
+/// reads SAC (its `paper_percent` is the paper's SAC-PPV figure, not a
+/// claim about the addition).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Comparison {
+    /// The addition (`sac+pfam`, `sac+per`, `sac+vrc`).
+    pub variant: String,
+    /// `sac` or `sac-ppv`.
+    pub against: String,
+    /// The relative difference and its tests.
+    pub gain: Gain,
+}
+
 /// One training curve: per-episode mean over seeds with its 95 % band.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Curve {
@@ -201,6 +223,10 @@ pub struct Collected {
     pub rows: Vec<Row>,
     /// SAC-PPV against SAC, one per [`GAIN_METRICS`] (empty unless both ran).
     pub gains: Vec<Gain>,
+    /// Fig. 6's additions (`sac+pfam`, `sac+per`, `sac+vrc`) each against
+    /// SAC and against SAC-PPV, in [`ABLATION_METRICS`] (empty unless an
+    /// addition and one of the two ran).
+    pub ablation: Vec<Comparison>,
     /// Curves of Fig. 3 (the five algorithms at `N = 20`).
     pub fig3: Vec<Curve>,
     /// Curves of Fig. 6 (the ablation).
@@ -259,6 +285,20 @@ pub fn collect(dir: &Path) -> Result<Collected, ExperimentError> {
         .iter()
         .filter_map(|(m, name)| gain(name, &of("sac-ppv", *m), &of("sac", *m)))
         .collect();
+    let mut ablation = Vec::new();
+    for v in ABLATION.iter().filter(|v| v.contains('+')) {
+        for against in ["sac", "sac-ppv"] {
+            for (m, name) in ABLATION_METRICS {
+                if let Some(gain) = gain(name, &of(v, m), &of(against, m)) {
+                    ablation.push(Comparison {
+                        variant: (*v).to_owned(),
+                        against: against.to_owned(),
+                        gain,
+                    });
+                }
+            }
+        }
+    }
     let curves = |vs: &[&str]| -> Result<Vec<Curve>, ExperimentError> {
         let mut out = Vec::new();
         for v in vs {
@@ -281,6 +321,7 @@ pub fn collect(dir: &Path) -> Result<Collected, ExperimentError> {
         missing,
         rows,
         gains,
+        ablation,
         fig3,
         fig6,
     })
@@ -583,8 +624,41 @@ impl Collected {
         out
     }
 
-    /// Writes `table.csv`, `table.md`, `cells.csv` and `results.json` into `dir`.
+    /// The ablation's comparisons ([`Collected::ablation`]) as one
+    /// Markdown table: a row per addition, reference and measure.
+    pub fn ablation_md(&self) -> String {
+        let mut out = String::from(
+            "| addition | against | measure | difference | 95 % interval | Welch p | permutation p | detectable at 80 % power | seeds |\n|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for c in &self.ablation {
+            let g = &c.gain;
+            let (lo, hi) = g.percent_ci95.unwrap_or((f64::NAN, f64::NAN));
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {:+.2} % | [{lo:+.2}, {hi:+.2}] % | {} | {} ({}) | {} | {} / {} |",
+                display_name(&c.variant),
+                display_name(&c.against),
+                g.metric,
+                g.percent,
+                g.welch.map_or("-".into(), |w| format!("{:.3}", w.p)),
+                g.permutation_p.map_or("-".into(), |p| format!("{p:.4}")),
+                g.permutation,
+                g.detectable_percent
+                    .map_or("-".into(), |d| format!("{d:.2} %")),
+                g.seeds.0,
+                g.seeds.1,
+            );
+        }
+        out
+    }
+
+    /// Writes `table.csv`, `table.md`, `cells.csv` and `results.json` into
+    /// `dir`, and `ablation.md` where the grid has Fig. 6's additions.
     pub fn write_tables(&self, dir: &Path) -> Result<(), ExperimentError> {
+        if !self.ablation.is_empty() {
+            let path = dir.join("ablation.md");
+            std::fs::write(&path, self.ablation_md()).map_err(|e| io_err(&path, e))?;
+        }
         for (name, text) in [
             ("table.csv", self.table_csv()),
             ("table.md", self.table_md()),
@@ -650,6 +724,91 @@ mod tests {
         );
         assert_eq!(g.verdict, "significant at 5 %");
         assert!(gain("f1", &[], &sac).is_none());
+    }
+
+    #[test]
+    fn the_ablation_compares_each_addition_with_sac_and_sac_ppv() {
+        use super::super::{Budget, Cell, Setup};
+        let root = std::env::temp_dir().join(format!("aerocharge-abl-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let variants: Vec<String> = ["sac", "sac+pfam", "sac-ppv"]
+            .iter()
+            .map(|v| v.to_string())
+            .collect();
+        let m = Manifest::new(
+            Budget::Smoke,
+            Setup::Recipe,
+            aerocharge_core::Scenario::default(),
+            Some(3),
+            Some(&variants),
+        )
+        .unwrap();
+        m.open(&root).unwrap();
+        // per-slot f1 of each seed: SAC 100..102, SAC+PFAM 110..112,
+        // SAC-PPV 120..122; the data twice that
+        let base = |v: &str| match v {
+            "sac" => 100.0,
+            "sac+pfam" => 110.0,
+            _ => 120.0,
+        };
+        for c in &m.cells {
+            let dir = Manifest::cell_dir(&root, c);
+            std::fs::create_dir_all(&dir).unwrap();
+            std::fs::write(dir.join("metrics.csv"), "episode,return\n1,1.0\n").unwrap();
+            let f1 = base(&c.variant) + c.seed as f64;
+            let result = CellResult {
+                cell: Cell::clone(c),
+                episodes: 1,
+                steps: 200,
+                train_wall_s: 1.0,
+                eval_episodes: 10,
+                mean: FinalMetrics {
+                    f1,
+                    f1_per_slot: f1,
+                    f1_cumulative: 3.0 * f1,
+                    total_data_bits: 2.0 * f1,
+                    ..FinalMetrics::default()
+                },
+            };
+            std::fs::write(
+                dir.join("final.json"),
+                serde_json::to_string(&result).unwrap(),
+            )
+            .unwrap();
+        }
+        let c = collect(&root).unwrap();
+        // one addition, two references, three measures
+        assert_eq!(c.ablation.len(), 6);
+        let find = |against: &str, metric: &str| {
+            c.ablation
+                .iter()
+                .find(|a| {
+                    a.variant == "sac+pfam" && a.against == against && a.gain.metric == metric
+                })
+                .unwrap()
+        };
+        let vs_sac = find("sac", "f1 per-slot");
+        assert!((vs_sac.gain.percent - 100.0 * (111.0 / 101.0 - 1.0)).abs() < 1e-9);
+        assert_eq!(vs_sac.gain.seeds, (3, 3));
+        // fully separated 3 + 3: 2 of C(6, 3) = 20 splits
+        assert!((vs_sac.gain.permutation_p.unwrap() - 0.1).abs() < 1e-12);
+        let vs_ppv = find("sac-ppv", "total data");
+        assert!((vs_ppv.gain.percent - 100.0 * (222.0 / 242.0 - 1.0)).abs() < 1e-9);
+        // the scale of a measure does not move a relative difference
+        let cum = find("sac", "f1 cumulative");
+        assert!((cum.gain.percent - vs_sac.gain.percent).abs() < 1e-9);
+        let md = c.ablation_md();
+        assert_eq!(md.lines().count(), 2 + 6);
+        assert!(
+            md.contains("| SAC+PFAM | SAC | f1 per-slot | +9.90 % |"),
+            "{md}"
+        );
+        c.write_tables(&root).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(root.join("ablation.md")).unwrap(),
+            md
+        );
+        let _ = std::fs::remove_dir_all(&root);
     }
 
     #[test]

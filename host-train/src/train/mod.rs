@@ -12,6 +12,7 @@
 //! | `policy.bin` | the actor in the kernel's weight format, as last trained |
 //! | `policy-best.bin` | the actor of the evaluation with the highest mean `f1` so far |
 //! | `best.json` | which evaluation that was: episode, steps, `f1` mean and CI, `f1/f2` |
+//! | `tb/` | TensorBoard event files ([`crate::tensorboard`]): every column of `metrics.csv` as `train/<column>` and of `eval.csv` as `eval/<column>` (with the intervals of per-slot and cumulative `f1` and of the data), at step = episode, flushed each episode |
 //!
 //! Episode `k` of a run with seed `s` resets the environment with seed
 //! `s * 1_000_003 + k`; evaluations use the fixed seeds `EVAL_SEED..`, the

@@ -1,6 +1,11 @@
 //! The training loop: episodes, updates, periodic evaluation and checkpoints.
 
 use super::*;
+use crate::tensorboard::{self, EventWriter, TbError, TB_DIR};
+
+fn tb_err(e: TbError) -> TrainError {
+    io_err(&e.path, e.message)
+}
 
 /// The run, as it goes.
 pub struct Trainer {
@@ -13,6 +18,8 @@ pub struct Trainer {
     demo: Box<dyn crate::policy::Policy + Send>,
     /// With `residual > 0`: the planner the actor corrects.
     residual: Option<Residual>,
+    /// `tb/`: the CSVs' rows as TensorBoard scalars.
+    tb: EventWriter,
 }
 
 /// The actor's input buffer: the largest observation, and a residual's
@@ -118,16 +125,53 @@ impl Trainer {
         };
         let residual = (ck.config.residual > 0.0)
             .then(|| Residual::new(ck.config.residual as f32, &ck.scenario));
-        let t = Trainer {
+        // the event files keep the episodes the checkpoint holds; a run of
+        // an older build, with none, gets its rows so far
+        let tb_dir = dir.join(TB_DIR);
+        let backfill = tensorboard::event_files(&tb_dir)
+            .map_err(tb_err)?
+            .is_empty();
+        let tb = EventWriter::resume(&tb_dir, ck.episodes_done as i64).map_err(tb_err)?;
+        let mut t = Trainer {
             learner,
             ck,
             dir: dir.to_owned(),
             env,
             demo,
             residual,
+            tb,
         };
         t.write_csvs()?;
+        if backfill {
+            let rows = t.ck.metrics_rows.clone();
+            for r in &rows {
+                t.tb_row("train", METRICS_HEADER, r, &[])?;
+            }
+            let rows = t.ck.eval_rows.clone();
+            for r in &rows {
+                t.tb_row("eval", EVAL_HEADER, r, &[])?;
+            }
+        }
         Ok(t)
+    }
+
+    /// A `metrics.csv` or `eval.csv` row as scalars `prefix/column` at its
+    /// episode, with `extra` scalars after them.
+    fn tb_row(
+        &mut self,
+        prefix: &str,
+        header: &str,
+        row: &str,
+        extra: &[(&str, f64)],
+    ) -> Result<(), TrainError> {
+        let step = row
+            .split(',')
+            .next()
+            .and_then(|e| e.parse::<i64>().ok())
+            .unwrap_or_default();
+        self.tb
+            .csv_row(prefix, step, header, row, "episode", extra)
+            .map_err(tb_err)
     }
 
     /// The last periodic evaluation: after which episode (1-based count)
@@ -456,6 +500,7 @@ impl Trainer {
             wall_s: self.ck.wall_s,
         });
         self.append("metrics.csv", &row)?;
+        self.tb_row("train", METRICS_HEADER, &row, &[])?;
         self.ck.metrics_rows.push(row);
         let done = self.ck.episodes_done;
         if done % cfg.eval_every == 0 || done == cfg.episodes {
@@ -479,6 +524,19 @@ impl Trainer {
                 border_slots_mean: g(Metric::BorderSlots),
             });
             self.append("eval.csv", &row)?;
+            // the intervals eval.csv has no column for: both readings of
+            // fairness and the data
+            let ci = |k: Metric| e.get(k).map_or(f64::NAN, |s| s.ci95);
+            self.tb_row(
+                "eval",
+                EVAL_HEADER,
+                &row,
+                &[
+                    ("f1_per_slot_ci95", ci(Metric::F1PerSlot)),
+                    ("f1_cumulative_ci95", ci(Metric::F1Cumulative)),
+                    ("total_data_ci95", ci(Metric::TotalDataBits)),
+                ],
+            )?;
             self.ck.eval_rows.push(row);
             let f1 = g(Metric::F1);
             if self.ck.best.is_none_or(|b| f1 > b.f1_mean) {
