@@ -17,15 +17,22 @@ if command -v rustup >/dev/null 2>&1; then
     fi
 fi
 
-# QEMU for the cross-compiled inference tests (Debian's qemu-system-arm).
-if ! command -v qemu-system-arm >/dev/null 2>&1; then
+# Debian's packages: QEMU for the cross-compiled inference tests
+# (qemu-system-arm), and Chromium with its driver for the flight view's
+# browser tests (tests/py/test_view.py).
+apt_missing=""
+command -v qemu-system-arm >/dev/null 2>&1 || apt_missing="$apt_missing qemu-system-arm"
+command -v chromium >/dev/null 2>&1 || apt_missing="$apt_missing chromium"
+command -v chromedriver >/dev/null 2>&1 || apt_missing="$apt_missing chromium-driver"
+if [ -n "$apt_missing" ]; then
     sudo=""
     if [ "$(id -u)" -ne 0 ]; then
         sudo="sudo"
     fi
     export DEBIAN_FRONTEND=noninteractive
     $sudo apt-get update -qq
-    $sudo apt-get install -y -qq qemu-system-arm >/dev/null
+    # shellcheck disable=SC2086
+    $sudo apt-get install -y -qq $apt_missing >/dev/null
 fi
 
 # pymavlink, MAVLink's reference implementation, in a virtual environment of

@@ -45,3 +45,4 @@ pub mod tensorboard;
 pub mod trace;
 pub mod track;
 pub mod train;
+pub mod view;

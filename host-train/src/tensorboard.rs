@@ -444,11 +444,9 @@ mod tests {
         assert_eq!(crc32c(b""), 0);
         // 32 zero bytes: RFC 3720's first vector
         assert_eq!(crc32c(&[0u8; 32]), 0x8A91_36AA);
-        let c = 0xE306_9283u32;
-        assert_eq!(
-            masked_crc(b"123456789"),
-            ((c >> 15) | (c << 17)).wrapping_add(0xA282_EAD8)
-        );
+        // ((c >> 15) | (c << 17)) + 0xa282ead8 by hand for c = 0xE3069283:
+        // 0x0001C60D | 0x25060000 = 0x2507C60D, plus 0xA282EAD8
+        assert_eq!(masked_crc(b"123456789"), 0xC78A_B0E5);
     }
 
     #[test]

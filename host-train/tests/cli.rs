@@ -1083,3 +1083,94 @@ fn es_and_residual_flights_refuse_bad_input_and_fly_their_blob() {
         "checkpoint.bin",
     );
 }
+
+#[test]
+fn view_refuses_what_it_cannot_show_by_name() {
+    let run = aerocharge;
+    fails_with(&run(&["view"]), "nothing to show");
+    let junk = tmp("view-junk.csv", "a,b\n1,2\n");
+    fails_with(
+        &run(&["view", junk.to_str().unwrap()]),
+        "neither a trace or bridge CSV",
+    );
+    let other = tmp("view-other.json", "{\"x\": 1}\n");
+    fails_with(
+        &run(&["view", other.to_str().unwrap()]),
+        "of no kind the view reads",
+    );
+    // a trace of 20 BLSs under a 5-BLS scenario
+    let trace = tmp("view-trace.csv", "");
+    let out = run(&[
+        "evaluate",
+        "--policy",
+        "tour",
+        "--episodes",
+        "1",
+        "--trace",
+        trace.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let five = tmp("view-five.toml", "n_sensors = 5\n");
+    fails_with(
+        &run(&[
+            "view",
+            trace.to_str().unwrap(),
+            "--scenario",
+            five.to_str().unwrap(),
+        ]),
+        "5 BLSs",
+    );
+    // side by side on different fields
+    fails_with(
+        &run(&[
+            "view",
+            trace.to_str().unwrap(),
+            "--policy",
+            "tour",
+            "planner",
+        ]),
+        "3 flights",
+    );
+    let ev = tmp("view-ev.json", "");
+    let out = run(&[
+        "evaluate",
+        "--policy",
+        "tour",
+        "--episodes",
+        "2",
+        "--out",
+        ev.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    fails_with(
+        &run(&["view", ev.to_str().unwrap(), "--episode", "5"]),
+        "--episode 5: the file has 2 episodes",
+    );
+    fails_with(
+        &run(&["view", "--policy", "nope.bin"]),
+        "neither a baseline",
+    );
+    let gif = trace.with_extension("gif");
+    let out = run(&[
+        "view",
+        ev.to_str().unwrap(),
+        "--episode",
+        "1",
+        "--gif",
+        gif.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(&std::fs::read(&gif).unwrap()[..6], b"GIF89a");
+}
+
+#[test]
+fn optimum_refuses_bad_settings() {
+    let run = aerocharge;
+    fails_with(&run(&["optimum", "--grid", "0.5"]), "--grid 0.5");
+    fails_with(&run(&["optimum", "--dwells", "0,5"]), "--dwells");
+    usage_error(&run(&["optimum", "--keep", "1"]), "--keep", &[]);
+}

@@ -58,9 +58,9 @@ pub mod msg;
 pub mod sitl;
 
 pub use bridge::{
-    Bridge, BridgeConfig, BridgeError, BridgeReport, EndAction, Outcome, SignalAction,
+    Bridge, BridgeConfig, BridgeError, BridgeReport, ClosedSlot, EndAction, Outcome, SignalAction,
 };
-pub use sitl::{Dynamics, Sitl, SitlConfig, SitlReport, VehicleEventKind};
+pub use sitl::{Dynamics, FlownSlot, Sitl, SitlConfig, SitlReport, VehicleEventKind};
 
 pub use autopilot::Autopilot;
 

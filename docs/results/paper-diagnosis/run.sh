@@ -10,7 +10,8 @@
 #
 # BIN: the `aerocharge` binary (target/release/aerocharge); OUT: where the
 # run directories go (OUT/<change>-s<seed>, each with evaluate.json); the
-# changes default to all of them; EPISODES=N trains N episodes instead of the
+# changes default to all of them, one at a time (`ego+slot-ratio` makes two
+# at once); EPISODES=N trains N episodes instead of the
 # cell's 1 000. A finished run (evaluate.json there) is skipped; a run with a
 # checkpoint resumes.
 set -euo pipefail
@@ -30,20 +31,23 @@ for change in "${changes[@]}"; do
     : >"$scenario"
     train="$out/$change-train.toml"
     cp "$here/paper-train.toml" "$train"
-    case "$change" in
-        paper) ;;
-        ego) echo 'observation = "ego"' >>"$scenario" ;;
-        slot-ratio) echo 'reward = "slot-ratio"' >>"$scenario" ;;
-        tour-warmup)
-            # the recipe's warm-up: 20 000 steps of the tour, 30 % uniform
-            sed -i -e 's/^warmup = .*/warmup = "tour"/' \
-                -e 's/^learning_starts = .*/learning_starts = 20000/' "$train" ;;
-        reward-x10) sed -i 's/^reward_scale = .*/reward_scale = 10.0/' "$train" ;;
-        lr-batch)
-            sed -i -e 's/^batch = .*/batch = 64/' -e 's/^lr = .*/lr = 0.001/' "$train" ;;
-        entropy-0) echo 'target_entropy = 0.0' >>"$train" ;;
-        *) echo "run.sh: unknown change '$change'" >&2; exit 2 ;;
-    esac
+    # a change is one of the names below, or several joined by `+`
+    for part in ${change//+/ }; do
+        case "$part" in
+            paper) ;;
+            ego) echo 'observation = "ego"' >>"$scenario" ;;
+            slot-ratio) echo 'reward = "slot-ratio"' >>"$scenario" ;;
+            tour-warmup)
+                # the recipe's warm-up: 20 000 steps of the tour, 30 % uniform
+                sed -i -e 's/^warmup = .*/warmup = "tour"/' \
+                    -e 's/^learning_starts = .*/learning_starts = 20000/' "$train" ;;
+            reward-x10) sed -i 's/^reward_scale = .*/reward_scale = 10.0/' "$train" ;;
+            lr-batch)
+                sed -i -e 's/^batch = .*/batch = 64/' -e 's/^lr = .*/lr = 0.001/' "$train" ;;
+            entropy-0) echo 'target_entropy = 0.0' >>"$train" ;;
+            *) echo "run.sh: unknown change '$part'" >&2; exit 2 ;;
+        esac
+    done
     for seed in 0 1 2; do
         dir="$out/$change-s$seed"
         if [ -f "$dir/evaluate.json" ]; then

@@ -115,6 +115,10 @@ pub struct BridgeArgs {
     /// Wait this long for landed and disarmed after the end command, s (default: from the distance home and the altitude; 0: do not wait).
     #[arg(long)]
     landing_timeout: Option<f64>,
+    /// Serve a live view of the flight on this address (127.0.0.1:8080, say): each slot as the
+    /// bridge closes it at the reported position (`aerocharge view` replays the log after).
+    #[arg(long)]
+    view: Option<String>,
 }
 
 impl BridgeArgs {
@@ -158,7 +162,23 @@ pub fn bridge(a: BridgeArgs) -> Result<()> {
         Arc::new(AtomicBool::new(false)),
         Arc::new(AtomicBool::new(false)),
     );
+    let viewed = match &a.view {
+        Some(addr) => Some(super::view::live(
+            addr,
+            &cfg.scenario,
+            cfg.seed,
+            &a.policy.to_string_lossy(),
+        )?),
+        None => None,
+    };
     let mut bridge = Bridge::connect(cfg, &blob, &a.connect, log)?;
+    if let Some((live, _)) = &viewed {
+        let live = live.clone();
+        bridge.on_slot(move |c| {
+            // a slot the view cannot score is left out of the view only
+            let _ = live.push(c.position_m, c.p_u_w, c.target_m);
+        });
+    }
     bridge.set_signal(signal.clone());
     let abort = stop.clone();
     // the first signal ends the mission cleanly, a second aborts
@@ -171,6 +191,9 @@ pub fn bridge(a: BridgeArgs) -> Result<()> {
     // every event as it happens, on stderr
     bridge.on_event(|e| eprintln!("{:9.2} s  {:?}  {}", e.t_s, e.kind, e.detail));
     let flown = bridge.fly(&stop);
+    if let Some((live, _)) = &viewed {
+        live.finish(std::time::Duration::from_secs(2));
+    }
     let r = bridge.report();
     if let Some(p) = &a.report {
         // nothing the flight learnt is lost
@@ -257,6 +280,9 @@ pub struct SitlArgs {
     /// Write the flown episode's metrics, track and events as JSON.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Serve a live view of the scored slots on this address (127.0.0.1:8080, say).
+    #[arg(long)]
+    view: Option<String>,
 }
 
 impl SitlArgs {
@@ -297,11 +323,25 @@ impl SitlArgs {
 
 /// Runs the simulated vehicle until the episode is scored.
 pub fn sitl(a: SitlArgs) -> Result<()> {
-    let vehicle = Sitl::new(a.config()?)?;
+    let cfg = a.config()?;
+    let viewed = match &a.view {
+        Some(addr) => Some(super::view::live(addr, &cfg.scenario, cfg.seed, "sitl")?),
+        None => None,
+    };
+    let mut vehicle = Sitl::new(cfg)?;
+    if let Some((live, _)) = &viewed {
+        let live = live.clone();
+        vehicle.on_slot(move |s| {
+            let _ = live.push([s.x_m, s.y_m], s.p_u_w, [s.target_x_m, s.target_y_m]);
+        });
+    }
     let address = link::listen_address(&a.listen);
     let mut link = Link::open(&address, (1, 1), false)
         .with_context(|| format!("cannot listen on `{address}`"))?;
     let r = vehicle.run(&mut link, &AtomicBool::new(false));
+    if let Some((live, _)) = &viewed {
+        live.finish(std::time::Duration::from_secs(2));
+    }
     let m = &r.metrics;
     emitln(&format!(
         "{} slots scored: {}; \

@@ -14,6 +14,7 @@ mod experiment;
 mod fly;
 mod run;
 mod train;
+mod view;
 
 /// The command line.
 #[derive(Parser)]
@@ -55,6 +56,9 @@ enum Command {
     /// What the scenario's f1 itself rewards: the best fixed hover point and
     /// the best loops over two and three points, by search over the layout.
     Optimum(run::OptimumArgs),
+    /// A flight in the browser (replay of a trace, log, report, evaluation or run;
+    /// two side by side), or as an animated GIF.
+    View(view::ViewArgs),
     /// The paper's experiments: the grid of runs, its figures (Figs. 3-7) and tables.
     Experiment {
         #[command(subcommand)]
@@ -86,6 +90,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Sitl(a) => fly::sitl(a),
         Command::Diagnose(a) => run::diagnose(a),
         Command::Optimum(a) => run::optimum(a),
+        Command::View(a) => view::view(a),
         Command::Experiment { what } => experiment::run(what),
         Command::Plot { what } => experiment::run_plot(what),
         Command::Bench { what } => bench::run(what),

@@ -96,6 +96,28 @@ impl CsvLog {
         Ok(self.0.serialize(row)?)
     }
 
+    /// The row that closes slot `slot`: the position the vehicle reported
+    /// at its end, which no `slot` row carries for the last slot (a
+    /// `slot` row's position is the one at that slot's start).
+    pub(super) fn close(
+        &mut self,
+        t_s: f64,
+        slot: u32,
+        reported_m: [f32; 2],
+        p_u_w: f32,
+    ) -> std::io::Result<()> {
+        let row = LogRow {
+            t_s: Some(t_s),
+            kind: "close".into(),
+            slot: Some(slot),
+            reported_x_m: Some(f64::from(reported_m[0])),
+            reported_y_m: Some(f64::from(reported_m[1])),
+            p_u_w: Some(f64::from(p_u_w)),
+            ..LogRow::default()
+        };
+        Ok(self.0.serialize(row)?)
+    }
+
     /// An event's row.
     pub(super) fn event(&mut self, e: &super::BridgeEvent) -> std::io::Result<()> {
         let row = LogRow {

@@ -45,6 +45,7 @@ impl<'p> Bridge<'p> {
             ending: false,
             launched: false,
             on_event: None,
+            on_slot: None,
             report: BridgeReport {
                 outcome: Outcome::Aborted("not started".into()),
                 autopilot: cfg.autopilot,
@@ -81,6 +82,12 @@ impl<'p> Bridge<'p> {
     /// say), besides the report and the CSV log.
     pub fn on_event(&mut self, f: impl FnMut(&BridgeEvent) + Send + 'static) {
         self.on_event = Some(Box::new(f));
+    }
+
+    /// Called with every slot as the bridge closes it at the vehicle's
+    /// reported position (a live view, say).
+    pub fn on_slot(&mut self, f: impl FnMut(&ClosedSlot) + Send + 'static) {
+        self.on_slot = Some(Box::new(f));
     }
 
     pub(super) fn event(&mut self, kind: EventKind, detail: String) {

@@ -287,6 +287,19 @@ impl<'p> Bridge<'p> {
                 // close the previous slot in the twin at the flown position:
                 // the flight's own score
                 if twin.step_at(reported, p).is_ok() {
+                    if let Some(f) = self.on_slot.as_mut() {
+                        f(&ClosedSlot {
+                            slot: twin.metrics().slots,
+                            position_m: reported,
+                            p_u_w: p,
+                            target_m: target,
+                        });
+                    }
+                    if k == sc.slots {
+                        if let Some(l) = self.log.as_mut() {
+                            let _ = l.close(now, k, reported, p).and_then(|()| l.flush());
+                        }
+                    }
                     // what the `operator` observation reads of the vehicle:
                     // the target it chases and its velocity (finite: the
                     // parser refuses what is not)

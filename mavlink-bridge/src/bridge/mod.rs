@@ -278,6 +278,7 @@ pub struct Bridge<'p> {
     /// The signal was seen and is being handled (waits ignore it).
     ending: bool,
     on_event: Option<EventHook>,
+    on_slot: Option<SlotHook>,
     /// Home was asked for and the area placed ([`Bridge::latch_home`]).
     home_latched: bool,
     /// Take-off was commanded (or the vehicle was found airborne): from
@@ -287,6 +288,24 @@ pub struct Bridge<'p> {
 
 /// A callback for every event as it happens ([`Bridge::on_event`]).
 type EventHook = Box<dyn FnMut(&BridgeEvent) + Send>;
+
+/// A slot closed at the position the vehicle reported at its end: what the
+/// bridge scores its own flight with ([`BridgeReport::flown`]), handed to
+/// [`Bridge::on_slot`] as it happens.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClosedSlot {
+    /// Slot `k`, 1-based.
+    pub slot: u32,
+    /// Where the vehicle ended it, area frame, m.
+    pub position_m: [f32; 2],
+    /// `P_U` in force in it, W.
+    pub p_u_w: f32,
+    /// The target it was flying to, area frame, m.
+    pub target_m: [f32; 2],
+}
+
+/// A callback for every closed slot ([`Bridge::on_slot`]).
+type SlotHook = Box<dyn FnMut(&ClosedSlot) + Send>;
 
 #[cfg(test)]
 mod tests {

@@ -167,7 +167,11 @@ pub struct Sitl {
     inbound: VecDeque<(f64, MavMessage)>,
     outbound: VecDeque<(f64, MavMessage)>,
     report: SitlReport,
+    on_slot: Option<SlotHook>,
 }
+
+/// A callback for every scored slot as it happens ([`Sitl::on_slot`]).
+pub type SlotHook = Box<dyn FnMut(&FlownSlot) + Send>;
 
 impl Sitl {
     /// Checks the settings and boots the vehicle on the ground at home,
@@ -250,8 +254,14 @@ impl Sitl {
             inbound: VecDeque::new(),
             outbound: VecDeque::new(),
             report,
+            on_slot: None,
             cfg,
         })
+    }
+
+    /// Called with every slot as it is scored (a live view, say).
+    pub fn on_slot(&mut self, f: impl FnMut(&FlownSlot) + Send + 'static) {
+        self.on_slot = Some(Box::new(f));
     }
 
     /// Flies until the episode is scored and the vehicle has landed and

@@ -17,6 +17,11 @@ pub struct FlownSlot {
     pub p_u_w: f32,
     /// Data collected in the slot, bit.
     pub data_bits: f32,
+    /// The target the vehicle was flying to at the slot's end, area frame,
+    /// m (its own position before any setpoint).
+    pub target_x_m: f32,
+    /// See `target_x_m`.
+    pub target_y_m: f32,
 }
 
 /// What kind of thing a [`VehicleEvent`] reports (like the bridge's

@@ -22,14 +22,23 @@ impl Sitl {
                 break;
             }
             let s = self.env.last_slot();
-            self.report.track.push(FlownSlot {
+            let target = self
+                .target
+                .map_or(s.position_m, |t| self.frame.from_ned(t[0], t[1]));
+            let flown = FlownSlot {
                 slot: s.t,
                 x_m: s.position_m[0],
                 y_m: s.position_m[1],
                 altitude_m: -self.pos[2],
                 p_u_w: s.p_u_w,
                 data_bits: s.data_total_bits,
-            });
+                target_x_m: target[0],
+                target_y_m: target[1],
+            };
+            if let Some(f) = self.on_slot.as_mut() {
+                f(&flown);
+            }
+            self.report.track.push(flown);
             self.report.slots_scored += 1;
             if self.report.slots_scored == self.cfg.scenario.slots {
                 self.event(now, VehicleEventKind::Episode, "episode scored".into());
