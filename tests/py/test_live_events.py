@@ -64,7 +64,7 @@ def test_bridge_view_streams_every_closed_slot(tmp_path):
                 done = True
                 break
         assert bridge.wait(120) == 0
-        assert done and len(slots) == 20
+        assert done and len(slots) == 20, (done, len(slots))
         assert [s["t"] for s in slots] == list(range(1, 21))
         flown = json.loads(report.read_text())["flown"]
         assert abs(slots[-1]["data_bits"] - flown["total_data_bits"]) <= 1e-3 * flown["total_data_bits"]

@@ -198,8 +198,6 @@ impl Events {
                     return None;
                 }
                 self.ended = true;
-                st.streams = st.streams.saturating_sub(1);
-                self.shared.changed.notify_all();
                 return Some(b"event: done\ndata: {}\n\n".to_vec());
             }
             // a comment every 15 s keeps idle connections open
@@ -319,11 +317,13 @@ fn respond(req: tiny_http::Request, shared: &Arc<Shared>) {
                 if w.write_all(&chunk).and_then(|()| w.flush()).is_err() {
                     break; // the page went away
                 }
+                if events.ended {
+                    break; // `done` is on the wire
+                }
             }
-            if !events.ended {
-                shared.lock().streams -= 1;
-                shared.changed.notify_all();
-            }
+            // only now may a finishing flight's process exit
+            shared.lock().streams -= 1;
+            shared.changed.notify_all();
             return;
         }
         _ => text("not found\n".into(), "text/plain", 404),
