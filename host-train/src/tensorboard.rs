@@ -57,37 +57,9 @@ fn tb_err(path: &Path, e: impl std::fmt::Display) -> TbError {
     }
 }
 
-/// CRC-32C (Castagnoli, reflected polynomial 0x82F63B78), bitwise.
-pub fn crc32c(data: &[u8]) -> u32 {
-    const TABLE: [u32; 256] = {
-        let mut t = [0u32; 256];
-        let mut i = 0;
-        while i < 256 {
-            let mut c = i as u32;
-            let mut k = 0;
-            while k < 8 {
-                c = if c & 1 != 0 {
-                    0x82F6_3B78 ^ (c >> 1)
-                } else {
-                    c >> 1
-                };
-                k += 1;
-            }
-            t[i] = c;
-            i += 1;
-        }
-        t
-    };
-    let mut c = !0u32;
-    for &b in data {
-        c = TABLE[((c ^ u32::from(b)) & 0xFF) as usize] ^ (c >> 8);
-    }
-    !c
-}
-
 /// The record format's masked CRC.
 pub fn masked_crc(data: &[u8]) -> u32 {
-    let c = crc32c(data);
+    let c = aerocharge_core::checksum::crc32c(data);
     (c.rotate_right(15)).wrapping_add(0xA282_EAD8)
 }
 
@@ -438,12 +410,8 @@ mod tests {
     }
 
     #[test]
-    fn crc32c_of_the_check_string_and_its_mask() {
-        // the CRC-32C check value (RFC 3720, B.4)
-        assert_eq!(crc32c(b"123456789"), 0xE306_9283);
-        assert_eq!(crc32c(b""), 0);
-        // 32 zero bytes: RFC 3720's first vector
-        assert_eq!(crc32c(&[0u8; 32]), 0x8A91_36AA);
+    fn the_mask_of_the_check_string() {
+        // aerocharge_core::checksum::crc32c("123456789") = 0xE3069283 (RFC 3720)
         // ((c >> 15) | (c << 17)) + 0xa282ead8 by hand for c = 0xE3069283:
         // 0x0001C60D | 0x25060000 = 0x2507C60D, plus 0xA282EAD8
         assert_eq!(masked_crc(b"123456789"), 0xC78A_B0E5);

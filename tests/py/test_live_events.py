@@ -3,27 +3,14 @@ carries every slot the bridge closes, then `done`; its last slot ends on
 the bridge's own score of the flight (`--report`'s `flown`)."""
 
 import json
-import os
 import pathlib
-import socket
 import subprocess
 import time
 import urllib.request
 
+from cli_helpers import aerocharge as cli, port as free_port
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-
-
-def cli() -> pathlib.Path:
-    env = os.environ.get("AEROCHARGE_BIN")
-    p = pathlib.Path(env) if env else ROOT / "target" / "debug" / "aerocharge"
-    assert p.is_file(), f"{p}: build the CLI first"
-    return p
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_bridge_view_streams_every_closed_slot(tmp_path):

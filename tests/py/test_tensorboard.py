@@ -8,7 +8,6 @@ The CLI is `AEROCHARGE_BIN` (scripts/test.sh sets it) or the debug build.
 
 import csv
 import json
-import os
 import pathlib
 import shutil
 import subprocess
@@ -17,15 +16,14 @@ import numpy as np
 import pytest
 from tensorboard.backend.event_processing import event_accumulator as ea
 
+from cli_helpers import aerocharge
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
 def cli() -> pathlib.Path:
-    env = os.environ.get("AEROCHARGE_BIN")
-    p = pathlib.Path(env) if env else ROOT / "target" / "debug" / "aerocharge"
-    assert p.is_file(), f"{p}: build the CLI first (cargo build --bin aerocharge)"
-    return p
+    return aerocharge()
 
 
 def run(cli, *args):

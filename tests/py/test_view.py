@@ -13,7 +13,6 @@ import json
 import os
 import pathlib
 import shutil
-import socket
 import subprocess
 import tempfile
 import time
@@ -21,6 +20,8 @@ import urllib.error
 import urllib.request
 
 import pytest
+
+from cli_helpers import aerocharge as cli, port as free_port
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -30,19 +31,6 @@ pytestmark = pytest.mark.skipif(
     not (CHROMIUM and DRIVER),
     reason="the browser tests need Debian's chromium and chromium-driver (scripts/setup.sh installs them)",
 )
-
-
-def cli() -> pathlib.Path:
-    env = os.environ.get("AEROCHARGE_BIN")
-    p = pathlib.Path(env) if env else ROOT / "target" / "debug" / "aerocharge"
-    assert p.is_file(), f"{p}: build the CLI first"
-    return p
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_http(url: str, timeout: float = 30.0):

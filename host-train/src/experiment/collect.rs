@@ -138,6 +138,23 @@ pub struct Gain {
     pub verdict: String,
 }
 
+impl Gain {
+    /// The table cells of a comparison: the difference, its interval,
+    /// Welch's and the permutation test's p and the detectable effect.
+    pub fn cells(&self) -> String {
+        let (lo, hi) = self.percent_ci95.unwrap_or((f64::NAN, f64::NAN));
+        format!(
+            "{:+.2} % | [{lo:+.2}, {hi:+.2}] % | {} | {} ({}) | {}",
+            self.percent,
+            self.welch.map_or("-".into(), |w| format!("{:.3}", w.p)),
+            self.permutation_p.map_or("-".into(), |p| format!("{p:.4}")),
+            self.permutation,
+            self.detectable_percent
+                .map_or("-".into(), |d| format!("{d:.2} %")),
+        )
+    }
+}
+
 /// SAC-PPV (`ppv`) against SAC (`sac`) in `metric`: the relative
 /// difference with its bootstrap interval, Welch's and the permutation
 /// test, and the detectable effect.
@@ -608,18 +625,7 @@ impl Collected {
         }
         out += "| measure | SAC-PPV vs SAC | 95 % interval | Welch p | permutation p | detectable at 80 % power |\n|---|---|---|---|---|---|\n";
         for g in &self.gains {
-            let (lo, hi) = g.percent_ci95.unwrap_or((f64::NAN, f64::NAN));
-            let _ = writeln!(
-                out,
-                "| {} | {:+.2} % | [{lo:+.2}, {hi:+.2}] % | {} | {} ({}) | {} |",
-                g.metric,
-                g.percent,
-                g.welch.map_or("-".into(), |w| format!("{:.3}", w.p)),
-                g.permutation_p.map_or("-".into(), |p| format!("{p:.4}")),
-                g.permutation,
-                g.detectable_percent
-                    .map_or("-".into(), |d| format!("{d:.2} %")),
-            );
+            let _ = writeln!(out, "| {} | {} |", g.metric, g.cells());
         }
         out
     }
@@ -632,19 +638,13 @@ impl Collected {
         );
         for c in &self.ablation {
             let g = &c.gain;
-            let (lo, hi) = g.percent_ci95.unwrap_or((f64::NAN, f64::NAN));
             let _ = writeln!(
                 out,
-                "| {} | {} | {} | {:+.2} % | [{lo:+.2}, {hi:+.2}] % | {} | {} ({}) | {} | {} / {} |",
+                "| {} | {} | {} | {} | {} / {} |",
                 display_name(&c.variant),
                 display_name(&c.against),
                 g.metric,
-                g.percent,
-                g.welch.map_or("-".into(), |w| format!("{:.3}", w.p)),
-                g.permutation_p.map_or("-".into(), |p| format!("{p:.4}")),
-                g.permutation,
-                g.detectable_percent
-                    .map_or("-".into(), |d| format!("{d:.2} %")),
+                g.cells(),
                 g.seeds.0,
                 g.seeds.1,
             );

@@ -306,22 +306,30 @@ pub fn of_trace(sc: &Scenario, path: &Path, seed: u64) -> Result<Flight, ViewErr
     let mut b = FlightBuilder::new(sc, seed, &name_of(path))?;
     for (line, rec) in r.records().enumerate() {
         let rec = rec.map_err(|e| file_err(path, e))?;
-        let num = |i: usize| -> Result<f32, ViewError> {
-            rec.get(i)
-                .and_then(|v| v.parse::<f32>().ok())
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| {
-                    file_err(
-                        path,
-                        format!("line {}: column {} is not a number", line + 2, i + 1),
-                    )
-                })
-        };
+        let num = |i: usize| number(&rec, i, &h, path, line + 2);
         let p = [num(1)?, num(2)?];
         b.push(p, num(3)?, p)
             .map_err(|e| at_line(path, line + 2, e))?;
     }
     finish(b, path)
+}
+
+/// Column `i` of a CSV row as a finite number, or an error naming the
+/// file, the line and the column.
+fn number(
+    rec: &csv::StringRecord,
+    i: usize,
+    header: &csv::StringRecord,
+    path: &Path,
+    line: usize,
+) -> Result<f32, ViewError> {
+    rec.get(i)
+        .and_then(|v| v.parse::<f32>().ok())
+        .filter(|v| v.is_finite())
+        .ok_or_else(|| {
+            let col = header.get(i).unwrap_or("?");
+            file_err(path, format!("line {line}: column `{col}` is not a number"))
+        })
 }
 
 fn at_line(path: &Path, line: usize, e: ViewError) -> ViewError {
@@ -369,17 +377,7 @@ pub fn of_bridge_log(sc: &Scenario, path: &Path, seed: u64) -> Result<Flight, Vi
         if k != "slot" && k != "close" {
             continue;
         }
-        let num = |i: usize| -> Result<f32, ViewError> {
-            rec.get(i)
-                .and_then(|v| v.parse::<f32>().ok())
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| {
-                    file_err(
-                        path,
-                        format!("line {}: column `{}` is not a number", line + 2, &h[i]),
-                    )
-                })
-        };
+        let num = |i: usize| number(&rec, i, &h, path, line + 2);
         let reported = [num(rx)?, num(ry)?];
         if let Some((p_u, target)) = prev {
             if b.flight().slots.len() < sc.slots as usize {
