@@ -1150,6 +1150,41 @@ fn view_refuses_what_it_cannot_show_by_name() {
         &run(&["view", "--policy", "nope.bin"]),
         "neither a baseline",
     );
+    // a training run directory: its policy on an evaluation episode
+    let dir = std::env::temp_dir().join(format!("aerocharge-cli-view-run-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = run(&[
+        "train",
+        "--algo",
+        "sac",
+        "--hidden",
+        "8,8",
+        "--episodes",
+        "2",
+        "--learning-starts",
+        "100",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run_gif = dir.join("view.gif");
+    let out = run(&[
+        "view",
+        dir.to_str().unwrap(),
+        "--gif",
+        run_gif.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("200 slots"));
+    std::fs::remove_dir_all(&dir).unwrap();
     let gif = trace.with_extension("gif");
     let out = run(&[
         "view",

@@ -67,3 +67,9 @@ def test_bridge_view_streams_every_closed_slot(tmp_path):
                           "--gif", tmp_path / "b.gif", "--gif-step", "10"],
                          capture_output=True, text=True, check=True)
     assert "20 slots" in out.stderr
+    # the bridge's report: its slots scored the same way, the last one
+    # (which the report does not close) left out
+    out = subprocess.run([str(cli()), "view", report, "--scenario", scenario, "--seed", "3",
+                          "--gif", tmp_path / "r.gif", "--gif-step", "10"],
+                         capture_output=True, text=True, check=True)
+    assert "19 slots" in out.stderr
