@@ -353,11 +353,7 @@ fn open_events(dir: &Path, st: &EsState) -> Result<EventWriter, EsError> {
 
 /// An `es.csv` row as scalars `es/<column>` at its iteration.
 fn es_event(tb: &mut EventWriter, row: &str, extra: &[(&str, f64)]) -> Result<(), EsError> {
-    let step = row
-        .split(',')
-        .next()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0);
+    let step = tensorboard::first_column(row).unwrap_or(0);
     tb.csv_row("es", step, ES_HEADER, row, "iteration", extra)
         .map_err(tb_err)
 }
@@ -365,11 +361,7 @@ fn es_event(tb: &mut EventWriter, row: &str, extra: &[(&str, f64)]) -> Result<()
 /// A `validation.csv` row as scalars `validation/<column>` at the 0-based
 /// iteration after which it ran.
 fn validation_event(tb: &mut EventWriter, row: &str) -> Result<(), EsError> {
-    let done: i64 = row
-        .split(',')
-        .next()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1);
+    let done = tensorboard::first_column(row).unwrap_or(1);
     tb.csv_row("validation", done - 1, VALIDATION_HEADER, row, "", &[])
         .map_err(tb_err)
 }

@@ -151,6 +151,9 @@ fn mean_of(e: &Evaluation, m: Metric) -> f64 {
     e.get(m).map_or(f64::NAN, |s| s.mean)
 }
 
+/// A screened loop: its points, its dwell and its screening score.
+type Screened = (Vec<[f32; 2]>, u32, f64);
+
 fn score(sc: &Scenario, p: &mut Loop, cfg: &SearchConfig) -> Result<f64, EvalError> {
     let e = evaluate(sc, "loop", p, cfg.screen_episodes, SCREEN_SEED, || {})?;
     Ok(mean_of(&e, cfg.metric))
@@ -192,38 +195,32 @@ pub fn search(
             cand.push((p, s));
         }
     }
-    let mut best2: Option<(Vec<[f32; 2]>, u32, f64)> = None;
-    let mut best3: Option<(Vec<[f32; 2]>, u32, f64)> = None;
-    let mut loops = 0;
     let k = cand.len();
-    for a in 0..k {
-        for b in a + 1..k {
-            for c in b..=k {
-                // c == k: the pair (a, b); otherwise the triple (a, b, c)
-                if c == b {
-                    continue;
-                }
-                let pts: Vec<[f32; 2]> = if c == k {
-                    vec![cand[a].0, cand[b].0]
-                } else {
-                    vec![cand[a].0, cand[b].0, cand[c].0]
-                };
-                for &d in &cfg.dwells {
-                    let s = score(sc, &mut Loop::new(pts.clone(), d), cfg)?;
-                    loops += 1;
-                    tick();
-                    let slot = if pts.len() == 2 {
-                        &mut best2
-                    } else {
-                        &mut best3
-                    };
-                    if slot.as_ref().is_none_or(|b| s > b.2) {
-                        *slot = Some((pts.clone(), d, s));
-                    }
+    let p = |i: usize| cand[i].0;
+    let pairs: Vec<Vec<[f32; 2]>> = (0..k)
+        .flat_map(|a| (a + 1..k).map(move |b| vec![p(a), p(b)]))
+        .collect();
+    let triples: Vec<Vec<[f32; 2]>> = (0..k)
+        .flat_map(|a| (a + 1..k).flat_map(move |b| (b + 1..k).map(move |c| vec![p(a), p(b), p(c)])))
+        .collect();
+    let mut loops = 0;
+    // the best loop of a list at any dwell (the first of equals)
+    let mut best_of = |sets: &[Vec<[f32; 2]>]| -> Result<Option<Screened>, EvalError> {
+        let mut best: Option<Screened> = None;
+        for pts in sets {
+            for &d in &cfg.dwells {
+                let s = score(sc, &mut Loop::new(pts.clone(), d), cfg)?;
+                loops += 1;
+                tick();
+                if best.as_ref().is_none_or(|b| s > b.2) {
+                    best = Some((pts.clone(), d, s));
                 }
             }
         }
-    }
+        Ok(best)
+    };
+    let best2 = best_of(&pairs)?;
+    let best3 = best_of(&triples)?;
     // 3. the winners on the final seeds
     let mut found = Vec::new();
     let hover = hovers[0];

@@ -278,6 +278,12 @@ fn now() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
+/// The first column of a CSV row as a step (the episode or iteration that
+/// `metrics.csv`, `eval.csv`, `es.csv` and `validation.csv` begin with).
+pub fn first_column(row: &str) -> Option<i64> {
+    row.split(',').next()?.parse().ok()
+}
+
 /// Appends scalar events to a run's event file, flushed after each call.
 pub struct EventWriter {
     path: PathBuf,

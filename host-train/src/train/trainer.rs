@@ -164,11 +164,7 @@ impl Trainer {
         row: &str,
         extra: &[(&str, f64)],
     ) -> Result<(), TrainError> {
-        let step = row
-            .split(',')
-            .next()
-            .and_then(|e| e.parse::<i64>().ok())
-            .unwrap_or_default();
+        let step = tensorboard::first_column(row).unwrap_or_default();
         self.tb
             .csv_row(prefix, step, header, row, "episode", extra)
             .map_err(tb_err)

@@ -143,6 +143,17 @@ fn arc(c: (f32, f32), r: f32, frac: f32) -> Vec<(f32, f32)> {
         .collect()
 }
 
+/// A polyline of one colour and width without further attributes.
+fn path(pts: Vec<(f32, f32)>, colour: Rgb, width: f32, dash: bool, class: &'static str) -> Shape {
+    Shape::Path {
+        pts,
+        stroke: (colour, width),
+        dash,
+        class,
+        attrs: vec![],
+    }
+}
+
 /// The field of `f` after its first `k` slots (0: at the start), its
 /// top-left corner at `origin`.
 pub fn field(f: &Flight, k: usize, origin: (f32, f32)) -> Vec<Shape> {
@@ -163,47 +174,26 @@ pub fn field(f: &Flight, k: usize, origin: (f32, f32)) -> Vec<Shape> {
         attrs: vec![],
     }];
     // a 100 m grid
-    let mut g = 100.0;
-    while g < h.area_m[0] {
-        out.push(Shape::Path {
-            pts: vec![px([g, 0.0]), px([g, h.area_m[1]])],
-            stroke: (GRID, 1.0),
-            dash: false,
-            class: "grid",
-            attrs: vec![],
-        });
-        g += 100.0;
-    }
-    let mut g = 100.0;
-    while g < h.area_m[1] {
-        out.push(Shape::Path {
-            pts: vec![px([0.0, g]), px([h.area_m[0], g])],
-            stroke: (GRID, 1.0),
-            dash: false,
-            class: "grid",
-            attrs: vec![],
-        });
-        g += 100.0;
+    for (axis, len) in [(0, h.area_m[0]), (1, h.area_m[1])] {
+        let other = h.area_m[1 - axis];
+        let mut g = 100.0;
+        while g < len {
+            let (mut a, mut b) = ([0.0; 2], [other; 2]);
+            a[axis] = g;
+            b[axis] = g;
+            out.push(path(vec![px(a), px(b)], GRID, 1.0, false, "grid"));
+            g += 100.0;
+        }
     }
     // trails
-    let mut trail = vec![px(h.start_m)];
-    trail.extend(f.slots[..k].iter().map(|s| px(s.uav_m)));
-    out.push(Shape::Path {
-        pts: trail,
-        stroke: (UAV, 1.5),
-        dash: false,
-        class: "uav-trail",
-        attrs: vec![],
-    });
-    let mut trail = vec![px(h.start_m)];
-    trail.extend(f.slots[..k].iter().map(|s| px(s.target_m)));
-    out.push(Shape::Path {
-        pts: trail,
-        stroke: (TARGET, 1.0),
-        dash: true,
-        class: "target-trail",
-        attrs: vec![],
-    });
+    for (at, colour, width, dash, class) in [
+        (0, UAV, 1.5, false, "uav-trail"),
+        (1, TARGET, 1.0, true, "target-trail"),
+    ] {
+        let mut trail = vec![px(h.start_m)];
+        trail.extend(f.slots[..k].iter().map(|s| px([s.uav_m, s.target_m][at])));
+        out.push(path(trail, colour, width, dash, class));
+    }
     // coverage around the UAV
     out.push(Shape::Circle {
         c: px(uav),
@@ -344,13 +334,13 @@ pub fn frame(flights: &[Flight], k: usize) -> Scene {
             ),
             class: "caption",
         });
-        shapes.push(Shape::Path {
-            pts: vec![(MARGIN, mid), (width - MARGIN, mid)],
-            stroke: (INK, 1.0),
-            dash: false,
-            class: "axis",
-            attrs: vec![],
-        });
+        shapes.push(path(
+            vec![(MARGIN, mid), (width - MARGIN, mid)],
+            INK,
+            1.0,
+            false,
+            "axis",
+        ));
         for i in 0..n {
             let d = sb[i] - sa[i];
             // 5 percentage points of share fill half the strip

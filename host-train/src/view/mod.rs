@@ -255,15 +255,17 @@ impl FlightBuilder {
     }
 
     /// Scores the next slot, which ended at `position_m` charging with
-    /// `p_u_w` while flying to `target_m`; returns its view. A slot past
-    /// the episode or a non-finite input is refused with nothing changed.
-    pub fn push(
+    /// `p_u_w` while flying to `target_m`, and returns its view without
+    /// keeping it (a live flight keeps its slots where it serves them). A
+    /// slot past the episode or a non-finite input is refused with nothing
+    /// changed.
+    pub fn score(
         &mut self,
         position_m: [f32; 2],
         p_u_w: f32,
         target_m: [f32; 2],
-    ) -> Result<&SlotView, ViewError> {
-        let slot = self.flight.slots.len() as u32 + 1;
+    ) -> Result<SlotView, ViewError> {
+        let slot = self.env.metrics().slots + 1;
         if !(target_m[0].is_finite() && target_m[1].is_finite()) {
             return Err(ViewError::Env {
                 slot,
@@ -273,7 +275,18 @@ impl FlightBuilder {
         self.env
             .step_at(position_m, p_u_w)
             .map_err(|error| ViewError::Env { slot, error })?;
-        self.flight.slots.push(slot_view(&self.env, target_m));
+        Ok(slot_view(&self.env, target_m))
+    }
+
+    /// [`FlightBuilder::score`], the view kept in the flight.
+    pub fn push(
+        &mut self,
+        position_m: [f32; 2],
+        p_u_w: f32,
+        target_m: [f32; 2],
+    ) -> Result<&SlotView, ViewError> {
+        let view = self.score(position_m, p_u_w, target_m)?;
+        self.flight.slots.push(view);
         Ok(self.flight.slots.last().expect("just pushed"))
     }
 

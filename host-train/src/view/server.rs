@@ -104,7 +104,7 @@ impl Live {
     ) -> Result<(), ViewError> {
         let view = {
             let mut b = self.builder.lock().unwrap_or_else(|p| p.into_inner());
-            b.push(position_m, p_u_w, target_m)?.clone()
+            b.score(position_m, p_u_w, target_m)?
         };
         let mut st = self.shared.lock();
         if let Some(f) = st.flights.first_mut() {
