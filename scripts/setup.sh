@@ -18,12 +18,15 @@ if command -v rustup >/dev/null 2>&1; then
 fi
 
 # Debian's packages: QEMU for the cross-compiled inference tests
-# (qemu-system-arm), and Chromium with its driver for the flight view's
-# browser tests (tests/py/test_view.py).
+# (qemu-system-arm), and, for the test suite only (scripts/test.sh sets
+# AEROCHARGE_SETUP_BROWSER=1), Chromium with its driver for the flight
+# view's browser tests (tests/py/test_view.py).
 apt_missing=""
 command -v qemu-system-arm >/dev/null 2>&1 || apt_missing="$apt_missing qemu-system-arm"
-command -v chromium >/dev/null 2>&1 || apt_missing="$apt_missing chromium"
-command -v chromedriver >/dev/null 2>&1 || apt_missing="$apt_missing chromium-driver"
+if [ "${AEROCHARGE_SETUP_BROWSER:-0}" = 1 ]; then
+    command -v chromium >/dev/null 2>&1 || apt_missing="$apt_missing chromium"
+    command -v chromedriver >/dev/null 2>&1 || apt_missing="$apt_missing chromium-driver"
+fi
 if [ -n "$apt_missing" ]; then
     sudo=""
     if [ "$(id -u)" -ne 0 ]; then

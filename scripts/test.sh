@@ -2,6 +2,8 @@
 # The whole test suite: sets up what it needs, then runs every crate's tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# the browser tests' Chromium too (tests/py/test_view.py)
+export AEROCHARGE_SETUP_BROWSER=1
 source scripts/setup.sh
 # proptest draws its cases from this seed, so that a run here and CI's run on a
 # fresh clone test the same cases; export another value to explore new ones
@@ -64,7 +66,8 @@ fi
 # The Python package (python/) from the tree, with the extension built above
 # beside it (what `maturin develop` installs; `pip install ./python` builds a
 # wheel instead), then its pytest suite against the CLI built above, and the
-# CLI's own pytest files (tests/py: TensorBoard's reader on the event files).
+# CLI's own pytest files (tests/py: TensorBoard's reader on the event files,
+# the flight view in headless Chromium).
 cp target/debug/lib_core.so python/aerocharge/_core.abi3.so
 PYTHONPATH="$PWD/python" AEROCHARGE_BIN="$PWD/target/debug/aerocharge" \
     .venv/bin/python -m pytest -q python/tests tests/py

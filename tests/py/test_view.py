@@ -4,7 +4,7 @@ client library is needed), against `aerocharge view` and a live
 `sitl --view` flight.
 
 Skipped, saying so, where chromium or chromedriver is missing
-(scripts/setup.sh installs both). AEROCHARGE_SHOTS=DIR keeps the
+(scripts/test.sh has scripts/setup.sh install both). AEROCHARGE_SHOTS=DIR keeps the
 screenshots (docs/img/ holds the committed ones).
 """
 
@@ -29,7 +29,7 @@ DRIVER = shutil.which("chromedriver")
 
 pytestmark = pytest.mark.skipif(
     not (CHROMIUM and DRIVER),
-    reason="the browser tests need Debian's chromium and chromium-driver (scripts/setup.sh installs them)",
+    reason="the browser tests need Debian's chromium and chromium-driver (scripts/test.sh installs them)",
 )
 
 
